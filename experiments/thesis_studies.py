@@ -1,0 +1,251 @@
+"""The thesis's two parameter studies (ch. 4.2), identified and exact spectra side by side.
+
+- fig. 4.14: Gamera quadrotor, rotor dihedral -5..5 deg (all rotors), initial roll 5 deg,
+  50 s from rest, no ground (as the thesis);
+- fig. 4.15: Da Vinci III (tip-propeller-driven single rotor), carrier vertical location
+  -1..1 m, 30 s, no ground, not perturbed (as the thesis).
+
+Each study runs on the thesis's 11-point grid and on a fine grid (default 101 points). Per
+cell: N4SID of order 3 on the thesis's data (u = drive torques of the driven rotors, y =
+carrier velocity, displacement and body rates, from 5 s), its eigenvalues, and the exact
+Floquet multipliers of the hover orbit (`hphjax.linearize`, Newton shooting + jacfwd of the
+period map). The identification is repeated with 1e-12 relative data noise (``--id-repeats``)
+to show how much of the identified radius is round-off. Identified |z| is per sample
+(dt = 0.05 s); the Floquet radius is shown per period and as the per-sample equivalent
+|mu|^(dt/T); growth rates ln(radius)/time compare both directly.
+
+Outputs in --out: one sweep store per study and grid (resumable: re-running continues),
+``<study>.png`` (both grids, identified and exact), the standard sweep figures per store,
+and ``thesis_studies.json`` (values, verdicts, the thesis's claims checked, timings).
+
+    python experiments/thesis_studies.py --out runs/thesis_studies [--smoke] [--fine 101]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+STUDIES = {
+    "gamera_dihedral": dict(
+        preset="gamera", sets=["ground.enabled=false", "initial.roll_deg=5"],
+        param="dihedral_deg", lo=-5.0, hi=5.0, figure="4.14",
+        label="rotor dihedral (deg)",
+        claim="stable at 0 and -5 deg, unstable near -3 deg and at large positive dihedral"),
+    "da_vinci_carrier_z": dict(
+        preset="da_vinci_iii", sets=["ground.enabled=false"],
+        param="carrier_z_m", lo=-1.0, hi=1.0, figure="4.15",
+        label="carrier vertical location (m)",
+        claim="unstable at every carrier location, less so with the carrier below the rotor"),
+}
+
+
+def parse(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="runs/thesis_studies", help="output folder")
+    p.add_argument("--studies", nargs="+", default=list(STUDIES), choices=list(STUDIES))
+    p.add_argument("--coarse", type=int, default=11, help="points of the thesis grid")
+    p.add_argument("--fine", type=int, default=101, help="points of the fine grid (0: none)")
+    p.add_argument("--no-floquet", action="store_true", help="identified spectra only")
+    p.add_argument("--no-fine-floquet", action="store_true",
+                   help="Floquet on the thesis grid only (it dominates the CPU time)")
+    p.add_argument("--floquet-settle", type=float, default=60.0)
+    p.add_argument("--floquet-newton", type=int, default=3)
+    p.add_argument("--id-repeats", type=int, default=4)
+    p.add_argument("--batch", type=int, default=None, help="cells per device")
+    p.add_argument("--host-devices", type=int, default=None, help="CPU devices (default: cores)")
+    p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                   help="extra vehicle overrides (every study)")
+    p.add_argument("--smoke", action="store_true", help="tiny run for CI (minutes on a CPU)")
+    a = p.parse_args(argv)
+    if a.smoke:
+        a.coarse, a.fine = 3, 5
+        a.floquet_settle, a.floquet_newton, a.id_repeats = 3.0, 1, 1
+        a.set = [*a.set, "sim.duration=14"]
+    return a
+
+
+def setup(args) -> None:
+    import jax
+
+    from hphjax.cli import setup_jax
+
+    n = args.host_devices or os.cpu_count() or 1
+    if n > 1:
+        jax.config.update("jax_num_cpu_devices", int(n))
+    setup_jax(True)
+
+
+def run_study(name: str, spec: dict, n: int, floquet: bool, args, out: Path) -> dict:
+    from hphjax import config, plots_sweep, sweep
+    from hphjax.cli_sweep import ProgressBar
+
+    sets = [*spec["sets"], *args.set]
+    if args.smoke and spec["preset"] == "gamera":
+        sets.append("sim.dt=0.01")
+    v = config.load(preset=spec["preset"], overrides=sets)
+    grid = sweep.make_grid([f"{spec['param']}={spec['lo']}:{spec['hi']}:{n}"])
+    an = sweep.Analysis(floquet=floquet, floquet_settle=args.floquet_settle,
+                        floquet_newton=args.floquet_newton, id_repeats=args.id_repeats)
+    store = out / f"{name}_n{n}"
+    t0 = time.perf_counter()
+    res = sweep.run(v, grid, store, an, batch=args.batch, resume=True, progress=ProgressBar(),
+                    run_meta={"experiment": "thesis_studies", "study": name, "overrides": sets})
+    wall = time.perf_counter() - t0
+    plots_sweep.plot_sweep(store, res.arrays, res.meta)
+    a = res.arrays
+    row = {
+        "n": n, "store": str(store), "floquet": floquet, "wall_s": wall,
+        "timing": res.meta["timing"],
+        "values": a[f"coord:{spec['param']}"].tolist(),
+        "rho_id": a["rho_id"].tolist(),
+        "status": [res.meta["status_codes"][str(int(s))] for s in a["status"]],
+        "identified_stable": a["stable_id"].tolist(),
+    }
+    if "rho_id_spread" in a:
+        row["rho_id_spread"] = a["rho_id_spread"].tolist()
+    if floquet:
+        row.update(rho_fl=a["rho_fl"].tolist(), rho_fl_per_sample=a["rho_fl_per_sample"].tolist(),
+                   floquet_residual=a["floquet_residual"].tolist(),
+                   floquet_verdict=[res.meta["floquet_verdict_codes"][str(int(c))]
+                                    for c in a["floquet_verdict"]],
+                   period_s=res.meta["floquet_steps"] * v.sim.dt,
+                   sigma_fl=a["sigma_fl"].tolist())
+    row["sigma_id"] = a["sigma_id"].tolist()
+    row["dt_sample"] = res.meta["dt_sample"]
+    return row
+
+
+def _at(row: dict, key: str, x: float) -> float:
+    vals = np.asarray(row["values"])
+    return float(np.asarray(row[key])[int(np.argmin(np.abs(vals - x)))])
+
+
+def check_claims(name: str, rows: dict) -> dict:
+    """The thesis's statements, evaluated on our identified and exact spectra."""
+    out = {}
+    for kind, key in (("identified", "rho_id"), ("exact", "rho_fl")):
+        for grid, row in rows.items():
+            if key not in row:
+                continue
+            rho = np.asarray(row[key], float)
+            tag = f"{kind}_{grid}"
+            if name == "gamera_dihedral":
+                out[tag] = {
+                    "stable_at_0": _at(row, key, 0.0) < 1,
+                    "stable_at_-5": _at(row, key, -5.0) < 1,
+                    "unstable_near_-3": _at(row, key, -3.0) > 1,
+                    "unstable_at_+5": _at(row, key, 5.0) > 1,
+                    "stability_changes_along_grid": int(np.sum(np.diff(np.sign(rho - 1)) != 0)),
+                }
+            else:
+                out[tag] = {
+                    "unstable_everywhere": bool(np.all(rho > 1)),
+                    "less_unstable_with_carrier_below": _at(row, key, -1.0) < _at(row, key, 1.0),
+                    "stability_changes_along_grid": int(np.sum(np.diff(np.sign(rho - 1)) != 0)),
+                }
+    return out
+
+
+def figure(name: str, spec: dict, rows: dict, path: Path) -> Path:
+    """Identified (both grids, with the round-off spread) | exact | growth rates."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hphjax.plots import _save
+
+    fl = any("rho_fl" in r for r in rows.values())
+    fig, ax = plt.subplots(1, 3 if fl else 1, figsize=(16 if fl else 6, 4.6), squeeze=False)
+    ax = ax[0]
+    for grid, r in rows.items():
+        x, y = np.asarray(r["values"]), np.asarray(r["rho_id"], float)
+        coarse = grid == "thesis"
+        ax[0].plot(x, y, "o-" if coarse else "-", ms=5, lw=1.5 if coarse else 0.8,
+                   label=f"identified, {len(x)} points")
+        if "rho_id_spread" in r and not coarse:
+            s = np.asarray(r["rho_id_spread"], float)
+            ax[0].fill_between(x, y - s, y + s, alpha=0.25,
+                               label="spread under 1e-12 data noise")
+    ax[0].axhline(1, color="k", lw=0.8)
+    ax[0].set_xlabel(spec["label"])
+    ax[0].set_ylabel(f"identified spectral radius |z| (per {rows['thesis']['dt_sample']} s)")
+    ax[0].set_title(f"N4SID order 3 (thesis fig. {spec['figure']})")
+    ax[0].legend(fontsize=7)
+    ax[0].grid(alpha=0.3)
+    if fl:
+        for grid, r in rows.items():
+            if "rho_fl" not in r:
+                continue
+            x = np.asarray(r["values"])
+            coarse = grid == "thesis"
+            ax[1].plot(x, r["rho_fl_per_sample"], "s-" if coarse else "-", ms=4,
+                       label=f"exact, {len(x)} points")
+            ax[2].plot(x, r["sigma_fl"], "s-" if coarse else "-", ms=4,
+                       label=f"exact (Floquet), {len(x)}")
+        for grid, r in rows.items():
+            x = np.asarray(r["values"])
+            ax[2].plot(x, r["sigma_id"], "o--" if grid == "thesis" else ":", ms=3, lw=0.8,
+                       label=f"identified, {len(x)}")
+        per = next(r["period_s"] for r in rows.values() if "rho_fl" in r)
+        ax[1].axhline(1, color="k", lw=0.8)
+        ax[1].set_xlabel(spec["label"])
+        ax[1].set_ylabel(f"max |mu|^(dt/T)  (T = {per:.3g} s)")
+        ax[1].set_title("exact: Floquet multipliers of the hover orbit")
+        ax[1].legend(fontsize=7)
+        ax[1].grid(alpha=0.3)
+        ax[2].axhline(0, color="k", lw=0.8)
+        ax[2].set_xlabel(spec["label"])
+        ax[2].set_ylabel("growth rate of the least stable mode (1/s)")
+        ax[2].set_title("ln(radius) / time: identified vs exact")
+        ax[2].legend(fontsize=7)
+        ax[2].grid(alpha=0.3)
+    fig.suptitle(f"{name}: thesis fig. {spec['figure']} reproduced")
+    return _save(fig, path)
+
+
+def main(argv=None) -> int:
+    args = parse(argv)
+    setup(args)
+    import jax
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    report = {"device": f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}",
+              "devices": jax.device_count(), "smoke": args.smoke, "studies": {}}
+    t_all = time.perf_counter()
+    for name in args.studies:
+        spec = STUDIES[name]
+        rows = {}
+        grids = [("thesis", args.coarse, not args.no_floquet)]
+        if args.fine:
+            grids.append(("fine", args.fine, not (args.no_floquet or args.no_fine_floquet)))
+        for grid, n, fl in grids:
+            print(f"[thesis_studies] {name}: {n} points, floquet={fl}", file=sys.stderr)
+            rows[grid] = run_study(name, spec, n, fl, args, out)
+        fig = figure(name, spec, rows, out / f"{name}.png")
+        report["studies"][name] = {"thesis_figure": spec["figure"], "thesis_claim": spec["claim"],
+                                   "grids": rows, "checks": check_claims(name, rows),
+                                   "figure": str(fig)}
+        (out / "thesis_studies.json").write_text(json.dumps(report, indent=1))
+    report["total_s"] = time.perf_counter() - t_all
+    (out / "thesis_studies.json").write_text(json.dumps(report, indent=1))
+    for name, st in report["studies"].items():
+        print(f"{name}: checks {json.dumps(st['checks'])}")
+        for grid, r in st["grids"].items():
+            print(f"  {grid} ({r['n']} pts): {r['wall_s']:.0f} s, rho_id "
+                  f"{np.nanmin(r['rho_id']):.5f}..{np.nanmax(r['rho_id']):.5f}"
+                  + (f", rho_fl {np.nanmin(r['rho_fl']):.4f}..{np.nanmax(r['rho_fl']):.4f}"
+                     if "rho_fl" in r else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

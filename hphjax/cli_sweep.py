@@ -1,0 +1,265 @@
+"""``hphjax sweep`` (stability maps), ``hphjax plot DIR`` and ``hphjax bench``.
+
+    hphjax sweep --preset gamera --grid dihedral_deg=-5:5:11 --set initial.roll_deg=5 \\
+        --set ground.enabled=false --out runs/dihedral [--floquet] [--resume] [--json]
+    hphjax plot runs/dihedral
+    hphjax bench --preset gamera --batch 1 64 256 [--sharded]
+
+On CPU the sweep and the benchmark split the host into ``--host-devices`` XLA devices
+(default: one per core) and shard the batch over them: XLA runs one vmapped computation
+mostly on one core, so this is how both cores of a laptop get used.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+
+from hphjax.cli import add_vehicle_args, load_vehicle, progress, setup_jax
+from hphjax.config import ConfigError
+
+
+def _host_devices(n: int | None) -> None:
+    """Split the CPU into ``n`` XLA devices (before the backend starts)."""
+    import jax
+
+    if n is None:
+        n = os.cpu_count() or 1
+    if n <= 1:
+        return
+    try:
+        jax.config.update("jax_num_cpu_devices", int(n))
+    except RuntimeError as err:  # the backend already started
+        progress(f"note: --host-devices {n} ignored ({err})")
+
+
+def _distributed(args) -> None:
+    if getattr(args, "coordinator", None):
+        import jax
+
+        jax.distributed.initialize(coordinator_address=args.coordinator,
+                                   num_processes=args.num_processes, process_id=args.process_id)
+
+
+def _fmt_s(s: float) -> str:
+    if not math.isfinite(s):
+        return "?"
+    s = int(round(s))
+    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else \
+        (f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s")
+
+
+class ProgressBar:
+    """Chunk progress on stderr: cells done, cells/s, ETA (a bar on a terminal)."""
+
+    def __init__(self, stream=sys.stderr, width: int = 28):
+        self.stream, self.width = stream, width
+        self.tty = hasattr(stream, "isatty") and stream.isatty()
+
+    def __call__(self, info: dict) -> None:
+        if info["event"] == "start":
+            pre = f" (process {info['process']})" if info.get("process") else ""
+            self._write(f"[hphjax] sweep{pre}: {info['cells_total']} cells in "
+                        f"{info['chunks_total']} chunks of {info['chunk_size']} "
+                        f"({info['batch']} per device x {info['devices']} devices); "
+                        f"{info['chunks_todo']} chunks to compute"
+                        + (", the rest already done" if info['chunks_todo'] <
+                           info['chunks_total'] else ""), final=True)
+            return
+        frac = info["cells_done"] / max(1, info["cells_total"])
+        bar = "#" * int(frac * self.width)
+        msg = (f"[hphjax] [{bar:<{self.width}}] {info['cells_done']}/{info['cells_total']} "
+               f"cells, chunk {info['chunks_done']}/{info['chunks_todo']}, "
+               f"{info['cells_per_s']:.2f} cells/s, ETA {_fmt_s(info['eta_s'])}")
+        if info["chunks_done"] == 1 and info.get("first_chunk_s") is not None:
+            msg += f" (first chunk incl. compile {info['first_chunk_s']:.0f} s)"
+        self._write(msg, final=info["chunks_done"] == info["chunks_todo"])
+
+    def _write(self, msg: str, final: bool) -> None:
+        if self.tty:
+            self.stream.write("\r" + msg + ("\n" if final else ""))
+        else:
+            self.stream.write(msg + "\n")
+        self.stream.flush()
+
+
+def analysis_from_args(args):
+    from hphjax import sweep
+
+    return sweep.Analysis(order=args.order, t_start=args.t_start, t_stop=args.t_stop,
+                          thumb_samples=args.thumbs, floquet=args.floquet,
+                          floquet_settle=args.floquet_settle,
+                          floquet_steps=args.floquet_steps,
+                          floquet_newton=args.floquet_newton,
+                          id_repeats=args.id_repeats)
+
+
+def cmd_sweep(args) -> dict:
+    from hphjax import sweep
+
+    v = load_vehicle(args)
+    grid = sweep.make_grid(args.grid or [], sampling=args.sampling, n_samples=args.samples,
+                           seed=args.seed)
+    analysis = analysis_from_args(args)
+    sweep.validate(grid, v, analysis)  # one-line error before JAX starts
+    _host_devices(args.host_devices)
+    setup_jax(not args.float32)
+    _distributed(args)
+    import jax
+
+    t0 = time.perf_counter()
+    progress(f"{v.name}: {grid.n_cells} cells {dict(zip(grid.dims, grid.shape))}, "
+             f"{v.n_steps} steps each; {jax.local_device_count()} local "
+             f"{jax.devices()[0].platform} device(s), building ...")
+    res = sweep.run(v, grid, args.out, analysis, batch=args.batch, chunk_size=args.chunk,
+                    resume=args.resume, progress=ProgressBar(),
+                    run_meta={"argv": sys.argv[1:], "preset": args.preset,
+                              "config": args.config, "overrides": list(args.set)})
+    if jax.process_index() != 0:
+        return {"process": jax.process_index(), "done": True}
+    out = sweep.summary(res)
+    out["total_s"] = time.perf_counter() - t0
+    if not args.no_plot:
+        from hphjax import plots_sweep
+
+        out["figures"] = [str(p) for p in plots_sweep.plot_sweep(args.out, res.arrays,
+                                                                 res.meta)]
+    return out
+
+
+def cmd_plot(args) -> dict:
+    from hphjax import plots_sweep, sweep
+
+    res = sweep.load(args.dir)
+    cells = None
+    if args.cells:
+        try:
+            cells = [int(c) for c in args.cells.split(",")]
+        except ValueError:
+            raise ConfigError(f"--cells={args.cells!r} is invalid: allowed comma-separated "
+                              "flat cell indices") from None
+        bad = [c for c in cells if not 0 <= c < res.meta["n_cells"]]
+        if bad:
+            raise ConfigError(f"--cells {bad[0]} is invalid: allowed 0..{res.meta['n_cells'] - 1}")
+    files = plots_sweep.plot_sweep(args.out or args.dir, res.arrays, res.meta, cells=cells)
+    return {"figures": [str(f) for f in files], **sweep.summary(res)}
+
+
+def cmd_bench(args) -> dict:
+    """Forward-rollout throughput (steps/s) per batch size; JSON table, device named."""
+    v = load_vehicle(args)
+    _host_devices(args.host_devices if args.sharded else 1)
+    setup_jax(not args.float32)
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+    from jax.sharding import Mesh, NamedSharding
+    from jax.sharding import PartitionSpec as P
+
+    from hphjax import rollout, sweep
+
+    sim = rollout.make_simulator(v)
+    steps = args.steps
+    every = sim.sample_every
+    steps = max(every, steps // every * every)
+    base = sim.default_design()
+    devs = jax.local_devices() if args.sharded else jax.local_devices()[:1]
+    rows = []
+    for b in args.batch:
+        nd = len(devs)
+        gb = -(-b // nd) * nd
+        dih = jnp.linspace(-1.0, 1.0, gb) * 0.01
+        designs = jax.vmap(lambda a: base.replace(dihedral=base.dihedral + a))(dih)
+
+        def f(d):
+            tr = jax.vmap(lambda x: sim.rollout(x, n_steps=steps))(d)
+            return tr.pos[:, -1]
+
+        if nd > 1:
+            mesh = Mesh(np.asarray(devs), ("batch",))
+            f = jax.shard_map(f, mesh=mesh, in_specs=P("batch"), out_specs=P("batch"),
+                              check_vma=False)
+            designs = jax.device_put(designs, NamedSharding(mesh, P("batch")))
+        t0 = time.perf_counter()
+        c = jax.jit(f).lower(designs).compile()
+        t1 = time.perf_counter()
+        jax.block_until_ready(c(designs))  # warm-up
+        best = math.inf
+        for _ in range(args.repeat):
+            t2 = time.perf_counter()
+            jax.block_until_ready(c(designs))
+            best = min(best, time.perf_counter() - t2)
+        rows.append({"batch": gb, "devices": nd, "steps": steps, "compile_s": t1 - t0,
+                     "run_s": best, "steps_per_s": gb * steps / best,
+                     "per_device_batch": gb // nd})
+        progress(f"batch {gb} on {nd} device(s): {gb * steps / best:,.0f} steps/s "
+                 f"(compile {t1 - t0:.1f} s)")
+    return {"vehicle": v.name, "device": sweep.describe_device(devs[0]),
+            "device_count": len(devs), "dt": sim.dt, "dtype": str(base.height.dtype),
+            "table": rows}
+
+
+def register(sub) -> None:
+    s = sub.add_parser("sweep", help="stability map over a grid of design parameters")
+    add_vehicle_args(s)
+    s.add_argument("--grid", action="append", metavar="NAME=LO:HI:N",
+                   help="a swept parameter: NAME=LO:HI:N (N points), NAME=V1,V2,... or NAME=V "
+                        "(repeat for more dimensions); names: dihedral_deg[.N], carrier_z_m, "
+                        "pitch_scale[.N], mass_scale[.N], inertia_scale[.N], "
+                        "stiffness_scale[.N], roll_deg, pitch_deg, height_m, vx_m_s, vy_m_s, "
+                        "vz_m_s, rpm[.N], rotor_spacing_m")
+    s.add_argument("--sampling", choices=["factorial", "random", "lhs"], default="factorial",
+                   help="full factorial grid (default) or N random / Latin-hypercube samples "
+                        "in the box of the axes' values")
+    s.add_argument("--samples", type=int, default=None, help="N for --sampling random|lhs")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--out", required=True, help="output folder (the chunk store)")
+    s.add_argument("--resume", action="store_true",
+                   help="continue the sweep in --out (same arguments): finished chunks are kept")
+    s.add_argument("--batch", type=int, default=None,
+                   help="cells per device per step (default: sized to memory)")
+    s.add_argument("--chunk", type=int, default=None,
+                   help="cells per chunk file, a multiple of --batch (default: batch x devices)")
+    s.add_argument("--order", type=int, default=3, help="N4SID order (thesis: 3)")
+    s.add_argument("--t-start", type=float, default=5.0, help="identification window start, s")
+    s.add_argument("--t-stop", type=float, default=None, help="identification window end, s")
+    s.add_argument("--thumbs", type=int, default=100,
+                   help="samples of the stored thumbnail responses (0: none)")
+    s.add_argument("--floquet", action="store_true",
+                   help="also the exact Floquet multipliers of the hover orbit per cell")
+    s.add_argument("--floquet-settle", type=float, default=60.0, help="s before Newton")
+    s.add_argument("--floquet-steps", type=int, default=None,
+                   help="steps per period (default: the longest rotor period)")
+    s.add_argument("--floquet-newton", type=int, default=3, help="Newton iterations")
+    s.add_argument("--id-repeats", type=int, default=0,
+                   help="re-identify each cell R times with 1e-12 relative data noise "
+                        "(rho_id_spread: how much of the identified radius is round-off)")
+    s.add_argument("--host-devices", type=int, default=None,
+                   help="CPU: XLA host devices to shard over (default: one per core)")
+    s.add_argument("--no-plot", action="store_true", help="skip the figures")
+    s.add_argument("--coordinator", default=None,
+                   help="multi-host: coordinator HOST:PORT for jax.distributed.initialize")
+    s.add_argument("--num-processes", type=int, default=None)
+    s.add_argument("--process-id", type=int, default=None)
+    s.set_defaults(func=cmd_sweep)
+
+    s = sub.add_parser("plot", help="figures of a finished sweep folder")
+    s.add_argument("dir", help="a sweep's --out folder")
+    s.add_argument("--cells", default=None,
+                   help="flat cell indices for the thumbnails, e.g. 0,5,10 (default: spread)")
+    s.add_argument("--out", default=None, help="figure folder (default: DIR)")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_plot)
+
+    s = sub.add_parser("bench", help="forward rollout throughput (steps/s) per batch size")
+    add_vehicle_args(s)
+    s.add_argument("--batch", type=int, nargs="+", default=[1, 64, 256])
+    s.add_argument("--steps", type=int, default=2000)
+    s.add_argument("--repeat", type=int, default=2)
+    s.add_argument("--sharded", action="store_true", help="shard the batch over all devices")
+    s.add_argument("--host-devices", type=int, default=None,
+                   help="CPU with --sharded: XLA host devices (default: one per core)")
+    s.set_defaults(func=cmd_bench)
+
