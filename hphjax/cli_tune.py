@@ -1,0 +1,266 @@
+"""CLI: ``hphjax tune`` (gradient-based design tuning) and ``hphjax sensitivity``.
+
+    hphjax tune --preset gamera --set ground.enabled=false --set rotors.all.dihedral_deg=-5 \\
+        --vary dihedral_deg,carrier_z_m --objective smooth_radius --out runs/tune
+    hphjax sensitivity --preset gamera --set ground.enabled=false --out runs/sensitivity
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+from hphjax.cli import add_vehicle_args, load_vehicle, progress, setup_jax
+from hphjax.config import ConfigError
+
+DEFAULT_SENSITIVITY_PARAMS = {
+    "floquet": "dihedral_deg,carrier_z_m,pitch_scale,mass_scale,inertia_scale",
+    "sysid": "dihedral_deg,carrier_z_m,pitch_scale,mass_scale,inertia_scale,roll_deg,"
+             "height_m,rpm",
+}
+
+
+def _optional_float(text: str) -> float | None:
+    if text.strip().lower() in ("none", "off", ""):
+        return None
+    return float(text)
+
+
+def _parse_bounds(items: list[str]) -> dict[str, tuple[float, float]]:
+    out = {}
+    for it in items:
+        name, _, rng = it.partition("=")
+        lo, sep, hi = rng.partition(":")
+        try:
+            if not sep:
+                raise ValueError
+            out[name.strip()] = (float(lo), float(hi))
+        except ValueError:
+            raise ConfigError(f"--bounds {it!r} is invalid: allowed NAME=LOW:HIGH, e.g. "
+                              "dihedral_deg=-10:10") from None
+    return out
+
+
+def _setup(args):
+    v = load_vehicle(args)
+    setup_jax(not args.float32)
+    from hphjax import gradients as G
+    from hphjax import rollout
+
+    sim = rollout.make_simulator(v)
+    try:
+        params = G.parse_params(args.vary, v.n_rotors)
+    except ValueError as err:
+        raise ConfigError(f"--vary: {err}") from None
+    return v, sim, params
+
+
+def _sysid_kw(args) -> dict:
+    return {"spinup_s": args.spinup, "order": args.order}
+
+
+# --------------------------------------------------------------------------- tune
+
+
+def cmd_tune(args) -> dict:
+    v, sim, params = _setup(args)
+    from hphjax import gradients as G
+    from hphjax import plots, tune
+
+    if args.path == "floquet":
+        try:
+            G._check_floquet_params(params)
+        except ValueError as err:
+            raise ConfigError(f"--vary: {err}") from None
+    user_bounds = _parse_bounds(args.bounds)
+    unknown = set(user_bounds) - {p.name for p in params}
+    if unknown:
+        raise ConfigError(f"--bounds names {', '.join(sorted(unknown))}, not in --vary")
+    try:
+        bounds = tune.resolve_bounds(params, user_bounds)
+    except ValueError as err:
+        raise ConfigError(f"--bounds: {err}") from None
+    cons = tune.Constraints(min_hover_height=args.min_height, max_power=args.power_budget)
+    base = sim.default_design()
+    names = [p.name for p in params]
+    progress(f"{v.name}: tuning {', '.join(names)} on the {args.path} path "
+             f"(objective {args.objective}; compiling the gradient takes a minute or two)")
+
+    def report(row):
+        th = ", ".join(f"{n}={x:.4g}" for n, x in zip(names, row["theta"]))
+        progress(f"iter {row['iter']:3d}: {th}  max|mu|={row['radius']:.5f} "
+                 f"P={row['power_W']:.1f} W z*={row['hover_z_m']:.3f} m "
+                 f"{'feasible' if row['feasible'] else 'infeasible'} ({row['seconds']:.1f} s)")
+
+    t0 = time.perf_counter()
+    res = tune.tune(sim, base, params, objective=args.objective, path=args.path,
+                    constraints=cons, bounds=bounds, iters=args.iters, lr=args.lr,
+                    lr_decay=args.lr_decay, penalty=args.penalty, temperature=args.temperature,
+                    settle_periods=args.settle_periods, newton_iters=args.newton_iters,
+                    target_radius=args.target_radius, sysid_kw=_sysid_kw(args),
+                    callback=report)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    start, final = res.history[0], res.history[res.best_iter]
+    summary = {
+        "vehicle": v.name, "path": args.path, "objective": args.objective, "vary": names,
+        "units": [p.unit for p in params],
+        "start_theta": start["theta"], "final_theta": res.theta.tolist(),
+        "start_radius": start["radius"], "final_radius": float(res.outputs["radius"]),
+        "start_objective": start["objective"],
+        "final_objective": float(res.outputs[args.objective]),
+        "final_power_W": float(res.outputs["power"]),
+        "final_hover_z_m": float(res.outputs["hover_z"]),
+        "constraints": {"min_hover_height_m": cons.min_hover_height,
+                        "max_power_W": cons.max_power},
+        "final_constraints": final["constraints"],
+        "feasible": res.feasible, "stable": res.stable,
+        "gradient_evaluations": res.n_gradient_evals,
+        "function_evaluations": res.n_function_evals,
+        "best_iter": res.best_iter, "seconds": time.perf_counter() - t0,
+    }
+    (out / "path.json").write_text(json.dumps({"summary": summary, "history": res.history},
+                                              indent=1, default=float))
+    with open(out / "path.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["iter", *names, "objective", "radius", "power_W", "hover_z_m",
+                    "residual", "feasible"])
+        for h in res.history:
+            w.writerow([h["iter"], *h["theta"], h["objective"], h["radius"], h["power_W"],
+                        h["hover_z_m"], h["residual"], h["feasible"]])
+    base_ref = args.config and os.path.abspath(args.config) or (args.preset or "gamera")
+    comment = (f"written by hphjax tune ({args.path} path, objective {args.objective}): "
+               f"max |mu| {start['radius']:.4f} -> {summary['final_radius']:.4f}\n"
+               f"power {summary['final_power_W']:.1f} W, hover height "
+               f"{summary['final_hover_z_m']:.3f} m; "
+               f"run: hphjax simulate --config {out / 'design.toml'}")
+    toml = tune.design_toml(res, base_ref, f"{v.name}_tuned", args.set, comment)
+    (out / "design.toml").write_text(toml)
+    plots.tuning_convergence(res.history, names, out / "convergence.png",
+                             f"{v.name}: tuning ({args.path}, {args.objective})")
+    summary["files"] = [str(out / f) for f in ("path.json", "path.csv", "design.toml",
+                                               "convergence.png")]
+    return summary
+
+
+# --------------------------------------------------------------------------- sensitivity
+
+
+def cmd_sensitivity(args) -> dict:
+    if args.vary is None:
+        args.vary = DEFAULT_SENSITIVITY_PARAMS[args.path]
+    v, sim, params = _setup(args)
+    from hphjax import gradients as G
+    from hphjax import plots
+
+    if args.path == "floquet":
+        try:
+            G._check_floquet_params(params)
+        except ValueError as err:
+            raise ConfigError(f"--vary: {err}") from None
+    progress(f"{v.name}: sensitivities of {len(params)} parameters on the {args.path} path "
+             "(compiling ...)")
+    t0 = time.perf_counter()
+    rep = G.sensitivity(sim, sim.default_design(), params, path=args.path,
+                        n_modes=args.modes, settle_periods=args.settle_periods,
+                        newton_iters=args.newton_iters, sysid_kw=_sysid_kw(args))
+    rep["seconds"] = time.perf_counter() - t0
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sensitivity.json").write_text(json.dumps(rep, indent=1, default=float))
+    md = G.sensitivity_markdown(rep)
+    (out / "sensitivity.md").write_text(
+        f"# {v.name}: elasticities ({args.path} path)\n\n"
+        "E = (dy/dp) p_ref / y; p_ref = |p| (log: d ln y / d ln p) or, for a parameter at 0, "
+        "the step named in the header.\n\n" + md)
+    with open(out / "sensitivity.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["output", "value", *[f"d/d {p}" for p in rep["params"]],
+                    *[f"E {p}" for p in rep["params"]]])
+        for n, val, j, e in zip(rep["outputs"], rep["values"], rep["jacobian"], rep["E"]):
+            w.writerow([n, val, *j, *e])
+    names = rep["outputs"]
+    modes = [i for i, n in enumerate(names) if n.startswith("|z|")][:3]
+    keep = [names.index("spectral radius"), *modes, names.index("shaft power (W)"),
+            names.index("hover height (m)")]
+    plots.tornado(rep["params"], [f"{names[i]} = {rep['values'][i]:.4g}" for i in keep],
+                  [rep["E"][i] for i in keep], out / "tornado.png",
+                  f"{v.name}: elasticities ({args.path} path)",
+                  [("d ln" if r == "log" else r) for r in rep["ref_labels"]])
+    res = {"vehicle": v.name, "path": args.path, "params": rep["params"],
+           "spectral_radius": rep["values"][rep["outputs"].index("spectral radius")],
+           "seconds": rep["seconds"]}
+    if args.json:
+        res["rows"] = [{"output": n, "value": val,
+                        "elasticity": {p: x if math.isfinite(x) else None
+                                       for p, x in zip(rep["params"], e)},
+                        "gradient": dict(zip(rep["params"], j))}
+                       for n, val, e, j in zip(rep["outputs"], rep["values"], rep["E"],
+                                               rep["jacobian"])]
+    res["files"] = [str(out / f) for f in ("sensitivity.json", "sensitivity.md",
+                                           "sensitivity.csv", "tornado.png")]
+    if not args.json:
+        progress("elasticities:\n" + md)
+    return res
+
+
+# --------------------------------------------------------------------------- parsers
+
+
+def _common(p) -> None:
+    p.add_argument("--path", choices=("floquet", "sysid"), default="floquet",
+                   help="exact Floquet multipliers (default) or the identified model")
+    p.add_argument("--settle-periods", type=int, default=40,
+                   help="Floquet: periods settled from the initial state before Newton")
+    p.add_argument("--newton-iters", type=int, default=3, help="Floquet: Newton iterations")
+    p.add_argument("--spinup", type=float, default=5.0,
+                   help="sysid: seconds of spin-up left out of the identification window")
+    p.add_argument("--order", type=int, default=3, help="sysid: model order")
+
+
+def register(sub) -> None:
+    from hphjax import tune
+
+    s = sub.add_parser("tune", help="gradient-based design tuning (optax) for stability")
+    add_vehicle_args(s)
+    s.add_argument("--vary", required=True,
+                   help="comma-separated design parameters, e.g. dihedral_deg,carrier_z_m "
+                        "(dihedral_deg, carrier_z_m, pitch_scale, mass_scale, inertia_scale "
+                        "[.N for one rotor], roll_deg, height_m, rpm)")
+    s.add_argument("--objective", choices=tune.OBJECTIVES, default="smooth_radius")
+    s.add_argument("--min-height", type=_optional_float,
+                   default=tune.DEFAULT_MIN_HOVER_HEIGHT_M,
+                   help="thrust >= weight at this hover height, m ('none': off); "
+                        "default 3 m (Sikorsky prize)")
+    s.add_argument("--power-budget", type=_optional_float,
+                   default=tune.DEFAULT_POWER_BUDGET_W,
+                   help="total shaft power limit, W ('none': off); default 700 W (Atlas)")
+    s.add_argument("--bounds", action="append", default=[], metavar="NAME=LOW:HIGH",
+                   help="narrow a parameter's bounds (user units)")
+    s.add_argument("--iters", type=int, default=30, help="maximum gradient evaluations")
+    s.add_argument("--lr", type=float, default=1.0,
+                   help="Adam step in normalised units (1 deg, 0.25 m, 0.02 pitch scale, ...)")
+    s.add_argument("--lr-decay", type=float, default=0.9,
+                   help="step multiplier per iteration (floored at 5 %% of --lr)")
+    s.add_argument("--penalty", type=float, default=100.0, help="quadratic penalty weight")
+    s.add_argument("--temperature", type=float, default=0.01,
+                   help="smooth max temperature (units of |mu|)")
+    s.add_argument("--target-radius", type=float, default=None,
+                   help="stop once a feasible iterate has max |mu| below this")
+    _common(s)
+    s.add_argument("--out", default="runs/tune", help="output folder")
+    s.set_defaults(func=cmd_tune)
+
+    s = sub.add_parser("sensitivity",
+                       help="gradients and elasticities of |mu|, thrust, power, hover height")
+    add_vehicle_args(s)
+    s.add_argument("--vary", default=None,
+                   help="comma-separated design parameters (default: all the path supports)")
+    s.add_argument("--modes", type=int, default=6, help="leading modes in the report")
+    _common(s)
+    s.add_argument("--out", default="runs/sensitivity", help="output folder")
+    s.set_defaults(func=cmd_sensitivity)
