@@ -111,6 +111,10 @@ def run_study(name: str, spec: dict, n: int, floquet: bool, args, out: Path) -> 
     if "rho_id_spread" in a:
         row["rho_id_spread"] = a["rho_id_spread"].tolist()
     if floquet:
+        # cells whose hover orbit was not found (verdict "failed") carry no exact radius
+        failed = a["floquet_verdict"] == 3
+        for k in ("rho_fl", "rho_fl_per_sample", "sigma_fl"):
+            a[k] = np.where(failed, np.nan, a[k])
         row.update(rho_fl=a["rho_fl"].tolist(), rho_fl_per_sample=a["rho_fl_per_sample"].tolist(),
                    floquet_residual=a["floquet_residual"].tolist(),
                    floquet_verdict=[res.meta["floquet_verdict_codes"][str(int(c))]

@@ -93,6 +93,7 @@ def analysis_from_args(args):
                           floquet_settle=args.floquet_settle,
                           floquet_steps=args.floquet_steps,
                           floquet_newton=args.floquet_newton,
+                          floquet_start_height=args.floquet_start_height,
                           id_repeats=args.id_repeats)
 
 
@@ -233,6 +234,10 @@ def register(sub) -> None:
     s.add_argument("--floquet-steps", type=int, default=None,
                    help="steps per period (default: the longest rotor period)")
     s.add_argument("--floquet-newton", type=int, default=3, help="Newton iterations")
+    s.add_argument("--floquet-start-height", type=float, default=2.0,
+                   help="m, carrier height the Floquet settle starts from (the orbit does "
+                        "not depend on it; from 0.65 m the spin-up drop can pass through the "
+                        "ground plane when ground contact is off)")
     s.add_argument("--id-repeats", type=int, default=0,
                    help="re-identify each cell R times with 1e-12 relative data noise "
                         "(rho_id_spread: how much of the identified radius is round-off)")

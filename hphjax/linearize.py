@@ -22,6 +22,7 @@ Neutral directions removed from the reduced state (their multipliers are exactly
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
@@ -260,16 +261,34 @@ def monodromy_fn(sim: Simulator, design: Design, x_orbit: jax.Array, steps: int)
 
 
 def floquet_pure(sim: Simulator, design: Design, steps: int, settle_periods: int,
-                 newton_iters: int = 3):
+                 newton_iters: int = 3, extra_neutral: np.ndarray | None = None,
+                 backtrack: Sequence[float] = (1.0, 0.5, 0.25, 0.125, 0.0625)):
     """Floquet multipliers as a pure function of the design (jit / vmap over designs).
 
-    Fixed iteration counts, no backtracking (for sweeps: compare with `floquet` on a few
-    cells). Returns (multipliers (n_red,) complex, orbit residual (), reduced monodromy).
+    Fixed iteration counts (for sweeps: compare with `floquet` on a few cells). Each Newton
+    step is damped as in `floquet`, but vmappably: the residual is evaluated at every step
+    fraction in ``backtrack`` at once (one period map each) and the best one is kept if it
+    lowers the residual (else the iterate stays). Without it, a full step from a settle
+    that is still far from an unstable orbit can leave the orbit for good.
+
+    Args:
+      extra_neutral: (n_state,) bool, more directions held out of Newton and the
+        monodromy besides `neutral_mask` (e.g. PID integrals of undriven rotors).
+    Returns (multipliers (n_red,) complex, orbit residual (), reduced monodromy); NaN
+    multipliers when the monodromy is not finite.
     """
     period_map, _, template = make_maps(sim, design, steps)
     mask = ~neutral_mask(sim)
+    if extra_neutral is not None:
+        mask = mask & ~np.asarray(extra_neutral, bool)
     x = jax.lax.fori_loop(0, settle_periods, lambda _, x: period_map(x), _pack(sim, template))
     n = int(mask.size)
+    fracs = jnp.asarray(backtrack, x.dtype)
+
+    def residual(x):
+        r = _difference(sim, period_map(x), x)[mask]
+        nr = jnp.linalg.norm(r)
+        return jnp.where(jnp.isfinite(nr), nr, jnp.inf)
 
     def jac(x):
         y = period_map(x)
@@ -280,10 +299,20 @@ def floquet_pure(sim: Simulator, design: Design, steps: int, settle_periods: int
     def newton(x, _):
         r, J = jac(x)
         A = (J - jnp.eye(n, dtype=J.dtype))[np.ix_(mask, mask)]
-        step = jnp.linalg.lstsq(A, -r[mask], rcond=1e-10)[0]
-        return _retract(sim, x, jnp.zeros(n, x.dtype).at[mask].set(step)), None
+        A = jnp.where(jnp.isfinite(A), A, 0.0)
+        step = jnp.linalg.lstsq(A, -jnp.where(jnp.isfinite(r), r, 0.0)[mask], rcond=1e-10)[0]
+        dx = jnp.zeros(n, x.dtype).at[mask].set(step)
+        cands = jax.vmap(lambda a: _retract(sim, x, a * dx))(fracs)
+        res = jax.vmap(residual)(cands)
+        k = jnp.argmin(res)
+        r0 = jnp.linalg.norm(r[mask])
+        better = res[k] < jnp.where(jnp.isfinite(r0), r0, jnp.inf)
+        return jnp.where(better, cands[k], x), None
 
     x, _ = jax.lax.scan(newton, x, None, length=newton_iters)
     r, J = jac(x)
     Mr = J[np.ix_(mask, mask)]
-    return jnp.linalg.eigvals(Mr), jnp.linalg.norm(r[mask]), Mr
+    finite = jnp.all(jnp.isfinite(Mr))
+    mu = jnp.linalg.eigvals(jnp.where(finite, Mr, 0.0))  # cuSOLVER geev fails on NaN input
+    mu = jnp.where(finite, mu, jnp.nan + 0j)
+    return mu, jnp.linalg.norm(r[mask]), Mr

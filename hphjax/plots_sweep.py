@@ -180,6 +180,11 @@ def plot_sweep(out: Path, arrays: dict[str, np.ndarray], meta: dict,
     status = arrays.get("status")
     has_fl = "floquet_mu" in arrays
     period = (meta["floquet_steps"] * meta["vehicle"]["sim"]["dt"]) if has_fl else None
+    if has_fl:  # cells whose orbit was not found (verdict "failed") are not drawn
+        failed = np.asarray(arrays["floquet_verdict"]) == 3
+        arrays = {**arrays, "floquet_mu": np.where(failed[..., None], np.nan,
+                                                   arrays["floquet_mu"]),
+                  "rho_fl": np.where(failed, np.nan, arrays["rho_fl"])}
     if dims == ["sample"]:
         names = list(meta["coords"])
         if len(names) >= 2:

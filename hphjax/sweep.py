@@ -256,6 +256,10 @@ def validate(grid: Grid, v, analysis: Analysis | None = None) -> None:
     from hphjax.config import rotor_parent
 
     nr = v.n_rotors
+    h0 = None if analysis is None or not analysis.floquet else analysis.floquet_start_height
+    if h0 is not None and not (v.env.ground_z < h0 <= 1000.0 and math.isfinite(h0)):
+        raise ConfigError(f"floquet_start_height={h0:g} is invalid: allowed "
+                          f"({v.env.ground_z:g}, 1000] m (above the ground plane)")
     mounted = [rotor_parent(v, i) >= 0 for i in range(nr)]
     driven = [bool(getattr(r, "driven", True)) for r in v.rotors]
     for a in grid.axes:
@@ -351,13 +355,18 @@ class Analysis:
     order: N4SID order (static; the thesis's 3 for parameter studies).
     t_start, t_stop: identification window, s (thesis: after the torque has settled).
     tail: fraction of the record averaged for the steady figures of merit.
-    box_half_width: m, the Sikorsky box half-width (10 m box) centred on the start.
+    box_half_width: m, the Sikorsky box half-width (10 m box) centred on the start; a cell
+      whose carrier passes below the ground plane (possible with ground contact off, as in
+      the thesis) also counts as having left the box (``below_ground``).
     runaway_speed, runaway_rate: m/s and rad/s above which a cell counts as diverged.
     thumb_samples: samples of the stored thumbnail time responses (0: none).
     floquet: also the exact Floquet multipliers of the hover orbit (`hphjax.linearize`);
       their cell starts from the design with attitude, velocity and rates zeroed (the
       multipliers belong to the orbit, not to the initial condition).
     floquet_settle: s simulated before Newton; floquet_newton: Newton iterations;
+    floquet_start_height: m, carrier height the settle starts from (None: the design's):
+      the orbit does not depend on it, but from the presets' 0.65 m the spin-up drop can
+      pass through the ground plane when ground contact is off, leaving no orbit to find;
     floquet_steps: steps per period (None: the longest rotor period 2 pi/(Nb Omega));
     floquet_residual_tol: orbit residual above which the cell's Floquet verdict is "failed".
     id_repeats, id_noise: identify each cell's data again ``id_repeats`` times with the
@@ -377,6 +386,7 @@ class Analysis:
     floquet: bool = False
     floquet_settle: float = 60.0
     floquet_newton: int = 3
+    floquet_start_height: float | None = 2.0
     floquet_steps: int | None = None
     floquet_residual_tol: float = 1e-6
     neutral_tol: float = 1e-6
@@ -419,41 +429,14 @@ def _extra_neutral(sim) -> np.ndarray:
 
 
 def _floquet_cell(sim, design, steps: int, settle_periods: int, newton_iters: int):
-    """`linearize.floquet_pure`, with the undriven rotors' PID integrals also neutral.
-
-    Returns (multipliers (n_red,) complex, orbit residual ()).
-    """
-    import jax
-    import jax.numpy as jnp
-
+    """`linearize.floquet_pure` (damped Newton), with the undriven rotors' PID integrals
+    also neutral. Returns (multipliers (n_red,) complex, orbit residual ())."""
     from hphjax import linearize
 
     extra = _extra_neutral(sim)
-    if not extra.any():
-        mu, res, _ = linearize.floquet_pure(sim, design, steps, settle_periods, newton_iters)
-        return mu, res
-    # same algorithm as linearize.floquet_pure with a larger neutral set
-    period_map, _, template = linearize.make_maps(sim, design, steps)
-    mask = ~(linearize.neutral_mask(sim) | extra)
-    x = jax.lax.fori_loop(0, settle_periods, lambda _, x: period_map(x),
-                          linearize._pack(sim, template))
-    n = int(mask.size)
-
-    def jac(x):
-        y = period_map(x)
-        J = jax.jacfwd(lambda dlt: linearize._difference(
-            sim, period_map(linearize._retract(sim, x, dlt)), y))(jnp.zeros(n, x.dtype))
-        return linearize._difference(sim, y, x), J
-
-    def newton(x, _):
-        r, J = jac(x)
-        A = (J - jnp.eye(n, dtype=J.dtype))[np.ix_(mask, mask)]
-        step = jnp.linalg.lstsq(A, -r[mask], rcond=1e-10)[0]
-        return linearize._retract(sim, x, jnp.zeros(n, x.dtype).at[mask].set(step)), None
-
-    x, _ = jax.lax.scan(newton, x, None, length=newton_iters)
-    r, J = jac(x)
-    return jnp.linalg.eigvals(J[np.ix_(mask, mask)]), jnp.linalg.norm(r[mask])
+    mu, res, _ = linearize.floquet_pure(sim, design, steps, settle_periods, newton_iters,
+                                        extra_neutral=extra if extra.any() else None)
+    return mu, res
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -502,7 +485,8 @@ class Evaluator:
         horiz = pos[:, :2] - pos[0, :2]
         runaway = (jnp.max(jnp.linalg.norm(vel, axis=1)) > a.runaway_speed) | \
             (jnp.max(jnp.abs(clean["rates"])) > a.runaway_rate)
-        outside = jnp.any(jnp.abs(horiz) > a.box_half_width, axis=1)
+        outside = jnp.any(jnp.abs(horiz) > a.box_half_width, axis=1) | \
+            (pos[:, 2] < self.sim.vehicle.env.ground_z)
         t_exit = jnp.where(jnp.any(outside), tr.time[jnp.argmax(outside)], jnp.nan)
         dist = jnp.linalg.norm(horiz, axis=1)
         nanif = lambda x: jnp.where(finite, x, jnp.nan)  # noqa: E731
@@ -522,6 +506,7 @@ class Evaluator:
         )
         out = {k: nanif(x) for k, x in fom.items()}
         out.update(finite=finite, runaway=runaway & finite, left_box=jnp.any(outside) & finite,
+                   below_ground=jnp.any(pos[:, 2] < self.sim.vehicle.env.ground_z) & finite,
                    box_exit_time_s=nanif(t_exit))
         if a.thumb_samples:
             ti = self.thumb_idx
@@ -578,6 +563,8 @@ class Evaluator:
         d0 = design.replace(attitude=jnp.zeros_like(design.attitude),
                             velocity=jnp.zeros_like(design.velocity),
                             rates=jnp.zeros_like(design.rates))
+        if a.floquet_start_height is not None:
+            d0 = d0.replace(height=jnp.full_like(design.height, a.floquet_start_height))
         mu, res = _floquet_cell(self.sim, d0, self.steps_fl, self.settle_periods,
                                 a.floquet_newton)
         absmu = jnp.abs(mu)

@@ -292,6 +292,24 @@ def test_bad_cell_does_not_contaminate(vehicle):
     assert good["status"][0] in (sweep.OK, sweep.LEFT_BOX)
 
 
+def test_below_ground_counts_as_leaving_the_box(reference, vehicle):
+    """Ground contact off (the thesis set-up): a rotor speed too low to hover lets the
+    carrier fall through the ground plane; that cell is flagged, the hovering one (level
+    start: its spin-up drop bottoms out at about 0.4 m) is not."""
+    from hphjax import rollout
+
+    a = reference[0].arrays
+    np.testing.assert_array_equal(a["below_ground"], a["min_height_m"] < 0.0)
+    sim = rollout.make_simulator(vehicle)
+    ev = sweep.make_evaluator(sim, sweep.make_grid(["rpm=10,20", "roll_deg=0"]), ANALYSIS,
+                              batch=2)
+    res = ev.evaluate(np.array([[10.0, 0.0], [20.0, 0.0]]))
+    np.testing.assert_array_equal(res["below_ground"], res["min_height_m"] < 0.0)
+    assert res["below_ground"][0] and res["min_height_m"][0] < 0.0
+    assert res["status"][0] == sweep.LEFT_BOX and res["finite"][0]
+    assert not res["below_ground"][1] and res["min_height_m"][1] > 0.0
+
+
 def test_resume_guards(reference, tmp_path):
     _, out, _ = reference
     v = config.load(preset="gamera", overrides=SETS)
