@@ -39,6 +39,9 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--preset", default="gamera")
     p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE")
     p.add_argument("--floquet", action="store_true", help="exact multipliers too (slow on CPU)")
+    p.add_argument("--thumbs", type=int, default=100,
+                   help="samples of the stored thumbnail responses per cell (0: none; a "
+                        "256 x 256 map holds 300 MB of them at 100)")
     p.add_argument("--batch", type=int, default=None, help="cells per device")
     p.add_argument("--host-devices", type=int, default=None, help="CPU devices (default: cores)")
     p.add_argument("--smoke", action="store_true", help="4 x 4 cells, 14 s runs at dt 0.01")
@@ -68,7 +71,7 @@ def main(argv=None) -> int:
     lo2, hi2 = args.range or SECOND[args.second]
     grid = sweep.make_grid([f"dihedral_deg={args.dihedral[0]}:{args.dihedral[1]}:{args.n}",
                             f"{args.second}={lo2}:{hi2}:{args.n}"])
-    an = sweep.Analysis(floquet=args.floquet)
+    an = sweep.Analysis(floquet=args.floquet, thumb_samples=args.thumbs)
     out = Path(args.out)
     t0 = time.perf_counter()
     res = sweep.run(v, grid, out, an, batch=args.batch, resume=True, progress=ProgressBar(),

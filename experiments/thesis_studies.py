@@ -127,8 +127,9 @@ def run_study(name: str, spec: dict, n: int, floquet: bool, args, out: Path) -> 
 
 
 def _at(row: dict, key: str, x: float) -> float:
+    """Value at the grid point nearest x (NaN where the cell has none)."""
     vals = np.asarray(row["values"])
-    return float(np.asarray(row[key])[int(np.argmin(np.abs(vals - x)))])
+    return float(np.asarray(row[key], float)[int(np.argmin(np.abs(vals - x)))])
 
 
 def check_claims(name: str, rows: dict) -> dict:
@@ -140,6 +141,11 @@ def check_claims(name: str, rows: dict) -> dict:
                 continue
             rho = np.asarray(row[key], float)
             tag = f"{kind}_{grid}"
+            n_missing = int(np.sum(~np.isfinite(rho)))
+            if n_missing == rho.size:  # e.g. no hover orbit found: nothing to check
+                out[tag] = {"cells_without_value": n_missing}
+                continue
+            rho = rho[np.isfinite(rho)]
             if name == "gamera_dihedral":
                 out[tag] = {
                     "stable_at_0": _at(row, key, 0.0) < 1,

@@ -160,7 +160,8 @@ def tune(sim: Simulator, base: Design, params: Sequence[G.Param], *,
         ``step_tol`` and the iterate is feasible, or (``target_radius``) once a feasible
         iterate has radius below it.
       lr, lr_decay: Adam step size in normalised units (`TUNE_SCALES`), multiplied by
-        ``lr_decay`` every iteration (floored at 5 % of ``lr``).
+        ``lr_decay`` every iteration (floored at 5 % of ``lr``); Adam's moments restart
+        whenever the set of active constraints changes.
       penalty, margin: mu of the quadratic penalty on max(0, g + margin).
     Returns: `TuneResult` (the best feasible iterate by loss, else the last one).
     """
@@ -177,11 +178,15 @@ def tune(sim: Simulator, base: Design, params: Sequence[G.Param], *,
                        dtype=float)
     evaluate = _evaluator(sim, base, params, path, temperature, settle_periods, warm_settle,
                           newton_iters, orbit_tol, sysid_kw)
-    schedule = optax.exponential_decay(lr, transition_steps=1, decay_rate=lr_decay,
-                                       end_value=0.05 * lr)
-    opt = optax.adam(schedule)
+    # Adam's moment estimates, with the step size scheduled outside them: when the set of
+    # active constraints changes, the moments are reset (not the schedule). Otherwise one
+    # penalty gradient, much larger than the objective's, keeps steering the first moment
+    # for tens of iterations after the constraint is satisfied (seen on Gamera: the
+    # collective kept rising against its gradient after the hover-height penalty fired once).
+    opt = optax.scale_by_adam()
     u = np.zeros(P)
     state = opt.init(jnp.asarray(u))
+    active_prev = None
     lo_u, hi_u = (bounds[:, 0] - theta0) / scale, (bounds[:, 1] - theta0) / scale
     history: list[dict] = []
     x_prev = None
@@ -229,8 +234,13 @@ def tune(sim: Simulator, base: Design, params: Sequence[G.Param], *,
         gu = grad * scale
         if not np.all(np.isfinite(gu)):
             break
-        upd, state = opt.update(jnp.asarray(gu), state, jnp.asarray(u))
-        u_new = np.clip(u + np.asarray(upd), lo_u, hi_u)
+        active = tuple(v + margin > 0 for v in g.values())
+        if active_prev is not None and active != active_prev:
+            state = opt.init(jnp.asarray(u))
+        active_prev = active
+        upd, state = opt.update(jnp.asarray(gu), state)
+        lr_it = max(lr * lr_decay ** it, 0.05 * lr)
+        u_new = np.clip(u - lr_it * np.asarray(upd), lo_u, hi_u)
         step_u = u_new - u
         u = u_new
         if it > 0 and np.max(np.abs(step_u)) < step_tol and feasible:
