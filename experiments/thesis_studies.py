@@ -42,7 +42,10 @@ STUDIES = {
         preset="da_vinci_iii", sets=["ground.enabled=false"],
         param="carrier_z_m", lo=-1.0, hi=1.0, figure="4.15",
         label="carrier vertical location (m)",
-        claim="unstable at every carrier location, less so with the carrier below the rotor"),
+        claim="unstable at every carrier location, less so with the carrier below the rotor",
+        # strongly unstable orbit (growth ~0.5-0.8 /s): a 60 s settle departs from it
+        # (round-off grows by e^40) and Newton cannot come back; 20 s + 5 iterations converge
+        floquet_settle=20.0, floquet_newton=5),
 }
 
 
@@ -55,8 +58,10 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--no-floquet", action="store_true", help="identified spectra only")
     p.add_argument("--no-fine-floquet", action="store_true",
                    help="Floquet on the thesis grid only (it dominates the CPU time)")
-    p.add_argument("--floquet-settle", type=float, default=60.0)
-    p.add_argument("--floquet-newton", type=int, default=3)
+    p.add_argument("--floquet-settle", type=float, default=None,
+                   help="s settled before Newton (default per study: 60 Gamera, 20 Da Vinci)")
+    p.add_argument("--floquet-newton", type=int, default=None,
+                   help="Newton iterations (default per study: 3 Gamera, 5 Da Vinci)")
     p.add_argument("--id-repeats", type=int, default=4)
     p.add_argument("--batch", type=int, default=None, help="cells per device")
     p.add_argument("--host-devices", type=int, default=None, help="CPU devices (default: cores)")
@@ -91,8 +96,12 @@ def run_study(name: str, spec: dict, n: int, floquet: bool, args, out: Path) -> 
         sets.append("sim.dt=0.01")
     v = config.load(preset=spec["preset"], overrides=sets)
     grid = sweep.make_grid([f"{spec['param']}={spec['lo']}:{spec['hi']}:{n}"])
-    an = sweep.Analysis(floquet=floquet, floquet_settle=args.floquet_settle,
-                        floquet_newton=args.floquet_newton, id_repeats=args.id_repeats)
+    settle = args.floquet_settle if args.floquet_settle is not None else \
+        spec.get("floquet_settle", 60.0)
+    newton = args.floquet_newton if args.floquet_newton is not None else \
+        spec.get("floquet_newton", 3)
+    an = sweep.Analysis(floquet=floquet, floquet_settle=settle, floquet_newton=newton,
+                        id_repeats=args.id_repeats)
     store = out / f"{name}_n{n}"
     t0 = time.perf_counter()
     res = sweep.run(v, grid, store, an, batch=args.batch, resume=True, progress=ProgressBar(),

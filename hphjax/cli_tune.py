@@ -54,6 +54,8 @@ def _setup(args):
     sim = rollout.make_simulator(v)
     try:
         params = G.parse_params(args.vary, v.n_rotors)
+        if args.path == "floquet":
+            G._check_floquet_params(params)
     except ValueError as err:
         raise ConfigError(f"--vary: {err}") from None
     return v, sim, params
@@ -68,14 +70,8 @@ def _sysid_kw(args) -> dict:
 
 def cmd_tune(args) -> dict:
     v, sim, params = _setup(args)
-    from hphjax import gradients as G
     from hphjax import plots, tune
 
-    if args.path == "floquet":
-        try:
-            G._check_floquet_params(params)
-        except ValueError as err:
-            raise ConfigError(f"--vary: {err}") from None
     user_bounds = _parse_bounds(args.bounds)
     unknown = set(user_bounds) - {p.name for p in params}
     if unknown:
@@ -157,11 +153,6 @@ def cmd_sensitivity(args) -> dict:
     from hphjax import gradients as G
     from hphjax import plots
 
-    if args.path == "floquet":
-        try:
-            G._check_floquet_params(params)
-        except ValueError as err:
-            raise ConfigError(f"--vary: {err}") from None
     progress(f"{v.name}: sensitivities of {len(params)} parameters on the {args.path} path "
              "(compiling ...)")
     t0 = time.perf_counter()
