@@ -364,8 +364,9 @@ class Analysis:
       their cell starts from the design with attitude, velocity and rates zeroed (the
       multipliers belong to the orbit, not to the initial condition).
     floquet_settle: s simulated before Newton; floquet_newton: Newton iterations;
-    floquet_start_height: m, carrier height the settle starts from (None: the design's):
-      the orbit does not depend on it, but from the presets' 0.65 m the spin-up drop can
+    floquet_start_height: m, carrier height the settle starts from (None: the design's;
+      a fixed carrier, the test stand, always keeps its height): the orbit does not depend
+      on it, but from the presets' 0.65 m the spin-up drop can
       pass through the ground plane when ground contact is off, leaving no orbit to find;
     floquet_steps: steps per period (None: the longest rotor period 2 pi/(Nb Omega));
     floquet_residual_tol: orbit residual above which the cell's Floquet verdict is "failed".
@@ -563,7 +564,8 @@ class Evaluator:
         d0 = design.replace(attitude=jnp.zeros_like(design.attitude),
                             velocity=jnp.zeros_like(design.velocity),
                             rates=jnp.zeros_like(design.rates))
-        if a.floquet_start_height is not None:
+        if a.floquet_start_height is not None and self.sim.index.carrier_free:
+            # (a test stand's height is a design value of its own: left as it is)
             d0 = d0.replace(height=jnp.full_like(design.height, a.floquet_start_height))
         mu, res = _floquet_cell(self.sim, d0, self.steps_fl, self.settle_periods,
                                 a.floquet_newton)

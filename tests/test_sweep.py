@@ -321,6 +321,14 @@ def test_resume_guards(reference, tmp_path):
     assert "\n" not in str(e.value)
 
 
+# `python -m hphjax.cli` with Python's KeyboardInterrupt handler installed: a shell's
+# background job (`cmd &`, as CI may run us) starts with SIGINT ignored, and Python then
+# installs none, so SIGINT would be lost
+_CLI_WITH_SIGINT = ("import runpy, signal, sys; "
+                    "signal.signal(signal.SIGINT, signal.default_int_handler); "
+                    "sys.argv[0] = 'hphjax'; runpy.run_module('hphjax.cli', run_name='__main__')")
+
+
 def test_kill_and_resume_identical(reference, tmp_path):
     """SIGINT, then SIGKILL, part-way through a CLI sweep; resume; compare with the
     uninterrupted run: identical arrays, every cell present once, no chunk recomputed."""
@@ -331,9 +339,9 @@ def test_kill_and_resume_identical(reference, tmp_path):
     env = {**ENV, "HPHJAX_SWEEP_THROTTLE_S": "1.0"}
     mtimes = {}
     for sig, resume in ((signal.SIGINT, []), (signal.SIGKILL, ["--resume"])):
-        p = subprocess.Popen([sys.executable, "-m", "hphjax.cli", *args, *resume], env=env,
-                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             text=True)
+        p = subprocess.Popen([sys.executable, "-c", _CLI_WITH_SIGINT, *args, *resume],
+                             env=env, cwd=ROOT, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
         want = len(mtimes) + 1
         t0 = time.monotonic()
         while len(list((out / "chunks").glob("chunk_*.npz"))) < want:
