@@ -122,6 +122,12 @@ def test_validate_vehicle_specific():
     g = config.load(preset="gamera")
     with pytest.raises(ConfigError, match="--floquet"):
         sweep.validate(sweep.make_grid(["rpm=18:22:3"]), g, sweep.Analysis(floquet=True))
+    for h in (-1.0, 0.0, float("nan")):  # the Floquet settle must start above the ground
+        with pytest.raises(ConfigError, match=r"floquet_start_height=.*allowed \(0, 1000\]"):
+            sweep.validate(sweep.make_grid(["dihedral_deg=0"]), g,
+                           sweep.Analysis(floquet=True, floquet_start_height=h))
+    sweep.validate(sweep.make_grid(["dihedral_deg=0"]), g,
+                   sweep.Analysis(floquet=False, floquet_start_height=-1.0))  # unused: fine
 
 
 def test_cli_out_of_range_fails_before_compute(tmp_path, capsys):
