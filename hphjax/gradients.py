@@ -397,7 +397,7 @@ def period_map(sim: Simulator, design: Design, steps: int) -> Callable:
     template = sim.init_state(mx, design)
     idx = sim.index
     spin = jnp.asarray(idx.spin)
-    driven = jnp.asarray(idx.driven if idx.driven is not None else True)
+    driven = jnp.asarray(idx.driven_mask())
 
     def body(st, _):
         st = sim.step(mx, props, design, st)

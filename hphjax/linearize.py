@@ -16,7 +16,10 @@ Tangent coordinates (size 6 + nr + nv + 2 nr):
 Neutral directions removed from the reduced state (their multipliers are exactly 1 or 0):
   x and y position and heading (yaw): the dynamics do not depend on them;
   the rotor azimuths: the orbit's phase (and each rotor's relative phase);
-  the PID previous-error states when Kd = 0 (they do not feed back: multiplier 0).
+  the PID previous-error states when Kd = 0 (they do not feed back: multiplier 0);
+  the PID integrals of undriven rotors (a free bearing: the integral of a speed error
+  that nothing regulates drifts without feeding back, multiplier 1, and Newton could not
+  zero its residual).
 """
 
 from __future__ import annotations
@@ -97,6 +100,7 @@ def neutral_mask(sim: Simulator) -> np.ndarray:
     drop = {"x", "y", "yaw_vec"} | {n for n in names if n.endswith("_azimuth")}
     if sim.gains.kd == 0.0:
         drop |= {n for n in names if n.endswith("_prev_error")}
+    drop |= {f"pid{i}_integral" for i, d in enumerate(sim.index.driven_mask()) if not d}
     return np.array([n in drop for n in names])
 
 
@@ -261,7 +265,7 @@ def monodromy_fn(sim: Simulator, design: Design, x_orbit: jax.Array, steps: int)
 
 
 def floquet_pure(sim: Simulator, design: Design, steps: int, settle_periods: int,
-                 newton_iters: int = 3, extra_neutral: np.ndarray | None = None,
+                 newton_iters: int = 3,
                  backtrack: Sequence[float] = (1.0, 0.5, 0.25, 0.125, 0.0625)):
     """Floquet multipliers as a pure function of the design (jit / vmap over designs).
 
@@ -271,16 +275,11 @@ def floquet_pure(sim: Simulator, design: Design, steps: int, settle_periods: int
     lowers the residual (else the iterate stays). Without it, a full step from a settle
     that is still far from an unstable orbit can leave the orbit for good.
 
-    Args:
-      extra_neutral: (n_state,) bool, more directions held out of Newton and the
-        monodromy besides `neutral_mask` (e.g. PID integrals of undriven rotors).
     Returns (multipliers (n_red,) complex, orbit residual (), reduced monodromy); NaN
     multipliers when the monodromy is not finite.
     """
     period_map, _, template = make_maps(sim, design, steps)
     mask = ~neutral_mask(sim)
-    if extra_neutral is not None:
-        mask = mask & ~np.asarray(extra_neutral, bool)
     x = jax.lax.fori_loop(0, settle_periods, lambda _, x: period_map(x), _pack(sim, template))
     n = int(mask.size)
     fracs = jnp.asarray(backtrack, x.dtype)

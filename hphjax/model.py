@@ -121,6 +121,12 @@ class Index:
     def n_elements(self) -> int:
         return len(self.el_body)
 
+    def driven_mask(self) -> np.ndarray:
+        """(nr,) bool: the rotors whose motor acts (all of them when ``driven`` is unset)."""
+        if self.driven is None:
+            return np.ones(self.n_rotors, bool)
+        return np.asarray(self.driven, bool)
+
 
 def _per_el(value, n: int) -> np.ndarray:
     arr = np.atleast_1d(np.asarray(value, dtype=float))

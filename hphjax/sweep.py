@@ -306,7 +306,7 @@ def _apply_values(sim, base, names: tuple[str, ...], vals):
     nr = idx.n_rotors
     mounted = (np.zeros(nr, bool) if idx.rotor_parent is None
                else np.asarray(idx.rotor_parent) >= 0)
-    driven = np.ones(nr, bool) if idx.driven is None else np.asarray(idx.driven, bool)
+    driven = idx.driven_mask()
     d = base
     for j, name in enumerate(names):
         kind, rotor = _split_name(name)
@@ -415,29 +415,6 @@ def floquet_steps(sim, design, override: int | None = None) -> int:
         raise ConfigError("floquet: the rotor periods 2 pi/(Nb Omega) are not commensurate; "
                           "give --floquet-steps")
     return int(round(longest))
-
-
-def _extra_neutral(sim) -> np.ndarray:
-    """Tangent directions that do not feed back beyond `linearize.neutral_mask`: the PID
-    integrals of undriven rotors (multiplier exactly 1; Newton cannot zero their residual)."""
-    from hphjax import linearize
-
-    names = linearize.state_names(sim)
-    driven = (np.ones(sim.index.n_rotors, bool) if sim.index.driven is None
-              else np.asarray(sim.index.driven, bool))
-    drop = {f"pid{i}_integral" for i in range(sim.index.n_rotors) if not driven[i]}
-    return np.array([n in drop for n in names])
-
-
-def _floquet_cell(sim, design, steps: int, settle_periods: int, newton_iters: int):
-    """`linearize.floquet_pure` (damped Newton), with the undriven rotors' PID integrals
-    also neutral. Returns (multipliers (n_red,) complex, orbit residual ())."""
-    from hphjax import linearize
-
-    extra = _extra_neutral(sim)
-    mu, res, _ = linearize.floquet_pure(sim, design, steps, settle_periods, newton_iters,
-                                        extra_neutral=extra if extra.any() else None)
-    return mu, res
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -560,6 +537,8 @@ class Evaluator:
     def _floquet(self, design):
         import jax.numpy as jnp
 
+        from hphjax import linearize
+
         a = self.analysis
         d0 = design.replace(attitude=jnp.zeros_like(design.attitude),
                             velocity=jnp.zeros_like(design.velocity),
@@ -567,8 +546,8 @@ class Evaluator:
         if a.floquet_start_height is not None and self.sim.index.carrier_free:
             # (a test stand's height is a design value of its own: left as it is)
             d0 = d0.replace(height=jnp.full_like(design.height, a.floquet_start_height))
-        mu, res = _floquet_cell(self.sim, d0, self.steps_fl, self.settle_periods,
-                                a.floquet_newton)
+        mu, res, _ = linearize.floquet_pure(self.sim, d0, self.steps_fl, self.settle_periods,
+                                            a.floquet_newton)
         absmu = jnp.abs(mu)
         order = jnp.argsort(-absmu)
         mu = mu[order]
@@ -702,8 +681,7 @@ def make_evaluator(sim, grid: Grid, analysis: Analysis = Analysis(), batch: int 
     from hphjax import sysid
 
     i = sysid.default_block_rows(analysis.order)
-    driven = (np.ones(sim.index.n_rotors, bool) if sim.index.driven is None
-              else np.asarray(sim.index.driven, bool))
+    driven = sim.index.driven_mask()
     m, l = int(driven.sum()), 9
     need = sysid.min_samples(i, m, l)
     if k1 - k0 < need:

@@ -115,3 +115,16 @@ def test_quaternion_integration_gradient_at_rest():
                    for k in range(m.nv)], axis=1)
     np.testing.assert_allclose(jac, fd, atol=1e-9)
     assert np.abs(np.asarray(jac)[3:7, 3:6]).max() > 1e-3  # dt/2 q x omega: not zero
+
+
+def test_undriven_rotor_pid_integral_is_neutral():
+    """Da Vinci III: the main rotor turns on a free bearing (driven = false); the integral of
+    its unregulated speed error never feeds back, so every Floquet path holds it out (the
+    driven tip propellers keep theirs)."""
+    v = config.load(preset="da_vinci_iii")
+    sim = rollout.make_simulator(v)
+    np.testing.assert_array_equal(sim.index.driven_mask(), [False, True, True])
+    names = np.array(linearize.state_names(sim))
+    held = set(names[linearize.neutral_mask(sim)])
+    assert "pid0_integral" in held
+    assert "pid1_integral" not in held and "pid2_integral" not in held
