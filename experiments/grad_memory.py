@@ -78,6 +78,12 @@ def _rel(ad, fd):
     return 0.0 if den == 0.0 else abs(ad - fd) / den
 
 
+def _pick(d: dict, key: str, idx: int | None):
+    """Output ``key`` of a result dict, or its entry ``idx`` (one mode) when given."""
+    a = np.asarray(d[key])
+    return a if idx is None else a[idx]
+
+
 def _cell(r, h):
     """A table cell: the relative error, or 'zero' when AD and FD are both below 1e-8 of
     the output's size (a derivative that vanishes by symmetry; FD then shows round-off)."""
@@ -139,17 +145,14 @@ def fd_floquet(args) -> dict:
                    "power": ("power", None), "hover_z": ("hover_z", None)}
         rows = []
         for oname, (key, idx) in outputs.items():
-            def pick(d, key=key, idx=idx):
-                a = np.asarray(d[key])
-                return a if idx is None else a[idx]
             for k, p in enumerate(params):
-                ad = float(pick(jac)[k])
-                row = {"output": oname, "param": p.name, "value": float(pick(out)),
-                       "ift": ad, "unrolled": float(pick(jac_u)[k]),
-                       "rel_unrolled_vs_ift": _rel(pick(jac_u)[k], ad)}
+                ad = float(_pick(jac, key, idx)[k])
+                row = {"output": oname, "param": p.name, "value": float(_pick(out, key, idx)),
+                       "ift": ad, "unrolled": float(_pick(jac_u, key, idx)[k]),
+                       "rel_unrolled_vs_ift": _rel(_pick(jac_u, key, idx)[k], ad)}
                 for h in FD_STEPS:
-                    row[f"fd_{h:g}"] = float(pick(fds[h])[k])
-                    row[f"rel_{h:g}"] = _rel(ad, pick(fds[h])[k])
+                    row[f"fd_{h:g}"] = float(_pick(fds[h], key, idx)[k])
+                    row[f"rel_{h:g}"] = _rel(ad, _pick(fds[h], key, idx)[k])
                 rows.append(row)
         result["cases"][case] = {"residual": float(out["residual"]),
                                  "abs_z": np.asarray(out["abs_z"])[:6].tolist(),
@@ -221,16 +224,13 @@ def fd_sysid(args) -> dict:
             rows = []
             for oname, key, idx in (("radius", "radius", None), ("z2", "abs_z", 1),
                                     ("z3", "abs_z", 2), ("power", "power", None)):
-                def pick(d, key=key, idx=idx):
-                    a = np.asarray(d[key])
-                    return a if idx is None else a[idx]
                 for k, p in enumerate(params):
-                    ad = float(pick(jac)[k])
-                    row = {"output": oname, "param": p.name, "value": float(pick(out)),
+                    ad = float(_pick(jac, key, idx)[k])
+                    row = {"output": oname, "param": p.name, "value": float(_pick(out, key, idx)),
                            "ad": ad}
                     for h in FD_STEPS:
-                        row[f"fd_{h:g}"] = float(pick(fds[h])[k])
-                        row[f"rel_{h:g}"] = _rel(ad, pick(fds[h])[k])
+                        row[f"fd_{h:g}"] = float(_pick(fds[h], key, idx)[k])
+                        row[f"rel_{h:g}"] = _rel(ad, _pick(fds[h], key, idx)[k])
                     rows.append(row)
             key = f"{case}/{chan}"
             result["cases"][key] = {
