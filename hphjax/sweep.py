@@ -463,8 +463,8 @@ class Evaluator:
         horiz = pos[:, :2] - pos[0, :2]
         runaway = (jnp.max(jnp.linalg.norm(vel, axis=1)) > a.runaway_speed) | \
             (jnp.max(jnp.abs(clean["rates"])) > a.runaway_rate)
-        outside = jnp.any(jnp.abs(horiz) > a.box_half_width, axis=1) | \
-            (pos[:, 2] < self.sim.vehicle.env.ground_z)
+        below = pos[:, 2] < self.sim.vehicle.env.ground_z
+        outside = jnp.any(jnp.abs(horiz) > a.box_half_width, axis=1) | below
         t_exit = jnp.where(jnp.any(outside), tr.time[jnp.argmax(outside)], jnp.nan)
         dist = jnp.linalg.norm(horiz, axis=1)
         nanif = lambda x: jnp.where(finite, x, jnp.nan)  # noqa: E731
@@ -484,7 +484,7 @@ class Evaluator:
         )
         out = {k: nanif(x) for k, x in fom.items()}
         out.update(finite=finite, runaway=runaway & finite, left_box=jnp.any(outside) & finite,
-                   below_ground=jnp.any(pos[:, 2] < self.sim.vehicle.env.ground_z) & finite,
+                   below_ground=jnp.any(below) & finite,
                    box_exit_time_s=nanif(t_exit))
         if a.thumb_samples:
             ti = self.thumb_idx
