@@ -47,8 +47,8 @@ STUDIES = {
                             axes=[("dihedral_deg", -5.0, 5.0)], figure="4.14", exc={}),
     "da_vinci_carrier_z": dict(preset="da_vinci_iii", sets=["ground.enabled=false"],
                                axes=[("carrier_z_m", -1.0, 1.0)], figure="4.15",
-                               exc=dict(exc_periods=2, exc_samples_per_period=20, exc_hold=1,
-                                        exc_records=12, xid_stroboscopic=False)),
+                               exc=dict(exc_periods=3, exc_samples_per_period=20, exc_hold=5,
+                                        exc_records=24, exc_start="orbit", xid_lifted=True)),
     "map2d": dict(preset="gamera", sets=["ground.enabled=false", "initial.roll_deg=5"],
                   axes=[("dihedral_deg", -5.0, 5.0), ("carrier_z_m", -1.0, 1.0)],
                   figure="map", exc={}),
@@ -71,6 +71,8 @@ def parse(argv=None) -> argparse.Namespace:
                    help="1-D studies without the sweep: the designed experiment vmapped over "
                         "the grid and identified, the exact AND the thesis method's values "
                         "taken from --exact (no thesis rollouts: the CPU-friendly path)")
+    p.add_argument("--every", type=int, default=1,
+                   help="--direct: every k-th point of the --exact grid (CPU time)")
     p.add_argument("--records", default=None, metavar="NPZ",
                    help="--direct: identify these saved records (u, y, x) instead of running "
                         "the experiment")
@@ -248,6 +250,8 @@ def direct_study(name: str, args, out: Path) -> dict:
 
     spec = STUDIES[name]
     ext = json.loads(Path(args.exact).read_text())["studies"][name]["grids"]["fine"]
+    ext = {k: (val[::args.every] if isinstance(val, list) and len(val) == len(ext["values"])
+               else val) for k, val in ext.items()}
     sets = [*spec["sets"], *args.set]
     v = config.load(preset=spec["preset"], overrides=sets)
     sim = _sim(v)

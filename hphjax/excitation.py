@@ -82,7 +82,11 @@ class Excitation:
     the signals (record r uses ``fold_in(seed, r)``). paired: fly each record with +u and
     -u and keep the odd part of the response (module docstring; 2 R rollouts). reference:
     without ``paired``, subtract an unexcited record (R + 1 rollouts). outputs: groups of
-    `OUTPUTS` (velocities and rates: no pure integrators).
+    `OUTPUTS` (velocities and rates: no pure integrators). start: ``trim`` (every record
+    from the level hover trim) or ``orbit`` (from the periodic hover orbit x*,
+    `hphjax.orbit.solve` started at that trim: on a strongly unstable design the trim's
+    small offset from the orbit grows by e^{sigma P T} during the records, and the response
+    is then linearised about a flight that has left the orbit).
     """
 
     channels: tuple[str, ...] = ("fz", "mx", "my", "mz")
@@ -97,6 +101,7 @@ class Excitation:
     paired: bool = True
     reference: bool = True
     outputs: tuple[str, ...] = ("vel", "rates")
+    start: str = "trim"
 
     @property
     def n_rollouts(self) -> int:
@@ -123,8 +128,8 @@ class Excitation:
         need(self.signal in ("prbs", "multisine"), "signal", "prbs, multisine")
         need(isinstance(self.amplitude, int | float) and 0 < self.amplitude < 0.1,
              "amplitude", "a fraction in (0, 0.1)")
-        need(isinstance(self.periods, int) and 4 <= self.periods <= 100_000, "periods",
-             "an integer 4..100000")
+        need(isinstance(self.periods, int) and 2 <= self.periods <= 100_000, "periods",
+             "an integer 2..100000")
         need(isinstance(self.records, int) and 1 <= self.records <= 1000, "records",
              "an integer 1..1000")
         need(isinstance(self.samples_per_period, int) and 1 <= self.samples_per_period <= 1000,
@@ -133,6 +138,7 @@ class Excitation:
              "None or an integer >= 1")
         need(len(self.outputs) >= 1 and all(o in OUTPUTS for o in self.outputs), "outputs",
              ", ".join(OUTPUTS))
+        need(self.start in ("trim", "orbit"), "start", "trim, orbit")
 
     def output_names(self, sim) -> list[str]:
         names = []
@@ -229,7 +235,8 @@ def _outputs(tr, exc: Excitation) -> jax.Array:
 
 def experiment(sim, design: Design, exc: Excitation, steps: int,
                scale: float | jax.Array = 1.0,
-               start: Design | None = None) -> tuple[jax.Array, jax.Array]:
+               start: Design | None = None,
+               state0: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
     """Run the designed experiment of one design (pure; jit / vmap / grad).
 
     Args:
@@ -239,6 +246,10 @@ def experiment(sim, design: Design, exc: Excitation, steps: int,
       start: a design whose initial state (height, attitude, velocity, rates, rotor speeds,
         PID integrals) is used instead of the design's own trim (e.g. held fixed for a
         derivative: `hphjax.hover.trim`'s bisection carries no derivative).
+      state0: a packed state to start every record from instead (default with
+        ``exc.start == "orbit"``: `hphjax.orbit.solve`'s periodic orbit x* of the design,
+        so the reference flight is periodic; from the trim it departs from the orbit at the
+        growth rate, e^{sigma P T} times the trim's offset from it).
 
     Returns:
       u: (R, P q, m) unit input signals (the identification inputs; held, so u[k] acts
@@ -267,12 +278,16 @@ def experiment(sim, design: Design, exc: Excitation, steps: int,
         e = jnp.concatenate([jnp.zeros_like(e[:1]), e])
     if start is None:
         d0 = start_design(sim, design)
+        if exc.start == "orbit" and state0 is None:
+            from hphjax import orbit
+
+            state0 = orbit.solve(sim, d0, steps)[0]
     else:
         d0 = design.replace(height=start.height, attitude=start.attitude,
                             velocity=start.velocity, rates=start.rates, omega0=start.omega0,
                             pid_integral0=start.pid_integral0)
     trs = jax.vmap(lambda ex: sim.rollout(d0, n_steps=n * every, sample_every=every,
-                                          excitation=ex))(e)
+                                          excitation=ex, state0=state0))(e)
     y = _outputs(trs, exc)[:, 1:n + 1]
     finite = jnp.all(trs.finite)
     if exc.paired:

@@ -80,7 +80,9 @@ class IdentifyOptions:
     noise added to the outputs, a fraction of each channel's standard deviation (fixed draws from
     ``noise_seed``). samples_per_period, phase: with q > 1 samples per period the
     stroboscopic data are the samples ``phase::q`` (``stroboscopic``; False: every sample,
-    an LTI fit at dt = T / q).
+    an LTI fit at dt = T / q). lifted: identify the lifted period-to-period system instead
+    (`identify_excited` step 3'; every sample used, exact for a periodic system). hold:
+    samples an input value is held (the experiment's; default q), for ``lifted``.
     """
 
     max_order: int = 12
@@ -93,6 +95,8 @@ class IdentifyOptions:
     samples_per_period: int = 1
     phase: int = 0
     stroboscopic: bool = True
+    lifted: bool = False
+    hold: int | None = None
 
     def rows(self, l: int) -> int:
         if self.block_rows is not None:
@@ -127,7 +131,7 @@ def _padded_modes(ss: sysid.StateSpace, K: int, w: jax.Array) -> tuple[jax.Array
 def _prepare(u, y, dt: float, opts: IdentifyOptions):
     """Stroboscopic decimation and sensor noise: (u, y, dt, weights (l,), finite ())."""
     q = opts.samples_per_period
-    if q > 1 and opts.stroboscopic:
+    if q > 1 and opts.stroboscopic and not opts.lifted:
         u, y = u[..., opts.phase::q, :], y[..., opts.phase::q, :]
         dt = dt * q
     l = y.shape[-1]
@@ -215,6 +219,20 @@ def identify_excited(u: jax.Array, y: jax.Array, dt: float,
     4. Order criterion: the smallest n with cv(n) <= (1 + cv_tol) min_n cv(n) + cv_floor
        (Ljung sec. 16.4: the validation fit, with parsimony). The largest
        singular-value gap (``sysid.select_order``'s rule) is reported as ``order_gap``.
+    3'. (``lifted``) the lifted system instead: with the input held over q / hold
+       sub-intervals of each rotor period T and y sampled q times per period, the
+       linearised periodic system is exactly the LTI system x_{k+1} = M x_k + G U_k,
+       Y_k = C x_k + D U_k, with x_k the state at t = k T, M the monodromy matrix, U_k the
+       (q / hold) m inputs and Y_k the q l outputs of period k (Bittanti & Colaneri,
+       "Periodic Systems", sec. 6.2, the lifted reformulation; no LTI assumption within a
+       period). Every record starts from the same state (x_0 = 0 in the deviation
+       variables), so Y_k = D U_k + sum_{j=1..k} H_j U_{k-j} with the Markov parameters
+       H_j = C M^{j-1} G, estimated by least squares over all records and periods; then
+       ERA (Juang & Pappa 1985, J. Guidance 8(5)): the SVD of [H_1 .. H_J] (J = P - 2
+       block columns, P periods) gives C, G and, with the shifted [H_2 .. H_{J+1}], M at
+       each order n. The held-out error of fold r is record r predicted through the
+       realised Markov parameters. Needs R - 1 >= (q / hold) m records and P >= 3 periods.
+       z are then Floquet multipliers and dt = T.
     5. Uncertainty: the least-stable exponent sigma = ln max|z| / dt of the full model and of
        the R leave-one-out models at the selected order; the band [lo, hi] is their range
        (a jackknife range). Verdict: stable if hi < 0, unstable if lo > 0, else uncertain;
@@ -238,6 +256,8 @@ def identify_excited(u: jax.Array, y: jax.Array, dt: float,
     """
     u, y = jnp.asarray(u), jnp.asarray(y)
     batched = u.ndim == 4
+    if opts.lifted:
+        return _identify_lifted(u, y, dt, opts, batched)
     u, y, dt, w, finite = _prepare(u, y, dt, opts)
     R, S, _ = u.shape[-3:]
     l = y.shape[-1]
@@ -298,3 +318,123 @@ def identified_radius(u: jax.Array, y: jax.Array, dt: float, order: int,
     i = opts.rows(y.shape[-1])
     ss = sysid.n4sid(u, y, order=int(order), block_rows=i, dt=dt, detrend=opts.detrend)
     return jnp.max(jnp.abs(jnp.linalg.eigvals(ss.A)))
+
+
+# --------------------------------------------------------------------------------------
+# The lifted (period-to-period) identification (`identify_excited` step 3').
+
+
+def _lift(u: jax.Array, y: jax.Array, q: int, h: int) -> tuple[jax.Array, jax.Array]:
+    """(R, P q, m), (R, P q, l) -> U (R, P, (q / h) m), Y (R, P, q l): period k's held input
+    values and its q output samples (y[k] is at the end of u[k]'s interval)."""
+    R, S, m = u.shape
+    P = S // q
+    return (u[:, :P * q:h].reshape(R, P, (q // h) * m),
+            y[:, :P * q].reshape(R, P, q * y.shape[-1]))
+
+
+def _markov(U: jax.Array, Y: jax.Array) -> jax.Array:
+    """Markov parameters (P, q l, mL): H_0 = D, H_j = C M^{j-1} G, by least squares of
+    Y_k = sum_{j<=k} H_j U_{k-j} over all records and periods (zero initial deviation)."""
+    R, P, mL = U.shape
+    Phi = jnp.zeros((R, P, P * mL), U.dtype)
+    for k in range(P):
+        for j in range(k + 1):
+            Phi = Phi.at[:, k, j * mL:(j + 1) * mL].set(U[:, k - j])
+    Th = jnp.linalg.lstsq(Phi.reshape(R * P, P * mL), Y.reshape(R * P, -1))[0]
+    return jnp.swapaxes(Th.reshape(P, mL, -1), -1, -2)
+
+
+def _era(H: jax.Array, n: int) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """ERA of order n from Markov parameters H (P, pL, mL): (M (n, n), C (pL, n),
+    G (n, mL)), one block row and J = P - 2 block columns."""
+    J = H.shape[0] - 2
+    Hk = jnp.concatenate(list(H[1:J + 1]), axis=-1)
+    Hs = jnp.concatenate(list(H[2:J + 2]), axis=-1)
+    Uu, s, Vt = jnp.linalg.svd(Hk, full_matrices=False)
+    r = jnp.sqrt(jnp.maximum(s[:n], s[0] * sysid._SV_FLOOR_RTOL))
+    M = (Uu[:, :n].T @ Hs @ Vt[:n].T) / r[:, None] / r[None, :]
+    return M, Uu[:, :n] * r, (r[:, None] * Vt[:n])[:, :H.shape[-1]]
+
+
+def _lifted_sv(H: jax.Array) -> jax.Array:
+    J = H.shape[0] - 2
+    return jnp.linalg.svd(jnp.concatenate(list(H[1:J + 1]), axis=-1), compute_uv=False)
+
+
+def _predict(H0, M, C, G, U) -> jax.Array:
+    """Y_k = D U_k + sum_j C M^{j-1} G U_{k-j} for records U (R, P, mL) (zero start)."""
+    def step(x, Uk):  # x: state at the period's start, (R, n)
+        return x @ M.T + Uk @ G.T, x @ C.T + Uk @ H0.T
+
+    x0 = jnp.zeros((U.shape[0], M.shape[0]), U.dtype)
+    return jnp.swapaxes(jax.lax.scan(step, x0, jnp.swapaxes(U, 0, 1))[1], 0, 1)
+
+
+@functools.lru_cache(maxsize=32)
+def _stage_lifted(K: int, q: int, h: int, batched: bool):
+    """One program per cell: every order's modes, the folds' held-out errors and radii."""
+    def f(u, y, w):
+        l = y.shape[-1]
+        U, Y = _lift(u, y * w, q, h)
+        R = U.shape[0]
+        H = _markov(U, Y)
+        o = _folds(R)
+        Hf = jax.vmap(lambda i: _markov(U[i], Y[i]))(jnp.asarray(o))  # (R, P, pL, mL)
+        zs, doms, valid, errs, rads = [], [], [], [], []
+        for n in range(1, K + 1):
+            M, C, G = _era(H, n)
+            ok = jnp.all(jnp.isfinite(M))
+            z, V = jnp.linalg.eig(jnp.where(ok, M, 0.0))
+            srt = jnp.argsort(-jnp.abs(z))
+            z, V = z[srt], V[:, srt]
+            d = jnp.argmax(jnp.abs(C.astype(V.dtype) @ V), axis=0) % l
+            zs.append(jnp.concatenate([jnp.where(ok, z, jnp.nan + 0j),
+                                       jnp.full(K - n, jnp.nan + 0j, z.dtype)]))
+            doms.append(jnp.concatenate([d, jnp.full(K - n, -1, d.dtype)]))
+            valid.append(ok)
+
+            def fold(Hr, Ur, Yr, n=n):
+                Mr, Cr, Gr = _era(Hr, n)
+                e = jnp.sum((Yr - _predict(Hr[0], Mr, Cr, Gr, Ur[None])[0]) ** 2) / \
+                    jnp.maximum(jnp.sum(Yr ** 2), 1e-300)
+                okr = jnp.all(jnp.isfinite(Mr))
+                rad = jnp.max(jnp.abs(jnp.linalg.eigvals(jnp.where(okr, Mr, 0.0))))
+                return jnp.where(okr & jnp.isfinite(e), e, jnp.inf), jnp.where(okr, rad,
+                                                                                jnp.nan)
+
+            e, r = jax.lax.map(lambda a, fold=fold: fold(*a), (Hf, U, Y))
+            errs.append(e)
+            rads.append(r)
+        return (jnp.stack(zs), jnp.stack(doms), jnp.stack(errs, -1), jnp.stack(rads, -1),
+                jnp.stack(valid), _lifted_sv(H))
+
+    return _per_cell(f, batched)
+
+
+def lifted_inputs(opts: IdentifyOptions, m: int) -> int:
+    """Inputs per period of the lifted system, (q / hold) m."""
+    q = opts.samples_per_period
+    return (q // (q if opts.hold is None else int(opts.hold))) * m
+
+
+def _identify_lifted(u, y, dt: float, opts: IdentifyOptions, batched: bool) -> dict:
+    q = opts.samples_per_period
+    h = q if opts.hold is None else int(opts.hold)
+    if q % h:
+        raise ValueError(f"lifted identification: hold={h} must divide "
+                         f"samples_per_period={q}")
+    u, y, _, w, finite = _prepare(u, y, dt, opts)
+    R, S, m = u.shape[-3:]
+    P, mL, pL = S // q, lifted_inputs(opts, m), q * y.shape[-1]
+    K = int(opts.max_order)
+    if P < 3:
+        raise ValueError(f"lifted identification needs >= 3 periods per record, got {P}")
+    if R - 1 < mL:
+        raise ValueError(f"lifted identification needs records - 1 >= (q/hold) m = {mL} "
+                         f"(the held-out fits' least squares), got {R} records")
+    if K >= min(pL, (P - 2) * mL):
+        raise ValueError(f"max_order={K} must be < min(q l, (periods - 2)(q/hold) m) = "
+                         f"{min(pL, (P - 2) * mL)}")
+    zs, doms, errs, rads, valid, sv = _stage_lifted(K, q, h, batched)(u, y, w)
+    return _select(zs, doms, errs, rads, valid, sv, finite, float(dt * q), opts)

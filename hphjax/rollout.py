@@ -243,7 +243,8 @@ class Simulator:
 
     def rollout(self, design: Design, n_steps: int | None = None,
                 sample_every: int | None = None, checkpoint: bool = True,
-                excitation: jax.Array | None = None) -> Trajectory:
+                excitation: jax.Array | None = None,
+                state0: jax.Array | None = None) -> Trajectory:
         """Simulate from the design's initial state; pure (jit/vmap/grad).
 
         Args:
@@ -255,18 +256,25 @@ class Simulator:
           excitation: None, or (n_steps // sample_every, 6 + nr) traced inputs held over each
             sample block: carrier force (N) and moment (N m), world frame, then offsets of the
             rotors' speed commands (rad/s). Built by `hphjax.excitation`.
+          state0: None, or a packed state (`hphjax.orbit.pack`, e.g. the periodic orbit's
+            x* from `hphjax.orbit.solve`) to start from instead of the design's initial state
+            (no trim then).
         """
         n_steps = self.n_steps if n_steps is None else n_steps
         every = self.sample_every if sample_every is None else sample_every
         if n_steps % every:
             raise ValueError(f"n_steps={n_steps} must be a multiple of sample_every={every}")
-        if self.vehicle.initial.trim:  # start on the hover trim (per design, traced)
+        if self.vehicle.initial.trim and state0 is None:  # start on the hover trim (traced)
             from hphjax import hover as trim_lib
 
             free = "height" if self.index.carrier_free else "none"
             design = trim_lib.trimmed_design(self, design, trim_lib.trim(self, design, free))
         mx, props = self.model(design)
         st0 = self.init_state(mx, design)
+        if state0 is not None:
+            from hphjax.orbit import unpack
+
+            st0 = unpack(self, state0, st0)
 
         def block(st, e):
             st = st._replace(drive_peak=jnp.zeros_like(st.drive_peak))

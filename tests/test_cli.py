@@ -123,3 +123,25 @@ def test_stability_command(tmp_path, capsys):
 def test_stability_bad_order(capsys):
     assert cli.main(["stability", "--order", "0"]) == 2
     assert "--order" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["stability", "sweep"])
+@pytest.mark.parametrize("args, flag, allowed", [
+    (["--exc-records", "1"], "--exc-records", ">= 2"),
+    (["--exc-amplitude", "0.5"], "--exc-amplitude", "(0, 0.1)"),
+    (["--xid-lifted", "--exc-samples-per-period", "4", "--exc-hold", "2"], "--exc-records",
+     "= 9 with xid_lifted"),  # (4 / 2) x 4 channels + 1
+    (["--xid-lifted", "--exc-samples-per-period", "4", "--exc-hold", "3"], "--exc-hold",
+     "a divisor of exc_samples_per_period=4"),
+    (["--xid-lifted", "--exc-periods", "2"], "--exc-periods", ">= 3 with xid_lifted"),
+])
+def test_excitation_flags_one_line_errors(command, args, flag, allowed, capsys, tmp_path):
+    """The excitation flags (one set, shared by stability and sweep) are checked before any
+    compute: exit 2, one line naming the flag and the allowed range."""
+    extra = ["--grid", "dihedral_deg=-1:1:2", "--out", str(tmp_path / "s")] \
+        if command == "sweep" else ["--out", str(tmp_path / "s")]
+    rc = cli.main([command, "--preset", "gamera", "--excite", *args, *extra])
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1, err
+    assert lines[0].startswith(f"hphjax: error: {flag}:") and allowed in lines[0], lines[0]

@@ -7,6 +7,8 @@ matrices (the exact Floquet multipliers). No MJX: every case is a few small comp
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -135,6 +137,71 @@ def test_stroboscopic_sampling_of_a_periodic_system_gives_the_floquet_multiplier
         z = np.asarray(r["z_id"])
         assert _close_sets(z[np.isfinite(z)], mu, 1e-7), (phase, z, mu)
         assert abs(float(r["dt_id"]) - DT) < 1e-15
+
+
+def _periodic_records(rng, q, n, m, l, h, R, P):
+    """A periodic system x_{s+1} = A_s x_s + B_s u_s (s mod q), y_s = C_s x_{s+1} + D_s u_s,
+    inputs held over h sub-steps, every record from x = 0; returns u, y and the exact
+    multipliers eig(A_{q-1} ... A_0)."""
+    As = [np.eye(n) + 0.4 * rng.normal(size=(n, n)) for _ in range(q)]
+    As = [a / (0.9 * np.max(np.abs(np.linalg.eigvals(a)))) for a in As]
+    Bs = [rng.normal(size=(n, m)) for _ in range(q)]
+    Cs = [rng.normal(size=(l, n)) for _ in range(q)]
+    Ds = [0.1 * rng.normal(size=(l, m)) for _ in range(q)]
+    mu = np.linalg.eigvals(np.linalg.multi_dot(As[::-1]))
+    u = np.repeat(np.where(rng.random((R, P * q // h, m)) < 0.5, -1.0, 1.0), h, axis=1)
+    y = np.zeros((R, P * q, l))
+    for r in range(R):
+        x = np.zeros(n)
+        for s in range(P * q):
+            x = As[s % q] @ x + Bs[s % q] @ u[r, s]
+            y[r, s] = Cs[s % q] @ x + Ds[s % q] @ u[r, s]
+    return u, y, mu
+
+
+def test_lifted_identification_of_a_periodic_system_gives_the_floquet_multipliers():
+    """The input changes within the period (held over q / h = 2 sub-intervals) and the
+    outputs of every sub-step are used: the system is not LTI at dt = T / q, nor is its
+    once-per-period sampling with such inputs; the lifted system (step 3') is exactly LTI
+    and its identified z are the monodromy's eigenvalues, from records only 4 periods long
+    (an unstable multiplier included)."""
+    rng = np.random.default_rng(7)
+    q, n, m, l, h = 4, 3, 2, 2, 2
+    u, y, mu = _periodic_records(rng, q, n, m, l, h, R=8, P=4)
+    assert np.max(np.abs(mu)) > 1.0 and np.min(np.abs(mu)) < 1.0, mu  # both kinds in it
+    opts = identification.IdentifyOptions(max_order=5, samples_per_period=q, hold=h,
+                                          lifted=True)
+    r = identification.identify_excited(u, y, DT / q, opts)
+    assert int(r["order_id"]) == n
+    z = np.asarray(r["z_id"])
+    assert _close_sets(z[np.isfinite(z)], mu, 1e-8), (z, mu)
+    assert abs(float(r["dt_id"]) - DT) < 1e-15
+    sig = np.log(np.max(np.abs(mu))) / DT
+    assert abs(float(r["sigma_id"]) - sig) < 1e-8
+    assert float(r["sigma_lo"]) <= float(r["sigma_id"]) <= float(r["sigma_hi"])
+    assert int(r["verdict_id"]) == 2  # unstable, band above zero
+    # the same records fitted as an LTI system at T / q do not give the multipliers
+    lti = identification.IdentifyOptions(max_order=5, samples_per_period=q,
+                                         stroboscopic=False)
+    r2 = identification.identify_excited(u, y, DT / q, lti)
+    assert abs(float(r2["sigma_id"]) - sig) > 1e-3 * abs(sig)
+    # batched (cells axis) gives the same answer
+    rb = identification.identify_excited(np.stack([u, u]), np.stack([y, y]), DT / q, opts)
+    assert np.allclose(np.asarray(rb["sigma_id"]), float(r["sigma_id"]), rtol=0, atol=1e-12)
+
+
+def test_lifted_identification_refuses_too_few_records_or_periods():
+    rng = np.random.default_rng(8)
+    u, y, _ = _periodic_records(rng, 4, 2, 2, 2, 2, R=4, P=4)
+    opts = identification.IdentifyOptions(max_order=3, samples_per_period=4, hold=2,
+                                          lifted=True)
+    with pytest.raises(ValueError, match="records - 1 >= "):
+        identification.identify_excited(u, y, DT / 4, opts)  # 4 records < 2 * 2 + 1
+    u, y, _ = _periodic_records(rng, 4, 2, 2, 2, 2, R=6, P=2)
+    with pytest.raises(ValueError, match=">= 3 periods"):
+        identification.identify_excited(u, y, DT / 4, opts)
+    with pytest.raises(ValueError, match="must divide"):
+        identification.identify_excited(u, y, DT / 4, dataclasses.replace(opts, hold=3))
 
 
 @pytest.mark.slow  # one sweep compile (thesis rollout + designed experiment + Floquet)

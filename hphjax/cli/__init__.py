@@ -45,6 +45,60 @@ def add_vehicle_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--float32", action="store_true", help="single precision (default float64)")
 
 
+def add_excitation_args(p: argparse.ArgumentParser) -> None:
+    """The designed-excitation flags (``stability`` and ``sweep``; `excitation_fields`)."""
+    p.add_argument("--excite", action="store_true",
+                   help="also identify from a designed excitation (PRBS carrier force and "
+                        "moments from the hover trim, sampled once per rotor period; "
+                        "hphjax.excitation): order by held-out error, a band, a three-way "
+                        "verdict, each mode beside the nearest exact Floquet exponent")
+    p.add_argument("--exc-amplitude", type=float, default=1e-8,
+                   help="excitation amplitude, a fraction of the weight (forces) / weight x "
+                        "arm (moments)")
+    p.add_argument("--exc-periods", type=int, default=30, help="rotor periods per record")
+    p.add_argument("--exc-records", type=int, default=4, help="excited records (>= 2)")
+    p.add_argument("--exc-unpaired", action="store_true",
+                   help="one unexcited reference record subtracted instead of +u / -u pairs "
+                        "(cheaper: R + 1 rollouts instead of 2 R; keeps the O(amplitude^2) "
+                        "part of the response, which grows at twice an unstable rate)")
+    p.add_argument("--exc-samples-per-period", type=int, default=1,
+                   help="output samples per rotor period (q)")
+    p.add_argument("--exc-hold", type=int, default=None,
+                   help="samples an input value is held (default q: one per period)")
+    p.add_argument("--exc-start", choices=["trim", "orbit"], default="trim",
+                   help="records start at the hover trim or on the periodic orbit (Newton "
+                        "shooting; for strongly unstable designs)")
+    p.add_argument("--xid-lifted", action="store_true",
+                   help="identify the lifted period-to-period system (every sample; for "
+                        "short records of a strongly periodic vehicle: needs >= 3 periods "
+                        "and records >= (q / hold) x channels + 1)")
+
+
+EXCITATION_FLAGS = {"exc_amplitude": "--exc-amplitude", "exc_periods": "--exc-periods",
+                    "exc_records": "--exc-records", "exc_samples_per_period":
+                    "--exc-samples-per-period", "exc_hold": "--exc-hold",
+                    "exc_start": "--exc-start", "amplitude": "--exc-amplitude",
+                    "periods": "--exc-periods", "records": "--exc-records",
+                    "samples_per_period": "--exc-samples-per-period", "hold": "--exc-hold"}
+"""Flag of each `hphjax.sweep.Analysis` / `hphjax.excitation.Excitation` field."""
+
+
+def flag_error(err: ConfigError, flags: dict[str, str]) -> ConfigError:
+    """``err`` of an `Analysis` / `Excitation` field, the flag named in front."""
+    text = str(err).removeprefix("excitation ")
+    field = text.split("=", 1)[0]
+    return ConfigError(f"{flags[field]}: {text}") if field in flags else err
+
+
+def excitation_fields(args) -> dict:
+    """`hphjax.sweep.Analysis` keyword arguments of the excitation flags."""
+    return dict(excite=bool(args.excite), exc_amplitude=args.exc_amplitude,
+                exc_periods=args.exc_periods, exc_records=args.exc_records,
+                exc_paired=not args.exc_unpaired,
+                exc_samples_per_period=args.exc_samples_per_period, exc_hold=args.exc_hold,
+                exc_start=args.exc_start, xid_lifted=bool(args.xid_lifted))
+
+
 def free_folder(base: Path) -> Path:
     """``base`` if it holds no run yet, else the first free ``base_2``, ``base_3``, ..."""
     if not base.exists() or not any(base.iterdir()):

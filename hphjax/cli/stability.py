@@ -11,7 +11,16 @@ import numpy as np
 
 from hphjax import config
 from hphjax import results as results_lib
-from hphjax.cli import add_vehicle_args, load_vehicle, progress, setup_jax
+from hphjax.cli import (
+    EXCITATION_FLAGS,
+    add_excitation_args,
+    add_vehicle_args,
+    excitation_fields,
+    flag_error,
+    load_vehicle,
+    progress,
+    setup_jax,
+)
 from hphjax.config import ConfigError
 
 
@@ -26,20 +35,7 @@ def register(sub) -> None:
     s.add_argument("--settle", type=float, default=0.0,
                    help="s simulated from rest before the Newton search for the hover orbit "
                         "(0, the default: Newton from the hover trim)")
-    s.add_argument("--excite", action="store_true",
-                   help="also identify from a designed excitation (PRBS carrier force and "
-                        "moments from the hover trim, sampled once per rotor period; "
-                        "hphjax.excitation): order by held-out error, a band, a three-way "
-                        "verdict, each mode beside the nearest exact Floquet exponent")
-    s.add_argument("--exc-amplitude", type=float, default=1e-8,
-                   help="excitation amplitude, a fraction of the weight (forces) / weight x "
-                        "arm (moments)")
-    s.add_argument("--exc-periods", type=int, default=30, help="rotor periods per record")
-    s.add_argument("--exc-records", type=int, default=4, help="excited records (>= 2)")
-    s.add_argument("--exc-unpaired", action="store_true",
-                   help="one unexcited reference record subtracted instead of +u / -u pairs "
-                        "(cheaper: R + 1 rollouts instead of 2 R; keeps the O(amplitude^2) "
-                        "part of the response, which grows at twice an unstable rate)")
+    add_excitation_args(s)
     s.add_argument("--out", default="runs/stability", help="output folder")
     s.set_defaults(func=cmd_stability)
 
@@ -67,9 +63,7 @@ def cmd_stability(args) -> dict:
     if not args.no_floquet:
         config.check_floquet(v)
     if args.excite:
-        if args.exc_records < 2:
-            raise ConfigError(f"--exc-records={args.exc_records} is invalid: allowed >= 2")
-        _excitation(args).check()
+        _check_excitation(args, v)
     results_lib.check_out_dir(args.out)
     setup_jax(True)  # identification and eigenvalues in float64
     import jax
@@ -143,13 +137,22 @@ def cmd_stability(args) -> dict:
     return out
 
 
-def _excitation(args):
-    """The `hphjax.excitation.Excitation` that --exc-amplitude/--exc-periods/--exc-records/
-    --exc-unpaired describe (checked in `run`, used by `excited`)."""
-    from hphjax.excitation import Excitation
+def _analysis(args):
+    """The `hphjax.sweep.Analysis` that the excitation flags describe (its `excitation`
+    and `identify_options` are the experiment and the identification)."""
+    from hphjax.sweep import Analysis
 
-    return Excitation(amplitude=args.exc_amplitude, periods=args.exc_periods,
-                      records=args.exc_records, paired=not args.exc_unpaired)
+    return Analysis(**excitation_fields(args))
+
+
+def _check_excitation(args, v) -> None:
+    """One-line error naming the flag for an excitation flag out of range (no compute)."""
+    from hphjax.sweep import check_analysis
+
+    try:
+        check_analysis(_analysis(args), v)
+    except ConfigError as err:
+        raise flag_error(err, EXCITATION_FLAGS) from None
 
 
 def excited(sim, design, args, floquet_mu) -> dict:
@@ -159,14 +162,16 @@ def excited(sim, design, args, floquet_mu) -> dict:
     from hphjax import excitation, orbit, stability
     from hphjax import identification as idn
 
-    exc = _excitation(args)
+    an = _analysis(args)
+    exc, opts = an.excitation(), an.identify_options()
     steps = orbit.period_steps(sim, design)
     T = steps * sim.dt
-    progress(f"designed excitation: {exc.records + 1} records of {exc.periods} periods "
-             f"({T:.3g} s each) ...")
+    progress(f"designed excitation: {exc.n_rollouts} rollouts of {exc.periods} periods "
+             f"({T:.3g} s each){' from the periodic orbit' if exc.start == 'orbit' else ''}"
+             " ...")
     t0 = time.perf_counter()
     u, y = jax.jit(lambda d: excitation.experiment(sim, d, exc, steps))(design)
-    r = idn.identify_excited(u, y, T, idn.IdentifyOptions())
+    r = idn.identify_excited(u, y, steps // exc.samples_per_period * sim.dt, opts)
     r = {k: np.asarray(x) for k, x in r.items()}
     progress(f"identified in {time.perf_counter() - t0:.1f} s (compile included)")
     s_fl = None
@@ -175,7 +180,11 @@ def excited(sim, design, args, floquet_mu) -> dict:
         s_fl = np.log(np.asarray(mu).astype(complex)) / period
     return {
         "excitation": exc.to_dict(), "sample_dt_s": float(r["dt_id"]),
-        "sampling": "once per rotor period (stroboscopic): A is the sampled monodromy",
+        "sampling": ("lifted: each period's samples are one output vector, A is the "
+                     "monodromy" if opts.lifted else
+                     "once per rotor period (stroboscopic): A is the sampled monodromy"
+                     if opts.stroboscopic or exc.samples_per_period == 1 else
+                     f"every sample (dt = T / {exc.samples_per_period}), fitted as LTI"),
         "order": int(r["order_id"]), "order_singular_value_gap": int(r["order_gap"]),
         "heldout_error_per_order": r["cv_error"].tolist(),
         "least_stable_growth_per_s": float(r["sigma_id"]),

@@ -16,7 +16,16 @@ import math
 import sys
 import time
 
-from hphjax.cli import add_vehicle_args, load_vehicle, progress, setup_jax
+from hphjax.cli import (
+    EXCITATION_FLAGS,
+    add_excitation_args,
+    add_vehicle_args,
+    excitation_fields,
+    flag_error,
+    load_vehicle,
+    progress,
+    setup_jax,
+)
 from hphjax.config import ConfigError
 
 
@@ -114,14 +123,15 @@ def analysis_from_args(args):
                           floquet_steps=args.floquet_steps,
                           floquet_newton=args.floquet_newton,
                           floquet_start_height=args.floquet_start_height,
-                          id_repeats=args.id_repeats)
+                          id_repeats=args.id_repeats, **excitation_fields(args))
 
 
 # CLI flag of each Analysis field, for the one-line errors
 _FLAGS = {"order": "--order", "t_start": "--t-start", "t_stop": "--t-stop",
           "thumb_samples": "--thumbs", "floquet_settle": "--floquet-settle",
           "floquet_steps": "--floquet-steps", "floquet_newton": "--floquet-newton",
-          "floquet_start_height": "--floquet-start-height", "id_repeats": "--id-repeats"}
+          "floquet_start_height": "--floquet-start-height", "id_repeats": "--id-repeats",
+          **EXCITATION_FLAGS}
 MAX_HOST_DEVICES = 1024
 
 
@@ -164,8 +174,7 @@ def cmd_sweep(args) -> dict:
     try:
         sweep.check_analysis(analysis, v)
     except ConfigError as err:  # name the flag too
-        field = str(err).split("=", 1)[0]
-        raise ConfigError(f"{_FLAGS[field]}: {err}" if field in _FLAGS else str(err)) from None
+        raise flag_error(err, _FLAGS) from None
     sweep.validate(grid, v, analysis)  # one-line error before JAX starts
     _host_devices(args.host_devices)
     setup_jax(not args.float32)
@@ -245,6 +254,7 @@ def register(sub) -> None:
                    help="m, carrier height the Floquet settle starts from (the orbit does "
                         "not depend on it; from 0.65 m the spin-up drop can pass through the "
                         "ground plane when ground contact is off)")
+    add_excitation_args(s)
     s.add_argument("--id-repeats", type=int, default=0,
                    help="re-identify each cell R times with 1e-12 relative data noise "
                         "(rho_id_spread: how much of the identified radius is round-off)")

@@ -64,9 +64,10 @@ class Analysis:
       side by side): fields ``*_xid`` (`hphjax.identification.identify_excited`) and the
       records ``exc_u``, ``exc_y``; with ``floquet`` also ``s_xid_match``, the nearest exact
       exponent to each identified one. exc_channels, exc_signal, exc_amplitude,
-      exc_periods, exc_records, exc_samples_per_period, exc_hold, exc_seed, exc_paired:
-      the `Excitation` (paired: +u / -u records, the odd part of the response);
-      xid_max_order, xid_cv_tol, xid_noise, xid_phase, xid_stroboscopic: the
+      exc_periods, exc_records, exc_samples_per_period, exc_hold, exc_seed, exc_paired,
+      exc_start: the `Excitation` (paired: +u / -u records, the odd part of the response;
+      start: from the trim or the periodic orbit); xid_max_order, xid_cv_tol, xid_noise,
+      xid_phase, xid_stroboscopic, xid_lifted (the lifted period-to-period system): the
       `IdentifyOptions`.
     """
 
@@ -97,11 +98,13 @@ class Analysis:
     exc_hold: int | None = None
     exc_seed: int = 0
     exc_paired: bool = True
+    exc_start: str = "trim"
     xid_max_order: int = 12
     xid_cv_tol: float = 0.05
     xid_noise: float = 0.0
     xid_phase: int = 0
     xid_stroboscopic: bool = True
+    xid_lifted: bool = False
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -117,7 +120,8 @@ class Analysis:
                           records=int(self.exc_records),
                           samples_per_period=int(self.exc_samples_per_period),
                           hold=None if self.exc_hold is None else int(self.exc_hold),
-                          seed=int(self.exc_seed), paired=bool(self.exc_paired))
+                          seed=int(self.exc_seed), paired=bool(self.exc_paired),
+                          start=str(self.exc_start))
 
     def identify_options(self):
         """`hphjax.identification.IdentifyOptions` of these options."""
@@ -127,7 +131,9 @@ class Analysis:
                                noise=float(self.xid_noise),
                                samples_per_period=int(self.exc_samples_per_period),
                                phase=int(self.xid_phase),
-                               stroboscopic=bool(self.xid_stroboscopic))
+                               stroboscopic=bool(self.xid_stroboscopic),
+                               lifted=bool(self.xid_lifted),
+                               hold=None if self.exc_hold is None else int(self.exc_hold))
 
 
 def _is_int(x) -> bool:
@@ -175,6 +181,15 @@ def check_analysis(a: Analysis, v=None) -> None:
         need(_is_int(a.xid_phase) and 0 <= a.xid_phase < a.exc_samples_per_period,
              "xid_phase", "an integer 0..exc_samples_per_period-1")
         need(a.exc_records >= 2, "exc_records", "an integer >= 2 (held-out records)")
+        if a.xid_lifted:
+            q = a.exc_samples_per_period
+            h = q if a.exc_hold is None else a.exc_hold
+            need(q % h == 0, "exc_hold", f"a divisor of exc_samples_per_period={q} with "
+                 "xid_lifted")
+            need(a.exc_periods >= 3, "exc_periods", ">= 3 with xid_lifted")
+            mL = q // h * len(a.exc_channels)
+            need(a.exc_records >= mL + 1, "exc_records",
+                 f">= (samples per period / hold) x channels + 1 = {mL + 1} with xid_lifted")
     if not a.floquet:
         return
     need(_is_num(a.floquet_settle) and 0 <= a.floquet_settle <= 1e4, "floquet_settle",
