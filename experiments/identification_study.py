@@ -48,7 +48,8 @@ STUDIES = {
     "da_vinci_carrier_z": dict(preset="da_vinci_iii", sets=["ground.enabled=false"],
                                axes=[("carrier_z_m", -1.0, 1.0)], figure="4.15",
                                exc=dict(exc_periods=3, exc_samples_per_period=20, exc_hold=5,
-                                        exc_records=24, exc_start="orbit", xid_lifted=True)),
+                                        exc_records=24, exc_start="orbit", xid_lifted=True,
+                                        exc_amplitude=1e-10)),
     "map2d": dict(preset="gamera", sets=["ground.enabled=false", "initial.roll_deg=5"],
                   axes=[("dihedral_deg", -5.0, 5.0), ("carrier_z_m", -1.0, 1.0)],
                   figure="map", exc={}),
@@ -432,6 +433,16 @@ def checks(args) -> dict:
         lin = jax.jit(lambda d: excitation.linearity(sim, d, exc, N))(d)
         out[f"linearity_dihedral_{dih}"] = {k: float(x) for k, x in lin.items()}
     out["linearity_tolerance"] = 1e-2
+    if not args.smoke:  # Da Vinci III's experiment (from the orbit, 3 periods, 1e-10)
+        dv = config.load(preset="da_vinci_iii", overrides=STUDIES["da_vinci_carrier_z"]["sets"])
+        sdv = rollout.make_simulator(dv)
+        bdv = sdv.default_design()
+        edv = analysis(STUDIES["da_vinci_carrier_z"], False, floquet=False).excitation()
+        Ndv = orbit.period_steps(sdv, bdv)
+        for z in (-1.0, 1.0):
+            d = _apply_values(sdv, bdv, ("carrier_z_m",), jnp.array([z]))
+            lin = jax.jit(lambda d: excitation.linearity(sdv, d, edv, Ndv))(d)
+            out[f"linearity_da_vinci_carrier_z_{z}"] = {k: float(x) for k, x in lin.items()}
     out["linearity_s"] = time.perf_counter() - t0
 
     def radius(x, order, start):

@@ -42,8 +42,14 @@ Identification", ch. 5, multi-input PRBS and multisine inputs):
   orbit's periodic motion and its harmonics of 1/T fold onto zero frequency, which the
   reference (or detrending) removes. Different sampling phases give similar matrices
   M_phase = P M P^-1 with the same eigenvalues (`phase` picks one; the tests compare them).
-  ``samples_per_period`` > 1 records q samples per period (for the phase check, or for an
-  LTI fit at dt = T / q where few periods fit in a record: Da Vinci III, T = 5 s).
+  ``samples_per_period`` > 1 records q samples per period (for the phase check, or for the
+  *lifted* identification, `hphjax.identification.identify_excited` step 3', where few
+  periods fit in a record: Da Vinci III, T = 5 s and a growth of 12-65x per period). With
+  the input held over q / hold sub-intervals, the period-to-period map from the state at
+  k T, the period's inputs U_k and its q output samples Y_k is again exactly LTI (the lifted
+  system, Bittanti & Colaneri sec. 6.2), so records of 3 periods suffice; an LTI fit at
+  dt = T / q is not (it found spurious fast modes, correlation 0.42 over the Da Vinci's
+  carrier-height study). Such a vehicle's records start on its periodic orbit (``start``).
 
 Everything is traced data: one compile serves a grid (``vmap`` over designs and records).
 """

@@ -204,6 +204,29 @@ def test_lifted_identification_refuses_too_few_records_or_periods():
         identification.identify_excited(u, y, DT / 4, dataclasses.replace(opts, hold=3))
 
 
+@pytest.mark.slow  # one sweep compile: Da Vinci III rollout, orbit + Floquet, 48 records
+def test_sweep_lifted_identification_of_the_da_vinci_matches_floquet(tmp_path):
+    """The strongly unstable, strongly periodic Da Vinci III (a 5 s period, 500 steps of
+    0.01 s; growth 12-65x per period): records of 3 periods from the periodic orbit, the input held
+    over quarter periods, the lifted identification; its growth rate equals the exact
+    Floquet exponent of the same cells (the monodromy by jacfwd in the same sweep) to 1 %,
+    and the verdict is unstable with the band above zero."""
+    from hphjax import config, sweep
+
+    v = config.load(preset="da_vinci_iii", overrides=["ground.enabled=false", "sim.dt=0.01",
+                                                      "sim.duration=12"])
+    an = sweep.Analysis(t_start=1.0, thumb_samples=0, excite=True, floquet=True,
+                        exc_periods=3, exc_samples_per_period=20, exc_hold=5, exc_records=24,
+                        exc_start="orbit", exc_amplitude=1e-10, xid_lifted=True)
+    res = sweep.run(v, sweep.make_grid(["carrier_z_m=-1:1:2"]), tmp_path / "s", an, batch=2)
+    a = res.arrays
+    exact = np.asarray(a["sigma_fl"], float)
+    assert np.all(exact > 0.1), exact
+    assert np.allclose(a["sigma_xid"], exact, rtol=1e-2, atol=0), (a["sigma_xid"], exact)
+    assert np.all(a["verdict_xid"] == 2) and np.all(a["sigma_lo_xid"] > 0)
+    assert np.allclose(a["dt_xid"], 5.0), a["dt_xid"]  # one period
+
+
 @pytest.mark.slow  # one sweep compile (thesis rollout + designed experiment + Floquet)
 def test_sweep_stores_the_excited_identification(tmp_path):
     """Analysis(excite=True) with its default experiment (4 channels, 4 records of 30 rotor
