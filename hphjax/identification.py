@@ -216,9 +216,6 @@ def identify_excited(u: jax.Array, y: jax.Array, dt: float,
        records, and on each leave-one-record-out set, whose model predicts the record left
        out (``sysid.prediction_error``, initial state fitted). The held-out error cv(n) is
        the mean over the R folds.
-    4. Order criterion: the smallest n with cv(n) <= (1 + cv_tol) min_n cv(n) + cv_floor
-       (Ljung sec. 16.4: the validation fit, with parsimony). The largest
-       singular-value gap (``sysid.select_order``'s rule) is reported as ``order_gap``.
     3'. (``lifted``) the lifted system instead: with the input held over q / hold
        sub-intervals of each rotor period T and y sampled q times per period, the
        linearised periodic system is exactly the LTI system x_{k+1} = M x_k + G U_k,
@@ -233,6 +230,9 @@ def identify_excited(u: jax.Array, y: jax.Array, dt: float,
        each order n. The held-out error of fold r is record r predicted through the
        realised Markov parameters. Needs R - 1 >= (q / hold) m records and P >= 3 periods.
        z are then Floquet multipliers and dt = T.
+    4. Order criterion: the smallest n with cv(n) <= (1 + cv_tol) min_n cv(n) + cv_floor
+       (Ljung sec. 16.4: the validation fit, with parsimony). The largest
+       singular-value gap (``sysid.select_order``'s rule) is reported as ``order_gap``.
     5. Uncertainty: the least-stable exponent sigma = ln max|z| / dt of the full model and of
        the R leave-one-out models at the selected order; the band [lo, hi] is their range
        (a jackknife range). Verdict: stable if hi < 0, unstable if lo > 0, else uncertain;
@@ -313,7 +313,13 @@ def identified_radius(u: jax.Array, y: jax.Array, dt: float, order: int,
                       opts: IdentifyOptions = IdentifyOptions()) -> jax.Array:
     """Spectral radius () of the order-``order`` model of (R, S, k) records (pure: jit /
     vmap / grad; the order static, e.g. `identify_excited`'s ``order_id`` of the nominal
-    design). Same pre-processing and N4SID as `identify_excited`."""
+    design). Same pre-processing and N4SID (or, ``lifted``, the lifted ERA) as
+    `identify_excited`."""
+    if opts.lifted:  # the lifted system's monodromy at this order (step 3')
+        q = opts.samples_per_period
+        u, y, _, w, _ = _prepare(u, y, dt, opts)
+        U, Y = _lift(u, y * w, q, q if opts.hold is None else int(opts.hold))
+        return jnp.max(jnp.abs(jnp.linalg.eigvals(_era(_markov(U, Y), int(order))[0])))
     u, y, dt, _, _ = _prepare(u, y, dt, opts)
     i = opts.rows(y.shape[-1])
     ss = sysid.n4sid(u, y, order=int(order), block_rows=i, dt=dt, detrend=opts.detrend)

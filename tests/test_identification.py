@@ -190,6 +190,33 @@ def test_lifted_identification_of_a_periodic_system_gives_the_floquet_multiplier
     assert np.allclose(np.asarray(rb["sigma_id"]), float(r["sigma_id"]), rtol=0, atol=1e-12)
 
 
+def test_lifted_identified_radius_and_its_derivative_are_exact():
+    """`identified_radius` with ``lifted`` (traced): for A_s -> (1 + e) A_s the monodromy is
+    (1 + e)^q M, so rho(e) = (1 + e)^q rho(0) and d rho / d e = q rho(0) at e = 0."""
+    import jax
+
+    rng = np.random.default_rng(9)
+    q, n, m, l, h, R, P = 4, 3, 2, 2, 2, 8, 4
+    As = [np.eye(n) + 0.4 * rng.normal(size=(n, n)) for _ in range(q)]
+    As = [a / (0.9 * np.max(np.abs(np.linalg.eigvals(a)))) for a in As]
+    Bs = [rng.normal(size=(n, m)) for _ in range(q)]
+    Cs = [rng.normal(size=(l, n)) for _ in range(q)]
+    u = np.repeat(np.where(rng.random((R, P * q // h, m)) < 0.5, -1.0, 1.0), h, axis=1)
+    rho0 = np.max(np.abs(np.linalg.eigvals(np.linalg.multi_dot(As[::-1]))))
+
+    def records(e):
+        x, ys = jnp.zeros((R, n)), []
+        for s in range(P * q):
+            x = x @ ((1 + e) * As[s % q]).T + u[:, s] @ Bs[s % q].T
+            ys.append(x @ Cs[s % q].T)
+        return jnp.stack(ys, axis=1)
+
+    opts = identification.IdentifyOptions(samples_per_period=q, hold=h, lifted=True)
+    rad = jax.jit(lambda e: identification.identified_radius(u, records(e), DT / q, n, opts))
+    assert abs(float(rad(0.0)) - rho0) < 1e-9
+    assert abs(float(jax.jacfwd(rad)(0.0)) - q * rho0) < 1e-7 * q * rho0
+
+
 def test_lifted_identification_refuses_too_few_records_or_periods():
     rng = np.random.default_rng(8)
     u, y, _ = _periodic_records(rng, 4, 2, 2, 2, 2, R=4, P=4)
