@@ -201,6 +201,13 @@ def _stage_order(n: int, i: int, K: int, detrend, dt: float, batched: bool):
     return _per_cell(f, batched)
 
 
+def min_record_samples(R: int, m: int, l: int, opts: IdentifyOptions) -> int:
+    """Fewest samples per record (after the stroboscopic decimation) that the N4SID of
+    `identify_excited` accepts: (R - 1)(S - 2 i + 1) Hankel columns >= 2 i (m + l) rows."""
+    i = opts.rows(l)
+    return 2 * i - 1 + -(-2 * i * (m + l) // max(R - 1, 1))
+
+
 def identify_excited(u: jax.Array, y: jax.Array, dt: float,
                      opts: IdentifyOptions = IdentifyOptions()) -> dict[str, jax.Array]:
     """Closed-loop model from designed-excitation records, with order, modes and a band.
@@ -268,7 +275,7 @@ def identify_excited(u: jax.Array, y: jax.Array, dt: float,
     if K > l * (i - 1):
         raise ValueError(f"max_order={K} exceeds l*(block_rows-1)={l * (i - 1)}")
     cols = (R - 1) * (S - 2 * i + 1)
-    if cols < 2 * i * (u.shape[-1] + l):
+    if S < min_record_samples(R, u.shape[-1], l, opts):
         raise ValueError(f"records too short: (R-1)*(S-2i+1)={cols} Hankel columns < "
                          f"2i(m+l)={2 * i * (u.shape[-1] + l)} (R={R}, S={S}, i={i})")
     det = opts.detrend

@@ -134,6 +134,10 @@ def test_stability_bad_order(capsys):
     (["--xid-lifted", "--exc-samples-per-period", "4", "--exc-hold", "3"], "--exc-hold",
      "a divisor of exc_samples_per_period=4"),
     (["--xid-lifted", "--exc-periods", "2"], "--exc-periods", ">= 3 with xid_lifted"),
+    (["--xid-lifted", "--exc-periods", "3", "--exc-records", "5"], "--xid-max-order",
+     "= 3 with xid_lifted"),  # min(1 x 6 outputs, 1 x 4 inputs) - 1
+    (["--exc-periods", "20"], "--exc-periods", ">= 25 with exc_records=4"),  # N4SID columns
+    (["--xid-max-order", "0"], "--xid-max-order", "1..40"),
 ])
 def test_excitation_flags_one_line_errors(command, args, flag, allowed, capsys, tmp_path):
     """The excitation flags (one set, shared by stability and sweep) are checked before any

@@ -68,6 +68,8 @@ def add_excitation_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--exc-start", choices=["trim", "orbit"], default="trim",
                    help="records start at the hover trim or on the periodic orbit (Newton "
                         "shooting; for strongly unstable designs)")
+    p.add_argument("--xid-max-order", type=int, default=12,
+                   help="largest identified order tried (orders 1..N, held-out selection)")
     p.add_argument("--xid-lifted", action="store_true",
                    help="identify the lifted period-to-period system (every sample; for "
                         "short records of a strongly periodic vehicle: needs >= 3 periods "
@@ -77,7 +79,8 @@ def add_excitation_args(p: argparse.ArgumentParser) -> None:
 EXCITATION_FLAGS = {"exc_amplitude": "--exc-amplitude", "exc_periods": "--exc-periods",
                     "exc_records": "--exc-records", "exc_samples_per_period":
                     "--exc-samples-per-period", "exc_hold": "--exc-hold",
-                    "exc_start": "--exc-start", "amplitude": "--exc-amplitude",
+                    "exc_start": "--exc-start", "xid_max_order": "--xid-max-order",
+                    "amplitude": "--exc-amplitude",
                     "periods": "--exc-periods", "records": "--exc-records",
                     "samples_per_period": "--exc-samples-per-period", "hold": "--exc-hold"}
 """Flag of each `hphjax.sweep.Analysis` / `hphjax.excitation.Excitation` field."""
@@ -96,7 +99,8 @@ def excitation_fields(args) -> dict:
                 exc_periods=args.exc_periods, exc_records=args.exc_records,
                 exc_paired=not args.exc_unpaired,
                 exc_samples_per_period=args.exc_samples_per_period, exc_hold=args.exc_hold,
-                exc_start=args.exc_start, xid_lifted=bool(args.xid_lifted))
+                exc_start=args.exc_start, xid_max_order=args.xid_max_order,
+                xid_lifted=bool(args.xid_lifted))
 
 
 def free_folder(base: Path) -> Path:
