@@ -98,6 +98,11 @@ class IdentifyOptions:
     lifted: bool = False
     hold: int | None = None
 
+    @property
+    def hold_samples(self) -> int:
+        """Samples an input value is held (``hold``, default q), as `Excitation`'s."""
+        return self.samples_per_period if self.hold is None else int(self.hold)
+
     def rows(self, l: int) -> int:
         if self.block_rows is not None:
             return int(self.block_rows)
@@ -323,9 +328,8 @@ def identified_radius(u: jax.Array, y: jax.Array, dt: float, order: int,
     design). Same pre-processing and N4SID (or, ``lifted``, the lifted ERA) as
     `identify_excited`."""
     if opts.lifted:  # the lifted system's monodromy at this order (step 3')
-        q = opts.samples_per_period
         u, y, _, w, _ = _prepare(u, y, dt, opts)
-        U, Y = _lift(u, y * w, q, q if opts.hold is None else int(opts.hold))
+        U, Y = _lift(u, y * w, opts.samples_per_period, opts.hold_samples)
         return jnp.max(jnp.abs(jnp.linalg.eigvals(_era(_markov(U, Y), int(order))[0])))
     u, y, dt, _, _ = _prepare(u, y, dt, opts)
     i = opts.rows(y.shape[-1])
@@ -427,13 +431,11 @@ def _stage_lifted(K: int, q: int, h: int, batched: bool):
 
 def lifted_inputs(opts: IdentifyOptions, m: int) -> int:
     """Inputs per period of the lifted system, (q / hold) m."""
-    q = opts.samples_per_period
-    return (q // (q if opts.hold is None else int(opts.hold))) * m
+    return (opts.samples_per_period // opts.hold_samples) * m
 
 
 def _identify_lifted(u, y, dt: float, opts: IdentifyOptions, batched: bool) -> dict:
-    q = opts.samples_per_period
-    h = q if opts.hold is None else int(opts.hold)
+    q, h = opts.samples_per_period, opts.hold_samples
     if q % h:
         raise ValueError(f"lifted identification: hold={h} must divide "
                          f"samples_per_period={q}")

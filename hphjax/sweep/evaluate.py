@@ -181,14 +181,16 @@ def check_analysis(a: Analysis, v=None) -> None:
         need(_is_int(a.xid_phase) and 0 <= a.xid_phase < a.exc_samples_per_period,
              "xid_phase", "an integer 0..exc_samples_per_period-1")
         need(a.exc_records >= 2, "exc_records", "an integer >= 2 (held-out records)")
+        from hphjax.identification import lifted_inputs, min_record_samples
+
         q, m = a.exc_samples_per_period, len(a.exc_channels)
         l = len(a.excitation().output_names(None))
+        opts = a.identify_options()
         if a.xid_lifted:
-            h = q if a.exc_hold is None else a.exc_hold
-            need(q % h == 0, "exc_hold", f"a divisor of exc_samples_per_period={q} with "
-                 "xid_lifted")
+            need(q % opts.hold_samples == 0, "exc_hold",
+                 f"a divisor of exc_samples_per_period={q} with xid_lifted")
             need(a.exc_periods >= 3, "exc_periods", ">= 3 with xid_lifted")
-            mL = q // h * m
+            mL = lifted_inputs(opts, m)
             need(a.exc_records >= mL + 1, "exc_records",
                  f">= (samples per period / hold) x channels + 1 = {mL + 1} with xid_lifted")
             top = min(q * l, (a.exc_periods - 2) * mL) - 1
@@ -196,10 +198,8 @@ def check_analysis(a: Analysis, v=None) -> None:
                  f"<= min(samples per period x outputs, (periods - 2) x lifted inputs) - 1 "
                  f"= {top} with xid_lifted")
         else:
-            from hphjax.identification import min_record_samples
-
             per = 1 if (q == 1 or a.xid_stroboscopic) else q  # samples per period kept
-            s_min = min_record_samples(a.exc_records, m, l, a.identify_options())
+            s_min = min_record_samples(a.exc_records, m, l, opts)
             need(a.exc_periods * per >= s_min, "exc_periods",
                  f">= {-(-s_min // per)} with exc_records={a.exc_records}, {m} channels and "
                  f"xid_max_order={a.xid_max_order} (the N4SID's Hankel columns)")
