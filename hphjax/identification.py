@@ -330,7 +330,8 @@ def identified_radius(u: jax.Array, y: jax.Array, dt: float, order: int,
     if opts.lifted:  # the lifted system's monodromy at this order (step 3')
         u, y, _, w, _ = _prepare(u, y, dt, opts)
         U, Y = _lift(u, y * w, opts.samples_per_period, opts.hold_samples)
-        return jnp.max(jnp.abs(jnp.linalg.eigvals(_era(_markov(U, Y), int(order))[0])))
+        M = _era(_era_basis(_markov(U, Y)), int(order), U.shape[-1])[0]
+        return jnp.max(jnp.abs(jnp.linalg.eigvals(M)))
     u, y, dt, _, _ = _prepare(u, y, dt, opts)
     i = opts.rows(y.shape[-1])
     ss = sysid.n4sid(u, y, order=int(order), block_rows=i, dt=dt, detrend=opts.detrend)
@@ -362,21 +363,23 @@ def _markov(U: jax.Array, Y: jax.Array) -> jax.Array:
     return jnp.swapaxes(Th.reshape(P, mL, -1), -1, -2)
 
 
-def _era(H: jax.Array, n: int) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """ERA of order n from Markov parameters H (P, pL, mL): (M (n, n), C (pL, n),
-    G (n, mL)), one block row and J = P - 2 block columns."""
+def _era_basis(H: jax.Array) -> tuple[jax.Array, ...]:
+    """The SVD of [H_1 .. H_J] and the shifted [H_2 .. H_{J+1}] for H (P, pL, mL), one
+    block row and J = P - 2 block columns: (U, s, Vt, shifted), shared by every order."""
     J = H.shape[0] - 2
     Hk = jnp.concatenate(list(H[1:J + 1]), axis=-1)
     Hs = jnp.concatenate(list(H[2:J + 2]), axis=-1)
     Uu, s, Vt = jnp.linalg.svd(Hk, full_matrices=False)
+    return Uu, s, Vt, Hs
+
+
+def _era(basis: tuple[jax.Array, ...], n: int,
+         mL: int) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """ERA realisation of order n from `_era_basis`: (M (n, n), C (pL, n), G (n, mL))."""
+    Uu, s, Vt, Hs = basis
     r = jnp.sqrt(jnp.maximum(s[:n], s[0] * sysid._SV_FLOOR_RTOL))
     M = (Uu[:, :n].T @ Hs @ Vt[:n].T) / r[:, None] / r[None, :]
-    return M, Uu[:, :n] * r, (r[:, None] * Vt[:n])[:, :H.shape[-1]]
-
-
-def _lifted_sv(H: jax.Array) -> jax.Array:
-    J = H.shape[0] - 2
-    return jnp.linalg.svd(jnp.concatenate(list(H[1:J + 1]), axis=-1), compute_uv=False)
+    return M, Uu[:, :n] * r, (r[:, None] * Vt[:n])[:, :mL]
 
 
 def _predict(H0, M, C, G, U) -> jax.Array:
@@ -395,12 +398,15 @@ def _stage_lifted(K: int, q: int, h: int, batched: bool):
         l = y.shape[-1]
         U, Y = _lift(u, y * w, q, h)
         R = U.shape[0]
+        mL = U.shape[-1]
         H = _markov(U, Y)
+        basis = _era_basis(H)
         o = _folds(R)
         Hf = jax.vmap(lambda i: _markov(U[i], Y[i]))(jnp.asarray(o))  # (R, P, pL, mL)
+        bf = jax.vmap(_era_basis)(Hf)  # the folds' SVDs, once for every order
         zs, doms, valid, errs, rads = [], [], [], [], []
         for n in range(1, K + 1):
-            M, C, G = _era(H, n)
+            M, C, G = _era(basis, n, mL)
             ok = jnp.all(jnp.isfinite(M))
             z, V = jnp.linalg.eig(jnp.where(ok, M, 0.0))
             srt = jnp.argsort(-jnp.abs(z))
@@ -411,20 +417,20 @@ def _stage_lifted(K: int, q: int, h: int, batched: bool):
             doms.append(jnp.concatenate([d, jnp.full(K - n, -1, d.dtype)]))
             valid.append(ok)
 
-            def fold(Hr, Ur, Yr, n=n):
-                Mr, Cr, Gr = _era(Hr, n)
-                e = jnp.sum((Yr - _predict(Hr[0], Mr, Cr, Gr, Ur[None])[0]) ** 2) / \
+            def fold(br, Dr, Ur, Yr, n=n):
+                Mr, Cr, Gr = _era(br, n, mL)
+                e = jnp.sum((Yr - _predict(Dr, Mr, Cr, Gr, Ur[None])[0]) ** 2) / \
                     jnp.maximum(jnp.sum(Yr ** 2), 1e-300)
                 okr = jnp.all(jnp.isfinite(Mr))
                 rad = jnp.max(jnp.abs(jnp.linalg.eigvals(jnp.where(okr, Mr, 0.0))))
                 return jnp.where(okr & jnp.isfinite(e), e, jnp.inf), jnp.where(okr, rad,
                                                                                 jnp.nan)
 
-            e, r = jax.lax.map(lambda a, fold=fold: fold(*a), (Hf, U, Y))
+            e, r = jax.lax.map(lambda a, fold=fold: fold(*a), (bf, Hf[:, 0], U, Y))
             errs.append(e)
             rads.append(r)
         return (jnp.stack(zs), jnp.stack(doms), jnp.stack(errs, -1), jnp.stack(rads, -1),
-                jnp.stack(valid), _lifted_sv(H))
+                jnp.stack(valid), basis[1])
 
     return _per_cell(f, batched)
 
