@@ -234,6 +234,16 @@ def start_design(sim, design: Design) -> Design:
     return trim_lib.trimmed_design(sim, level, trim_lib.trim(sim, level, free))
 
 
+def _orbit_start(sim, d0: Design, exc: Excitation, steps: int) -> jax.Array | None:
+    """The packed start of every record: the periodic orbit x* of the level-trim design
+    ``d0`` with ``exc.start == "orbit"`` (`hphjax.orbit.solve`), else None (the trim)."""
+    if exc.start != "orbit":
+        return None
+    from hphjax import orbit
+
+    return orbit.solve(sim, d0, steps)[0]
+
+
 def _outputs(tr, exc: Excitation) -> jax.Array:
     parts = {"vel": tr.vel, "rates": tr.rates, "omega": tr.omega}
     return jnp.concatenate([parts[o] for o in exc.outputs], axis=-1)
@@ -284,10 +294,8 @@ def experiment(sim, design: Design, exc: Excitation, steps: int,
         e = jnp.concatenate([jnp.zeros_like(e[:1]), e])
     if start is None:
         d0 = start_design(sim, design)
-        if exc.start == "orbit" and state0 is None:
-            from hphjax import orbit
-
-            state0 = orbit.solve(sim, d0, steps)[0]
+        if state0 is None:
+            state0 = _orbit_start(sim, d0, exc, steps)
     else:
         d0 = design.replace(height=start.height, attitude=start.attitude,
                             velocity=start.velocity, rates=start.rates, omega0=start.omega0,
@@ -312,7 +320,8 @@ def linearity(sim, design: Design, exc: Excitation, steps: int) -> dict[str, jax
     stated tolerance is 1e-2).
     """
     scales = jnp.asarray([1.0, 0.5, 2.0], design.height.dtype)
-    ys = jax.vmap(lambda s: experiment(sim, design, exc, steps, s)[1])(scales)  # one copy
+    x0 = _orbit_start(sim, start_design(sim, design), exc, steps)  # one solve for all three
+    ys = jax.vmap(lambda s: experiment(sim, design, exc, steps, s, state0=x0)[1])(scales)
     ref = jnp.max(jnp.abs(ys[0]))
     return {name: jnp.max(jnp.abs(ys[k] / scales[k] - ys[0])) / ref
             for k, name in ((1, "half"), (2, "double"))}
