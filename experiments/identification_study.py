@@ -82,11 +82,48 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--batch", type=int, default=None, help="cells per device")
     p.add_argument("--host-devices", type=int, default=None, help="CPU devices (default: cores)")
     p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE")
+    p.add_argument("--exc", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a field of the studies' designed experiment (an "
+                        "hphjax.Analysis exc_* or xid_* field), e.g. exc_records=8")
     p.add_argument("--smoke", action="store_true", help="tiny run for CI")
     a = p.parse_args(argv)
     if a.smoke:
         a.n, a.n_map, a.studies = 2, 2, ["gamera_dihedral"]
     return a
+
+
+def exc_overrides(items: list[str]) -> dict:
+    """``FIELD=VALUE`` strings -> Analysis exc_*/xid_* fields, each value of its field's type."""
+    import dataclasses
+
+    from hphjax.sweep import Analysis
+
+    fields = {f.name: f.default for f in dataclasses.fields(Analysis)
+              if f.name.startswith(("exc_", "xid_"))}
+    out = {}
+    for item in items:
+        key, sep, val = item.partition("=")
+        if not sep or key not in fields:
+            raise ValueError(f"{item!r}: want FIELD=VALUE with FIELD one of "
+                             f"{', '.join(sorted(fields))}")
+        d = fields[key]
+        try:
+            if isinstance(d, bool):
+                if val.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError
+                out[key] = val.lower() in ("true", "1")
+            elif isinstance(d, tuple):
+                out[key] = tuple(v.strip() for v in val.split(",") if v.strip())
+            elif isinstance(d, str):
+                out[key] = val
+            elif isinstance(d, float):
+                out[key] = float(val)
+            else:  # int, or None (exc_hold)
+                out[key] = int(val)
+        except ValueError:
+            kind = "int" if d is None else type(d).__name__
+            raise ValueError(f"{key}={val!r} is not a {kind}") from None
+    return out
 
 
 def setup(args) -> None:
@@ -171,7 +208,7 @@ def run_study(name: str, args, out: Path) -> dict:
     spec = STUDIES[name]
     sets = [*spec["sets"], *args.set]
     if args.smoke:
-        sets += ["sim.duration=12", "sim.dt=0.01"]
+        sets += ["sim.duration=15", "sim.dt=0.01"]  # the thesis window 5..15 s: 200 samples
     v = config.load(preset=spec["preset"], overrides=sets)
     n = args.n_map if name == "map2d" else args.n
     grid = sweep.make_grid([f"{p}={lo}:{hi}:{n}" for p, lo, hi in spec["axes"]])
@@ -374,7 +411,12 @@ def figure(name, spec, a, noisy, path: Path) -> Path:
                 label="designed, 1 % sensor noise")
         ax.plot(x, a["sigma_id"], "C3:", lw=0.8, label="thesis method (free response)")
         ax.axhline(0, color="k", lw=0.6)
-        lo, hi = np.nanmin(a["sigma_fl"]), np.nanmax(a["sigma_fl"])
+        ref = np.asarray(a["sigma_fl"], float)  # the exact values set the scale (--smoke:
+        ref = ref[np.isfinite(ref)]  # none, then the identified ones)
+        if not ref.size:
+            ref = np.asarray(a["sigma_xid"], float)[np.isfinite(np.asarray(a["sigma_xid"],
+                                                                          float))]
+        lo, hi = (ref.min(), ref.max()) if ref.size else (-1.0, 1.0)
         ax.set_ylim(lo - 0.3 * (hi - lo) - 0.01, hi + 0.3 * (hi - lo) + 0.01)
         ax.set_xlabel(p)
         ax.set_ylabel("least-stable growth rate (1/s)")
@@ -473,6 +515,18 @@ def main(argv=None) -> int:
     args = parse(argv)
     setup(args)
     import jax
+
+    from hphjax.sweep.evaluate import check_analysis
+
+    try:  # --exc (after setup: hphjax is imported once JAX's devices are configured)
+        exc = exc_overrides(args.exc)
+        for spec in STUDIES.values():  # every study's experiment (and the checks')
+            spec["exc"] = {**spec["exc"], **exc}
+        for name in args.studies:
+            check_analysis(analysis(STUDIES[name], args.smoke))
+    except ValueError as e:  # (ConfigError is one)
+        print(f"identification_study: --exc: {e}", file=sys.stderr)
+        return 2
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

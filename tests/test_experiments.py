@@ -53,3 +53,26 @@ def test_fast_experiments_run_their_smoke_mode(script, tmp_path):
 
         d = json.loads((tmp_path / FAST_SMOKE[script]).read_text())
         assert d["smoke"] is True and d["cases"]
+
+
+@pytest.mark.slow  # a sweep compile (thesis rollout + designed experiment), ~2 min cold
+def test_identification_study_smoke_and_its_exc_overrides(tmp_path):
+    """experiments/identification_study.py --smoke end to end (its figure once failed on the
+    smoke's missing exact values), an --exc override reaching the stored Analysis, and a bad
+    --exc refused in one line with exit code 2 before any compute."""
+    import json
+
+    script = str(ROOT / "experiments" / "identification_study.py")
+    r = subprocess.run([sys.executable, script, "--smoke", "--exc", "exc_seed=3", "--out",
+                        str(tmp_path)], capture_output=True, text=True, timeout=900, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-2000:]
+    st = json.loads((tmp_path / "identification.json").read_text())["studies"]
+    row = st["gamera_dihedral"]
+    assert row["analysis"]["exc_seed"] == 3 and row["n_cells"] == 2
+    assert len(row["values"]["sigma_xid"]) == 2 and (tmp_path / "gamera_dihedral.png").exists()
+    for bad, field in (("foo=1", "'foo=1'"), ("exc_records=x", "exc_records='x'"),
+                       ("exc_records=1", "exc_records=1")):
+        r = subprocess.run([sys.executable, script, "--exc", bad, "--out", str(tmp_path)],
+                           capture_output=True, text=True, timeout=300, cwd=ROOT)
+        lines = [ln for ln in r.stderr.splitlines() if "--exc" in ln]
+        assert r.returncode == 2 and len(lines) == 1 and field in lines[0], r.stderr[-2000:]
