@@ -61,7 +61,7 @@ def parts(a) -> dict[str, list[str]]:
     return {  # in priority order (a --deadline-s cuts the last ones)
         "peers": ["--suite", "peers", "--peer-batch", str(a.peer_batch)],
         "map": ["--suite", "map", *grid, *NO_GROUND, "--repeat", "1", "--id-forms",
-                a.id_forms],
+                a.id_forms, *(["--no-end-to-end"] if a.map_no_end_to_end else [])],
         "rollout_f32": ["--suite", "rollout", "--float32", "--batch", *batches],
         "map_floquet": ["--suite", "map", *fgrid, *NO_GROUND, "--map-floquet",
                         "--repeat", "1", *([] if a.floquet_end_to_end else ["--no-end-to-end"])],
@@ -89,6 +89,9 @@ def main(argv=None) -> int:
     p.add_argument("--floquet-map-size", type=int, default=64, help="issue: 64")
     p.add_argument("--floquet-end-to-end", action="store_true",
                    help="map_floquet: also the sweep's own evaluate (doubles its time)")
+    p.add_argument("--map-no-end-to-end", action="store_true",
+                   help="map: the stages only, without the sweep's own evaluate (which runs "
+                        "the map twice more; time the user's command with `hphjax sweep`)")
     p.add_argument("--grad-cells", type=int, default=64)
     p.add_argument("--peer-batch", type=int, default=64)
     p.add_argument("--scale-batch", type=int, default=1024)
