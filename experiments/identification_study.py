@@ -11,12 +11,15 @@ gives side by side
   band, verdict stable / unstable / uncertain; ``*_xid``);
 - the exact Floquet exponents of the hover orbit (`hphjax.orbit`; ``sigma_fl``).
 
-Studies: ``gamera_dihedral`` (thesis fig. 4.14: Gamera, rotor dihedral -5..5 deg),
-``da_vinci_carrier_z`` (fig. 4.15: Da Vinci III carrier height -1..1 m; its 5 s period
-holds too much growth for once-per-period records, so it is identified from 12 records
-of 2 periods sampled 20 times per period, an LTI fit at dt = T / 20: with 4 records the
-fit took a spurious fast mode in 2 of 8 cells tried, 1.7x and 0.9x off) and ``map2d`` (Gamera
-dihedral x carrier_z_m, n x n). From the stored records each study is also re-identified
+Studies: ``gamera_dihedral`` (thesis fig. 4.14: Gamera, rotor dihedral -5..5 deg) and
+``map2d`` (Gamera dihedral x carrier_z_m, n x n), both with 8 records of 30 periods (with
+the Analysis default of 4 the 1 % sensor-noise result fell to 94-95 % agreement: the slow
+modes, time constants 25-200 s, against 45 s records; 8 records measured 98 %), and
+``da_vinci_carrier_z`` (fig. 4.15: Da Vinci III carrier height -1..1 m; its 5 s period holds
+a growth of 12-65x, so the records start on the periodic orbit and the lifted
+period-to-period system is identified from 24 records of 3 periods, the input held over
+quarter periods, every one of 20 samples per period kept; README "Identification from a
+designed experiment"). From the stored records each study is also re-identified
 with 1 % sensor noise, in other batch sizes (reproducibility) and, for Gamera, at other
 sampling phases (aliasing). ``--checks`` adds the amplitude-scaling (linearity) check and
 the gradient of the identified radius vs central differences.
@@ -42,9 +45,11 @@ import numpy as np
 
 BOUNDARY = 0.005  # 1/s: cells with |exact growth| below it may be "uncertain"
 
+# the Gamera studies' experiment: 8 records (module docstring); the rest the Analysis defaults
+GAMERA_EXC = dict(exc_records=8)
 STUDIES = {
     "gamera_dihedral": dict(preset="gamera", sets=["ground.enabled=false", "initial.roll_deg=5"],
-                            axes=[("dihedral_deg", -5.0, 5.0)], figure="4.14", exc={}),
+                            axes=[("dihedral_deg", -5.0, 5.0)], figure="4.14", exc=GAMERA_EXC),
     "da_vinci_carrier_z": dict(preset="da_vinci_iii", sets=["ground.enabled=false"],
                                axes=[("carrier_z_m", -1.0, 1.0)], figure="4.15",
                                exc=dict(exc_periods=3, exc_samples_per_period=20, exc_hold=5,
@@ -52,7 +57,7 @@ STUDIES = {
                                         exc_amplitude=1e-10)),
     "map2d": dict(preset="gamera", sets=["ground.enabled=false", "initial.roll_deg=5"],
                   axes=[("dihedral_deg", -5.0, 5.0), ("carrier_z_m", -1.0, 1.0)],
-                  figure="map", exc={}),
+                  figure="map", exc=GAMERA_EXC),
 }
 
 
@@ -65,15 +70,17 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--n-map", type=int, default=32, help="points per axis of map2d")
     p.add_argument("--noise", type=float, default=0.01, help="sensor noise re-identification")
     p.add_argument("--exact", default=None, metavar="JSON",
-                   help="take the exact growth rates of the 1-D studies from a thesis_studies "
-                        "JSON (its fine grid: same vehicle and grid) instead of computing the "
-                        "Floquet multipliers here (they dominate the CPU time)")
+                   help="take the exact growth rates from an earlier run of the same grid "
+                        "instead of computing the Floquet multipliers here (they dominate the "
+                        "CPU time): a thesis_studies JSON (1-D studies, its fine grid) or an "
+                        "identification.json (any study, e.g. map2d)")
     p.add_argument("--direct", action="store_true",
-                   help="1-D studies without the sweep: the designed experiment vmapped over "
-                        "the grid and identified, the exact AND the thesis method's values "
-                        "taken from --exact (no thesis rollouts: the CPU-friendly path)")
+                   help="without the sweep: the designed experiment vmapped over the grid and "
+                        "identified, the exact AND the thesis method's values taken from "
+                        "--exact (no thesis rollouts: the CPU-friendly path)")
     p.add_argument("--every", type=int, default=1,
-                   help="--direct: every k-th point of the --exact grid (CPU time)")
+                   help="--direct: every k-th point along each axis of the --exact grid "
+                        "(CPU time)")
     p.add_argument("--records", default=None, metavar="NPZ",
                    help="--direct: identify these saved records (u, y, x) instead of running "
                         "the experiment")
@@ -275,9 +282,36 @@ def run_study(name: str, args, out: Path) -> dict:
     return row
 
 
+def exact_source(name: str, path: str, every: int, axes) -> dict:
+    """The exact (and thesis-method) values of a study's grid from an earlier run: a
+    thesis_studies JSON (1-D: its ``fine`` grid) or an identification_study JSON (any grid:
+    the study's stored values, the exact ones from that run's Floquet sweep). Every
+    ``every``-th point along each axis. Returns axis values, sigma_fl, sigma_id (grid
+    shape), floquet_verdict codes and the earlier run's timing."""
+    src = json.loads(Path(path).read_text())["studies"].get(name)
+    if src is None:
+        raise SystemExit(f"--exact {path}: no study {name!r} in it")
+    sl = (slice(None, None, every),) * len(axes)
+    if "grids" in src:  # thesis_studies: {values, sigma_fl, sigma_id, floquet_verdict}
+        g = src["grids"]["fine"]
+        code = {"stable": 0, "neutral": 1, "unstable": 2}
+        return {"axes": [np.asarray(g["values"], float)[sl]],
+                "sigma_fl": np.asarray(g["sigma_fl"], float)[sl],
+                "sigma_id": np.asarray(g["sigma_id"], float)[sl],
+                "floquet_verdict": np.array([code.get(c, 3) for c in g["floquet_verdict"]])[sl],
+                "timing": g.get("timing")}
+    val = src["values"]
+    sfl = np.asarray(val["sigma_fl"], float)[sl]
+    return {"axes": [np.asarray(val[f"coord:{q}"], float)[sl[:1]] for q, _, _ in axes],
+            "sigma_fl": sfl, "sigma_id": np.asarray(val["sigma_id"], float)[sl],
+            "floquet_verdict": np.where(np.isfinite(sfl), np.where(sfl > 0, 2, 0), 3),
+            "timing": src.get("timing")}
+
+
 def direct_study(name: str, args, out: Path) -> dict:
-    """The designed identification of a 1-D study without the sweep machinery; the exact
-    and thesis-method values from the --exact JSON of the same grid."""
+    """The designed identification of a study without the sweep machinery (one vmapped
+    experiment per batch of cells); the exact and thesis-method values from the --exact
+    JSON of the same grid (`exact_source`)."""
     import dataclasses
 
     import jax
@@ -287,29 +321,28 @@ def direct_study(name: str, args, out: Path) -> dict:
     from hphjax.sweep.grid import _apply_values
 
     spec = STUDIES[name]
-    ext = json.loads(Path(args.exact).read_text())["studies"][name]["grids"]["fine"]
-    ext = {k: (val[::args.every] if isinstance(val, list) and len(val) == len(ext["values"])
-               else val) for k, val in ext.items()}
+    names = tuple(q for q, _, _ in spec["axes"])
+    ext = exact_source(name, args.exact, args.every, spec["axes"])
     sets = [*spec["sets"], *args.set]
     v = config.load(preset=spec["preset"], overrides=sets)
     sim = _sim(v)
     base = sim.default_design()
-    p = spec["axes"][0][0]
-    x = np.asarray(ext["values"], float)
+    shape = tuple(len(ax) for ax in ext["axes"])
+    x = np.stack([m.ravel() for m in np.meshgrid(*ext["axes"], indexing="ij")], axis=1)
     an = analysis(spec, False, floquet=False)
     exc, opts = an.excitation(), an.identify_options()
     N = orbit.period_steps(sim, base)
     dt = N // exc.samples_per_period * sim.dt
     b = args.batch or 8
     f = jax.jit(jax.vmap(lambda xi: excitation.experiment(
-        sim, _apply_values(sim, base, (p,), xi[None]), exc, N)))
+        sim, _apply_values(sim, base, names, xi), exc, N)))
     t0 = time.perf_counter()
     us, ys, t_first = [], [], None
     if args.records:
         rec = np.load(args.records)
         us, ys, t_first = [rec["u"]], [rec["y"]], 0.0
     for s in range(0, len(x) if not args.records else 0, b):
-        xs = np.concatenate([x[s:s + b], np.repeat(x[-1:], max(0, s + b - len(x)))])
+        xs = np.concatenate([x[s:s + b], np.repeat(x[-1:], max(0, s + b - len(x)), axis=0)])
         u, y = (np.asarray(a) for a in f(jnp.asarray(xs)))
         n_keep = min(b, len(x) - s)
         us.append(u[:n_keep])
@@ -326,13 +359,16 @@ def direct_study(name: str, args, out: Path) -> dict:
     t1 = time.perf_counter()
     r = {k: np.asarray(a) for k, a in identification.identify_excited(u, y, dt, opts).items()}
     t_id = time.perf_counter() - t1
-    fv = np.array([{"stable": 0, "neutral": 1, "unstable": 2}.get(c, 3)
-                   for c in ext["floquet_verdict"]])
-    a = {"sigma_fl": np.asarray(ext["sigma_fl"], float), "floquet_verdict": fv,
-         "sigma_id": np.asarray(ext["sigma_id"], float), f"coord:{p}": x,
-         "sigma_xid": r["sigma_id"], "verdict_xid": r["verdict_id"],
-         "sigma_lo_xid": r["sigma_lo"], "sigma_hi_xid": r["sigma_hi"], "rho_xid": r["rho_id"]}
+    a = {"sigma_fl": ext["sigma_fl"], "floquet_verdict": ext["floquet_verdict"],
+         "sigma_id": ext["sigma_id"],
+         **{f"coord:{q}": ax for q, ax in zip(names, ext["axes"])},
+         **{key: r[src].reshape(shape) for key, src in (
+             ("sigma_xid", "sigma_id"), ("verdict_xid", "verdict_id"),
+             ("sigma_lo_xid", "sigma_lo"), ("sigma_hi_xid", "sigma_hi"), ("rho_xid", "rho_id"),
+             ("order_xid", "order_id"), ("order_gap_xid", "order_gap"))}}
+    t1 = time.perf_counter()
     noisy = reidentify_arrays(u, y, dt, dataclasses.replace(opts, noise=args.noise))
+    t_noise = time.perf_counter() - t1
     k = min(6, len(x))
     r1 = reidentify_arrays(u[:k], y[:k], dt, opts, batch=1)
     steps_id = exc.periods * N * exc.n_rollouts
@@ -344,8 +380,9 @@ def direct_study(name: str, args, out: Path) -> dict:
                           (t_exp - t_first) / max(1, len(x) - b),
                       "identify_s_incl_compile": t_id_first,
                       "identify_s_per_cell_compiled": t_id / len(x),
-                      "thesis_sweep_timing_in_exact_json": ext.get("timing")},
-           "noise": {"fraction": args.noise, "metrics": metrics({**a, **noisy})["excited"]},
+                      "thesis_sweep_timing_in_exact_json": ext["timing"]},
+           "noise": {"fraction": args.noise, "seconds": t_noise,
+                     "metrics": metrics({**a, **noisy})["excited"]},
            "reproducibility": {
                "cells": k,
                "max_abs_rho_diff_batch1_vs_all": float(np.nanmax(np.abs(r1["rho_xid"]
@@ -353,9 +390,8 @@ def direct_study(name: str, args, out: Path) -> dict:
            "cost": {"steps_per_cell_excited": steps_id, "steps_per_cell_thesis": v.n_steps,
                     "step_ratio_excited_over_thesis": steps_id / v.n_steps}}
     row["values"] = {key: np.asarray(val).tolist() for key, val in a.items()
-                     if key not in ("floquet_verdict",)}
-    row["values"].update(order_xid=r["order_id"].tolist(), order_gap_xid=r["order_gap"].tolist(),
-                         sigma_xid_noise=np.asarray(noisy["sigma_xid"]).tolist())
+                     if key != "floquet_verdict"}
+    row["values"]["sigma_xid_noise"] = np.asarray(noisy["sigma_xid"]).reshape(shape).tolist()
     row["figure"] = str(figure(name, spec, a, noisy, out / f"{name}.png"))
     return row
 
@@ -537,7 +573,7 @@ def main(argv=None) -> int:
     report.setdefault("studies", {})
     for name in args.studies:
         print(f"[identification_study] {name}", file=sys.stderr)
-        direct = args.direct and args.exact and len(STUDIES[name]["axes"]) == 1
+        direct = args.direct and args.exact
         report["studies"][name] = (direct_study if direct else run_study)(name, args, out)
         path.write_text(json.dumps(report, indent=1, default=str))
     if args.checks:

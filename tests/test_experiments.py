@@ -76,3 +76,32 @@ def test_identification_study_smoke_and_its_exc_overrides(tmp_path):
                            capture_output=True, text=True, timeout=300, cwd=ROOT)
         lines = [ln for ln in r.stderr.splitlines() if "--exc" in ln]
         assert r.returncode == 2 and len(lines) == 1 and field in lines[0], r.stderr[-2000:]
+
+
+@pytest.mark.slow  # one compile of the designed experiment and the identification, ~1.5 min
+def test_identification_study_direct_map_against_the_committed_exact_values(tmp_path):
+    """The direct (sweep-free) path on a 2-D study: every 8th point of each axis of the
+    committed map2d (exact exponents from its Floquet sweep) is flown with the designed
+    experiment and identified; the identified exponents must match those exact ones
+    (an independent computation: the monodromy of the hover orbit) and keep the grid."""
+    import json
+
+    import numpy as np
+
+    exact = ROOT / "experiments" / "results" / "identification" / "identification.json"
+    script = str(ROOT / "experiments" / "identification_study.py")
+    r = subprocess.run([sys.executable, script, "--direct", "--studies", "map2d", "--every",
+                        "8", "--exact", str(exact), "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=900, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-2000:]
+    row = json.loads((tmp_path / "identification.json").read_text())["studies"]["map2d"]
+    ref = json.loads(exact.read_text())["studies"]["map2d"]["values"]
+    val = row["values"]
+    assert row["n_cells"] == 4 and np.shape(val["sigma_xid"]) == (2, 2)
+    for axis in ("coord:dihedral_deg", "coord:carrier_z_m"):
+        assert val[axis] == ref[axis][::8]
+    sfl = np.asarray(ref["sigma_fl"])[::8, ::8]
+    sx = np.asarray(val["sigma_xid"])
+    assert np.all(np.abs(sx - sfl) <= np.maximum(0.1 * np.abs(sfl), 0.005)), (sx, sfl)
+    assert np.array_equal(np.asarray(val["verdict_xid"]), np.where(sfl > 0, 2, 0))
+    assert row["analysis"]["exc_records"] == 8 and (tmp_path / "map2d.png").exists()
