@@ -340,6 +340,10 @@ def direct_study(name: str, args, out: Path) -> dict:
     us, ys, t_first = [], [], None
     if args.records:
         rec = np.load(args.records)
+        if "x" in rec and not (rec["x"].size == x.size
+                               and np.allclose(rec["x"].reshape(x.shape), x)):
+            raise SystemExit(f"--records {args.records}: its cells differ from the --exact grid "
+                             f"of {name}")
         us, ys, t_first = [rec["u"]], [rec["y"]], 0.0
     for s in range(0, len(x) if not args.records else 0, b):
         xs = np.concatenate([x[s:s + b], np.repeat(x[-1:], max(0, s + b - len(x)), axis=0)])
@@ -375,9 +379,11 @@ def direct_study(name: str, args, out: Path) -> dict:
     row = {"n_cells": len(x), "mode": "direct (no sweep)", "exact_and_thesis_from": args.exact,
            "device": f"{jax.devices()[0].platform}", "analysis": an.to_dict(),
            "dt_identification_s": dt, "metrics": metrics(a),
-           "timing": {"experiment_s_incl_compile": t_exp, "first_batch_s_incl_compile": t_first,
-                      "experiment_s_per_cell_after_compile":
-                          (t_exp - t_first) / max(1, len(x) - b),
+           "timing": {**({"records_from": args.records} if args.records else {
+                          "experiment_s_incl_compile": t_exp,
+                          "first_batch_s_incl_compile": t_first,
+                          "experiment_s_per_cell_after_compile":
+                              (t_exp - t_first) / max(1, len(x) - b)}),
                       "identify_s_incl_compile": t_id_first,
                       "identify_s_per_cell_compiled": t_id / len(x),
                       "thesis_sweep_timing_in_exact_json": ext["timing"]},

@@ -78,11 +78,14 @@ class IdentifyOptions:
     (1 + cv_tol) x the best + cv_floor (the floor: noise-free data, where every order above
     the true one predicts to round-off). detrend: per record (``sysid``). noise: sensor
     noise added to the outputs, a fraction of each channel's standard deviation (fixed draws from
-    ``noise_seed``). samples_per_period, phase: with q > 1 samples per period the
-    stroboscopic data are the samples ``phase::q`` (``stroboscopic``; False: every sample,
-    an LTI fit at dt = T / q). lifted: identify the lifted period-to-period system instead
-    (`identify_excited` step 3'; every sample used, exact for a periodic system). hold:
-    samples an input value is held (the experiment's; default q), for ``lifted``.
+    ``noise_seed``: one draw of a cell's (records, samples, outputs) shape, the same for every
+    cell of a batch, so that a cell's noisy answer does not depend on the batch it is
+    identified in - common random numbers across designs). samples_per_period, phase: with
+    q > 1 samples per period the stroboscopic data are the samples ``phase::q``
+    (``stroboscopic``; False: every sample, an LTI fit at dt = T / q). lifted: identify the
+    lifted period-to-period system instead (`identify_excited` step 3'; every sample used,
+    exact for a periodic system). hold: samples an input value is held (the experiment's;
+    default q), for ``lifted``.
     """
 
     max_order: int = 12
@@ -147,9 +150,9 @@ def _prepare(u, y, dt: float, opts: IdentifyOptions):
     def sd(y):
         return jnp.std(y.reshape(y.shape[:-3] + (-1, l)), axis=-2)
 
-    if opts.noise:
+    if opts.noise:  # one draw per cell's shape, broadcast over the batch (batch-invariant)
         key = jax.random.PRNGKey(opts.noise_seed)
-        y = y + opts.noise * sd(y)[..., None, None, :] * jax.random.normal(key, y.shape,
+        y = y + opts.noise * sd(y)[..., None, None, :] * jax.random.normal(key, y.shape[-3:],
                                                                             y.dtype)
     w = 1.0 / jnp.maximum(sd(y), 1e-300)
     return u, y, dt, w, finite

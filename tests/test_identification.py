@@ -110,6 +110,24 @@ def test_sensor_noise_one_percent_keeps_the_verdict(data):
     assert abs(float(r["sigma_id"]) - np.log(1.04) / DT) < 0.1 * np.log(1.04) / DT
 
 
+def test_sensor_noise_does_not_depend_on_the_batch(data):
+    """A cell's noisy answer is the same alone and in a batch (its noise draw is its own
+    shape's, not a slice of the batch's), at either position."""
+    import dataclasses
+
+    u, y = data
+    A, B, C, D = _system(seed=3)
+    u2, y2 = _records(A, B, C, D, seed=4)
+    opts = dataclasses.replace(OPTS, noise=0.01)
+    alone = [identification.identify_excited(uu, yy, DT, opts) for uu, yy in ((u, y), (u2, y2))]
+    both = identification.identify_excited(np.stack([u2, u]), np.stack([y2, y]), DT, opts)
+    for k, i in ((0, 1), (1, 0)):
+        assert abs(float(both["rho_id"][i]) - float(alone[k]["rho_id"])) < 1e-10
+        assert int(both["order_id"][i]) == int(alone[k]["order_id"])
+    assert float(alone[0]["rho_id"]) != float(identification.identify_excited(
+        u, y, DT, OPTS)["rho_id"])  # the noise is there
+
+
 def test_stroboscopic_sampling_of_a_periodic_system_gives_the_floquet_multipliers():
     """x_{k+1} = A_{k mod q} x_k + B_{k mod q} u, input held per period: sampled once per
     period at any phase, the identified z are eig(A_{q-1} ... A_0) (the monodromy)."""
