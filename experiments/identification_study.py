@@ -69,6 +69,9 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--n", type=int, default=101, help="points of the 1-D studies")
     p.add_argument("--n-map", type=int, default=32, help="points per axis of map2d")
     p.add_argument("--noise", type=float, default=0.01, help="sensor noise re-identification")
+    p.add_argument("--noise-seeds", type=int, default=1, metavar="K",
+                   help="re-identify with the noise of seeds 1..K (each one realization shared "
+                        "by every cell) and store each seed's metrics and their range")
     p.add_argument("--exact", default=None, metavar="JSON",
                    help="take the exact growth rates from an earlier run of the same grid "
                         "instead of computing the Floquet multipliers here (they dominate the "
@@ -252,7 +255,8 @@ def run_study(name: str, args, out: Path) -> dict:
     opts = an.identify_options()
     noisy = reidentify(ev, a, dataclasses.replace(opts, noise=args.noise))
     row["noise"] = {"fraction": args.noise, "seconds": time.perf_counter() - t1,
-                    "metrics": metrics({**a, **noisy})["excited"]}
+                    "metrics": metrics({**a, **noisy})["excited"],
+                    **noise_seeds(args, a, opts, lambda o: reidentify(ev, a, o))}
     # reproducibility: identification batch 1 / 3 vs all at once
     t1 = time.perf_counter()
     k = min(6, int(np.asarray(a["exc_u"]).reshape((-1,) + a["exc_u"].shape[-3:]).shape[0]))
@@ -388,7 +392,8 @@ def direct_study(name: str, args, out: Path) -> dict:
                       "identify_s_per_cell_compiled": t_id / len(x),
                       "thesis_sweep_timing_in_exact_json": ext["timing"]},
            "noise": {"fraction": args.noise, "seconds": t_noise,
-                     "metrics": metrics({**a, **noisy})["excited"]},
+                     "metrics": metrics({**a, **noisy})["excited"],
+                     **noise_seeds(args, a, opts, lambda o: reidentify_arrays(u, y, dt, o))},
            "reproducibility": {
                "cells": k,
                "max_abs_rho_diff_batch1_vs_all": float(np.nanmax(np.abs(r1["rho_xid"]
@@ -400,6 +405,23 @@ def direct_study(name: str, args, out: Path) -> dict:
     row["values"]["sigma_xid_noise"] = np.asarray(noisy["sigma_xid"]).reshape(shape).tolist()
     row["figure"] = str(figure(name, spec, a, noisy, out / f"{name}.png"))
     return row
+
+
+def noise_seeds(args, a: dict, opts, reid) -> dict:
+    """Noise seeds 2..K beside seed 1 (``--noise-seeds K``): each seed's metrics with noise
+    and, over seeds 1..K, the range of the agreement and of the within-10 % fraction."""
+    import dataclasses
+
+    if args.noise_seeds <= 1:
+        return {}
+    rows = [metrics({**a, **reid(dataclasses.replace(opts, noise=args.noise, noise_seed=k))})
+            ["excited"] for k in range(1, args.noise_seeds + 1)]
+    out = {"seeds": {str(k + 1): r for k, r in enumerate(rows)}}
+    for key in ("agree_fraction", "exponent_within_10pct_or_0.005", "wrong_cells",
+                "uncertain_cells"):
+        vals = [r[key] for r in rows]
+        out[f"{key}_range_over_seeds"] = [min(vals), max(vals)]
+    return out
 
 
 def reidentify_arrays(u, y, dt, opts, batch=None) -> dict:
