@@ -239,8 +239,7 @@ def run_study(name: str, args, out: Path) -> dict:
         if not np.allclose(ext["values"], a[f"coord:{p}"]):
             raise SystemExit(f"--exact {args.exact}: its {name} grid differs from this one")
         a["sigma_fl"] = np.asarray(ext["sigma_fl"], float)
-        a["floquet_verdict"] = np.array([{"stable": 0, "neutral": 1, "unstable": 2}.get(x, 3)
-                                         for x in ext["floquet_verdict"]])
+        a["floquet_verdict"] = floquet_codes(ext["floquet_verdict"])
     if "sigma_fl" not in a:  # (--smoke: no exact values)
         a["sigma_fl"] = np.full(np.shape(a["sigma_xid"]), np.nan)
         a["floquet_verdict"] = np.full(np.shape(a["sigma_xid"]), 3)
@@ -254,9 +253,9 @@ def run_study(name: str, args, out: Path) -> dict:
     t1 = time.perf_counter()
     opts = an.identify_options()
     noisy = reidentify(ev, a, dataclasses.replace(opts, noise=args.noise))
-    row["noise"] = {"fraction": args.noise, "seconds": time.perf_counter() - t1,
-                    "metrics": metrics({**a, **noisy})["excited"],
-                    **noise_seeds(args, a, opts, lambda o: reidentify(ev, a, o))}
+    m = metrics({**a, **noisy})["excited"]
+    row["noise"] = {"fraction": args.noise, "seconds": time.perf_counter() - t1, "metrics": m,
+                    **noise_seeds(args, a, opts, lambda o: reidentify(ev, a, o), m)}
     # reproducibility: identification batch 1 / 3 vs all at once
     t1 = time.perf_counter()
     k = min(6, int(np.asarray(a["exc_u"]).reshape((-1,) + a["exc_u"].shape[-3:]).shape[0]))
@@ -286,6 +285,13 @@ def run_study(name: str, args, out: Path) -> dict:
     return row
 
 
+def floquet_codes(names) -> np.ndarray:
+    """Stored Floquet verdict names -> `hphjax.orbit.VERDICTS` codes (3: anything else)."""
+    from hphjax.orbit import VERDICTS
+
+    return np.array([VERDICTS.index(c) if c in VERDICTS else 3 for c in names])
+
+
 def exact_source(name: str, path: str, every: int, axes) -> dict:
     """The exact (and thesis-method) values of a study's grid from an earlier run: a
     thesis_studies JSON (1-D: its ``fine`` grid) or an identification_study JSON (any grid:
@@ -298,11 +304,10 @@ def exact_source(name: str, path: str, every: int, axes) -> dict:
     sl = (slice(None, None, every),) * len(axes)
     if "grids" in src:  # thesis_studies: {values, sigma_fl, sigma_id, floquet_verdict}
         g = src["grids"]["fine"]
-        code = {"stable": 0, "neutral": 1, "unstable": 2}
         return {"axes": [np.asarray(g["values"], float)[sl]],
                 "sigma_fl": np.asarray(g["sigma_fl"], float)[sl],
                 "sigma_id": np.asarray(g["sigma_id"], float)[sl],
-                "floquet_verdict": np.array([code.get(c, 3) for c in g["floquet_verdict"]])[sl],
+                "floquet_verdict": floquet_codes(g["floquet_verdict"])[sl],
                 "timing": g.get("timing")}
     val = src["values"]
     sfl = np.asarray(val["sigma_fl"], float)[sl]
@@ -377,6 +382,7 @@ def direct_study(name: str, args, out: Path) -> dict:
     t1 = time.perf_counter()
     noisy = reidentify_arrays(u, y, dt, dataclasses.replace(opts, noise=args.noise))
     t_noise = time.perf_counter() - t1
+    m_noise = metrics({**a, **noisy})["excited"]
     k = min(6, len(x))
     r1 = reidentify_arrays(u[:k], y[:k], dt, opts, batch=1)
     steps_id = exc.periods * N * exc.n_rollouts
@@ -391,9 +397,9 @@ def direct_study(name: str, args, out: Path) -> dict:
                       "identify_s_incl_compile": t_id_first,
                       "identify_s_per_cell_compiled": t_id / len(x),
                       "thesis_sweep_timing_in_exact_json": ext["timing"]},
-           "noise": {"fraction": args.noise, "seconds": t_noise,
-                     "metrics": metrics({**a, **noisy})["excited"],
-                     **noise_seeds(args, a, opts, lambda o: reidentify_arrays(u, y, dt, o))},
+           "noise": {"fraction": args.noise, "seconds": t_noise, "metrics": m_noise,
+                     **noise_seeds(args, a, opts, lambda o: reidentify_arrays(u, y, dt, o),
+                                   m_noise)},
            "reproducibility": {
                "cells": k,
                "max_abs_rho_diff_batch1_vs_all": float(np.nanmax(np.abs(r1["rho_xid"]
@@ -407,14 +413,16 @@ def direct_study(name: str, args, out: Path) -> dict:
     return row
 
 
-def noise_seeds(args, a: dict, opts, reid) -> dict:
-    """Noise seeds 2..K beside seed 1 (``--noise-seeds K``): each seed's metrics with noise
-    and, over seeds 1..K, the range of the agreement and of the within-10 % fraction."""
+def noise_seeds(args, a: dict, opts, reid, done: dict) -> dict:
+    """Seeds 1..K of the noise (``--noise-seeds K``): each seed's metrics with noise and their
+    range (agreement, within-10 % fraction, wrong and uncertain cells). ``done``: the metrics
+    already found with ``opts.noise_seed`` (not identified again)."""
     import dataclasses
 
     if args.noise_seeds <= 1:
         return {}
-    rows = [metrics({**a, **reid(dataclasses.replace(opts, noise=args.noise, noise_seed=k))})
+    rows = [done if k == opts.noise_seed else
+            metrics({**a, **reid(dataclasses.replace(opts, noise=args.noise, noise_seed=k))})
             ["excited"] for k in range(1, args.noise_seeds + 1)]
     out = {"seeds": {str(k + 1): r for k, r in enumerate(rows)}}
     for key in ("agree_fraction", "exponent_within_10pct_or_0.005", "wrong_cells",
