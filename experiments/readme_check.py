@@ -63,7 +63,8 @@ CHECKS = [
           "torque within 2 % of steady from {} s", "{:.2f}"),
     Check("stability exact radius", f"stability {NOGROUND} --order 3", "floquet.spectral_radius",
           "stable, max multiplier {} per 1.5 s", "{:.3f}"),
-    Check("stability identified radius", f"stability {NOGROUND} --order 3", "spectral_radius",
+    Check("stability identified radius", f"stability {NOGROUND} --order 3",
+          "identified.spectral_radius",
           "max abs(z) {} per 0.05 s", "{:.4f}"),
 ]
 

@@ -92,16 +92,18 @@ def section_forces(p: NpProps, theta, UT, UR, UP, opts):
     U2 = UT * UT + UR * UR + UP * UP
     phi = np.arctan2(UP, UT)  # 0 at UT = UP = 0, as the JAX safe branch
     alpha = theta - phi
+    still = (UT == 0.0) & (UP == 0.0)  # cos, sin phi as the direction of (UT, UP)
+    u_ip = np.sqrt(np.where(still, 1.0, UT * UT + UP * UP))
+    c, s = np.where(still, 1.0, UT / u_ip), np.where(still, 0.0, UP / u_ip)
     q = 0.5 * opts.rho * U2 * (p.chord * p.dr)
     a_zl = alpha - p.alpha0  # from zero lift (eq. 2.41)
     attached = (UT > 0.0) & (np.abs(a_zl) <= p.cl_max / p.cl_alpha)
     cl_att = p.cl_alpha * a_zl
     cd_att = p.cd0 + p.k * cl_att * cl_att
-    cd_stall = p.cd0 + p.cd90 * np.sin(alpha) ** 2
+    cd_stall = p.cd0 + p.cd90 * (np.sin(theta) * c - np.cos(theta) * s) ** 2
     cl = np.where(attached, cl_att, 0.0)
     cd = np.where(attached, cd_att, cd_stall)
     L, D = q * cl, q * cd
-    c, s = np.cos(phi), np.sin(phi)
     return -D * c - L * s, -D * s + L * c
 
 

@@ -18,8 +18,11 @@ Attached: Cl = Cl_alpha (alpha - alpha0) (2.41, with the section's zero-lift ang
           table Cl, Cd(alpha, Re)
           L, D = 1/2 rho U^2 S (Cl, Cd)                          (2.42-2.43)
           (Fx, Fz) = (-D cos phi - L sin phi, -D sin phi + L cos phi)   (2.46-2.48)
-Using atan2 for phi makes (cos phi, sin phi) the direction of (UT, UP) in every quadrant,
-so drag always opposes the element's in-plane velocity: this covers both of the thesis's
+Using atan2 for phi makes (cos phi, sin phi) the direction of (UT, UP) in every quadrant
+(computed as (UT, UP) / sqrt(UT^2 + UP^2), and sin alpha by the angle-difference formula:
+no trigonometric call per element and step besides atan2; sin and cos of the pitch are
+constant over a rollout), so drag always opposes the element's
+in-plane velocity: this covers both of the thesis's
 rotation matrices (2.46 for forward, 2.47 for counter-rotating/negative velocities).
 Closed-form inflow (2.50, 2.53, Leishman 3.131): derived from the linear lift curve, so a
 cambered section enters them with its pitch from zero lift, theta - alpha0 (eq. 2.50 as
@@ -145,6 +148,12 @@ def section_forces(props: ElementProps, theta, UT, UR, UP, opts: AeroOptions):
     still = (UT == 0.0) & (UP == 0.0)
     phi = jnp.where(still, 0.0, jnp.arctan2(jnp.where(still, 0.0, UP), jnp.where(still, 1.0, UT)))
     alpha = theta - phi  # (2.40)
+    # cos phi, sin phi of (2.46-2.48) as the direction of (UT, UP) (the same angle, without
+    # two more transcendentals per element: they and sin alpha were half of the step on the
+    # CPU), (1, 0) at rest like phi = 0 there; sin alpha = sin theta cos phi - cos theta sin phi
+    u_ip = jnp.sqrt(jnp.where(still, 1.0, UT * UT + UP * UP))
+    cphi = jnp.where(still, 1.0, UT / u_ip)
+    sphi = jnp.where(still, 0.0, UP / u_ip)
     S = props.chord * props.dr
     q = 0.5 * opts.rho * U2 * S
     if props.table is None:
@@ -159,11 +168,11 @@ def section_forces(props: ElementProps, theta, UT, UR, UP, opts: AeroOptions):
         attached = (UT > 0.0) & (alpha_deg >= a_tab[0]) & (alpha_deg <= a_tab[-1])
         re = jnp.sqrt(U2 + 1e-30) * props.chord / opts.nu
         cl_att, cd_att = _interp_table(props.table, alpha_deg, re)
-    cd_stall = props.cd0 + props.cd90 * jnp.sin(alpha) ** 2
+    sin_alpha = jnp.sin(theta) * cphi - jnp.cos(theta) * sphi
+    cd_stall = props.cd0 + props.cd90 * sin_alpha**2
     cl = jnp.where(attached, cl_att, 0.0)
     cd = jnp.where(attached, cd_att, cd_stall)
     L, D = q * cl, q * cd  # (2.42-2.43)
-    cphi, sphi = jnp.cos(phi), jnp.sin(phi)
     Fx = -D * cphi - L * sphi  # (2.46-2.48)
     Fz = -D * sphi + L * cphi
     return Fx, Fz, dict(alpha=alpha, phi=phi, cl=cl, cd=cd, stalled=~attached)
