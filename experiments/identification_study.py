@@ -75,8 +75,9 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--exact", default=None, metavar="JSON",
                    help="take the exact growth rates from an earlier run of the same grid "
                         "instead of computing the Floquet multipliers here (they dominate the "
-                        "CPU time): a thesis_studies JSON (1-D studies, its fine grid) or an "
-                        "identification.json (any study, e.g. map2d)")
+                        "CPU time): a thesis_studies JSON (1-D studies, its fine grid), an "
+                        "identification.json (any study, e.g. map2d) or a sweep store folder "
+                        "of the study's axes (hphjax sweep --floquet --out FOLDER)")
     p.add_argument("--direct", action="store_true",
                    help="without the sweep: the designed experiment vmapped over the grid and "
                         "identified, the exact AND the thesis method's values taken from "
@@ -294,14 +295,29 @@ def floquet_codes(names) -> np.ndarray:
 
 def exact_source(name: str, path: str, every: int, axes) -> dict:
     """The exact (and thesis-method) values of a study's grid from an earlier run: a
-    thesis_studies JSON (1-D: its ``fine`` grid) or an identification_study JSON (any grid:
-    the study's stored values, the exact ones from that run's Floquet sweep). Every
+    thesis_studies JSON (1-D: its ``fine`` grid), an identification_study JSON (any grid:
+    the study's stored values, the exact ones from that run's Floquet sweep) or a sweep store
+    folder of the same axes (``hphjax sweep --floquet``: its results.npz). Every
     ``every``-th point along each axis. Returns axis values, sigma_fl, sigma_id (grid
     shape), floquet_verdict codes and the earlier run's timing."""
+    sl = (slice(None, None, every),) * len(axes)
+    if Path(path).is_dir():  # a sweep store (hphjax sweep --floquet) of the study's grid
+        meta = json.loads((Path(path) / "results.json").read_text())
+        if meta["dims"] != [q for q, _, _ in axes]:
+            raise SystemExit(f"--exact {path}: its axes {meta['dims']} are not {name}'s")
+        a = np.load(Path(path) / "results.npz")
+        names = {int(k): v for k, v in meta["floquet_verdict_codes"].items()} \
+            if isinstance(meta["floquet_verdict_codes"], dict) else \
+            dict(enumerate(meta["floquet_verdict_codes"]))
+        return {"axes": [np.asarray(a[f"coord:{q}"], float)[::every] for q, _, _ in axes],
+                "sigma_fl": np.asarray(a["sigma_fl"], float)[sl],
+                "sigma_id": np.asarray(a["sigma_id"], float)[sl],
+                "floquet_verdict": floquet_codes([names.get(int(c), "") for c in np.ravel(
+                    a["floquet_verdict"][sl])]).reshape(a["floquet_verdict"][sl].shape),
+                "timing": meta.get("timing")}
     src = json.loads(Path(path).read_text())["studies"].get(name)
     if src is None:
         raise SystemExit(f"--exact {path}: no study {name!r} in it")
-    sl = (slice(None, None, every),) * len(axes)
     if "grids" in src:  # thesis_studies: {values, sigma_fl, sigma_id, floquet_verdict}
         g = src["grids"]["fine"]
         return {"axes": [np.asarray(g["values"], float)[sl]],

@@ -64,8 +64,8 @@ CHECKS = [
     Check("stability exact radius", f"stability {NOGROUND} --order 3", "floquet.spectral_radius",
           "stable, max multiplier {} per 1.5 s", "{:.3f}"),
     Check("stability identified radius", f"stability {NOGROUND} --order 3",
-          "identified.spectral_radius",
-          "max abs(z) {} per 0.05 s", "{:.4f}"),
+          "identified.spectral_radius",  # ill-conditioned (README): two decimals
+          "max abs(z) {} per 0.05 s", "{:.2f}"),
 ]
 
 

@@ -16,6 +16,10 @@ returning a JSON-able dict; `plot_suite` draws the figures.
   (``compiled.memory_analysis()``).
 * `scaling`: cost vs batch, elements per blade (the simulator rebuilt), simulated time and
   devices.
+* `step_profile`: where one rollout step's time goes, op by op: the compiled rollout run
+  under ``jax.profiler``, each XLA op's (fusion's) time per vehicle-step with the hphjax /
+  MJX functions whose code it holds (from the compiled module's stack frames), and the
+  shares by source file.
 
 Timings: ``compile_s`` is ``jit(...).lower(...).compile()`` (with JAX's persistent cache a
 second run may read it from disk); ``run_s`` is the best of ``repeat`` calls after a
@@ -32,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-SUITES = ("rollout", "peers", "map", "grad", "scaling")
+SUITES = ("rollout", "peers", "map", "grad", "scaling", "profile")
 
 
 # --------------------------------------------------------------------------- helpers
@@ -679,9 +683,145 @@ def with_elements(vehicle, n: int):
 # --------------------------------------------------------------------------- figures
 
 
+# --------------------------------------------------------------------------- 6. op profile
+
+
+def _hlo_sources(hlo_text: str) -> dict[str, list[str]]:
+    """Instruction name -> {"sources": the functions its code comes from ("file.py:function",
+    the innermost hphjax / mujoco frame of every instruction of its fused computation, or of
+    itself, most frequent first; [] where the module text has no stack frames), "scope": its
+    JAX op name inside the loop body (e.g. ``fwd_position/vmap(jit(cross))/mul``)}, for
+    every instruction of an optimized HLO module's text (its FileNames / FunctionNames /
+    FileLocations / StackFrames tables and op_name metadata)."""
+    import re
+    from collections import Counter
+
+    def table(name: str) -> dict[int, str]:
+        m = re.search(rf"^{name}\n(.*?)(?:\n\n|\Z)", hlo_text, re.S | re.M)
+        return dict(re.findall(r"^(\d+) (.*)$", m.group(1), re.M)) if m else {}
+
+    files = {int(k): v.strip('"') for k, v in table("FileNames").items()}
+    funcs = {int(k): v.strip('"') for k, v in table("FunctionNames").items()}
+    locs = {int(k): (int(re.search(r"file_name_id=(\d+)", v).group(1)),
+                     int(re.search(r"function_name_id=(\d+)", v).group(1)))
+            for k, v in table("FileLocations").items()}
+    frames = {int(k): (int(re.search(r"file_location_id=(\d+)", v).group(1)),
+                       int(m.group(1)) if (m := re.search(r"parent_frame_id=(\d+)", v))
+                       else 0)
+              for k, v in table("StackFrames").items()}
+
+    def where(frame: int) -> str | None:
+        seen = 0
+        while frame in frames and seen < 64:  # innermost frame in hphjax or mujoco
+            loc, frame = frames[frame][0], frames[frame][1]
+            seen += 1
+            f, fn = locs.get(loc, (0, 0))
+            path = files.get(f, "")
+            for pkg in ("hphjax/", "mujoco/"):
+                if pkg in path:
+                    return f"{path[path.rindex(pkg):]}:{funcs.get(fn, '?')}"
+        return None
+
+    comps: dict[str, Counter] = {}
+    cur = None
+    calls: dict[str, str] = {}
+    names: set[str] = set()
+    scope: dict[str, str] = {}
+    for line in hlo_text.splitlines():
+        if m := re.match(r"^(?:ENTRY )?%(\S+) .*\{$", line):
+            cur = m.group(1)
+            comps[cur] = Counter()
+            continue
+        if m := re.match(r"^\s+(?:ROOT )?%(\S+) = .*", line):
+            names.add(m.group(1))
+            if (o := re.search(r'op_name="([^"]*)"', line)):
+                scope[m.group(1)] = o.group(1).split("while/body/")[-1]
+            if (c := re.search(r"calls=%([\w.\-]+)", line)):
+                calls[m.group(1)] = c.group(1)
+            if cur is not None and (fr := re.search(r"stack_frame_id=(\d+)", line)):
+                w = where(int(fr.group(1)))
+                if w:
+                    comps[cur][w] += 1
+                    comps.setdefault("%" + m.group(1), Counter())[w] += 1
+    out = {}
+    for op in names:
+        c = comps.get(calls.get(op, ""), Counter()) or comps.get("%" + op, Counter())
+        out[op] = {"sources": [w for w, _ in c.most_common(4)], "scope": scope.get(op, "")}
+    return out
+
+
+def _norm(name: str) -> str:
+    return name.replace(".", "_").replace("-", "_")
+
+
+def step_profile(sim, batch: int = 32, steps: int = 200, top: int = 15) -> dict:
+    """Where the rollout step's time goes, op by op (suite 6), on one device.
+
+    Runs ``vmap(sim.rollout)`` of ``batch`` designs for ``steps`` steps once under
+    ``jax.profiler.trace`` and sums each XLA op's event time (on CPU the thunks of the
+    compiled program, on GPU its kernels). Returns ``run_s`` and ``us_per_vehicle_step``
+    (best untraced call), ``traced_run_s``, ``op_us_per_vehicle_step`` (the ops' summed
+    time under the profiler, which slows them: their shares are what it measures),
+    ``ops``: the ``top`` ops by time, each with ``us_per_vehicle_step`` (traced),
+    ``share`` (of the ops' sum), ``calls``, ``sources`` and ``scope`` (`_hlo_sources`),
+    and ``by_file``: the shares summed by the first source's file (``other``: none)."""
+    import collections
+    import glob
+
+    import jax
+
+    steps = _round_steps(sim, steps)
+    designs = jax.device_put(batch_designs(sim, batch), jax.local_devices()[0])
+    f = jax.jit(lambda d: jax.vmap(lambda x: sim.rollout(x, n_steps=steps))(d).pos[:, -1])
+    c = f.lower(designs).compile()
+    jax.block_until_ready(c(designs))
+    run_s = math.inf  # untraced (the profiler slows the ops down): best of 2
+    for _ in range(2):
+        t0 = time.perf_counter()
+        jax.block_until_ready(c(designs))
+        run_s = min(run_s, time.perf_counter() - t0)
+    sources = _hlo_sources(c.as_text())
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        with jax.profiler.trace(tmp):
+            jax.block_until_ready(c(designs))
+        wall = time.perf_counter() - t0
+        paths = glob.glob(f"{tmp}/**/*.xplane.pb", recursive=True)
+        from jax.profiler import ProfileData
+
+        pdata = ProfileData.from_file(paths[0])
+        dur: collections.Counter = collections.Counter()
+        n: collections.Counter = collections.Counter()
+        # the program's own ops only (not the executor's, Python's or the host's events);
+        # GPU kernels are named like their instructions with "." and "-" as "_"
+        # (control flow, whose events hold the ops of its body, left out)
+        known = {_norm(k): k for k in sources
+                 if not k.startswith(("while", "conditional", "call"))}
+        for plane in pdata.planes:
+            for line in plane.lines:
+                for ev in line.events:
+                    name = known.get(_norm(ev.name))
+                    if name is not None:
+                        dur[name] += ev.duration_ns
+                        n[name] += 1
+    vs = batch * steps
+    total = sum(dur.values())
+    ops = [{"name": k, "us_per_vehicle_step": v / 1e3 / vs, "share": v / total,
+            "calls": n[k], **sources[k]} for k, v in dur.most_common(top)]
+    by_file: collections.Counter = collections.Counter()
+    for k, v in dur.items():
+        src = sources[k]["sources"]
+        by_file[src[0].split(":")[0] if src else "other"] += v / total
+    return {"batch": batch, "steps": steps, "device": str(jax.local_devices()[0]),
+            "run_s": run_s, "us_per_vehicle_step": run_s * 1e6 / vs,
+            "traced_run_s": wall, "op_us_per_vehicle_step": total / 1e3 / vs,
+            "ops": ops, "by_file": dict(by_file.most_common())}
+
+
 def plot_suite(res: dict, out_dir: str | Path, prefix: str = "bench") -> list[Path]:
     """PNG figures of a suite result: ``{prefix}_scaling.png`` (log-log cost curves),
-    ``{prefix}_peers.png`` (vehicle-seconds per second), ``{prefix}_map_stages.png``."""
+    ``{prefix}_peers.png`` (vehicle-seconds per second), ``{prefix}_profile.png`` (the
+    step's top ops), ``{prefix}_map_stages.png``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -734,6 +874,28 @@ def plot_suite(res: dict, out_dir: str | Path, prefix: str = "bench") -> list[Pa
         fig.savefig(p, dpi=110)
         plt.close(fig)
         files.append(p)
+    pr = res.get("profile")
+    if pr and pr.get("ops"):
+        ops = pr["ops"][::-1]
+
+        def label(o):  # the hphjax functions, and MJX's stage (op scope) for the step's own
+            fns = [x.split(":")[-1].split(".<locals>")[0] for x in o["sources"][:2]]
+            stage = o.get("scope", "").removeprefix("closed_call/").split("/")[0]
+            if stage.startswith(("fwd_", "euler", "rungekutta")):
+                fns = [f"mjx.{stage}", *fns[:1]]
+            return f"{o['name']}  ({', '.join(dict.fromkeys(fns))})"
+
+        fig, ax = plt.subplots(figsize=(9.0, 0.32 * len(ops) + 1.6))
+        ax.barh([label(o) for o in ops], [100 * o["share"] for o in ops])
+        ax.set_xlabel("share of the step's op time (%)")
+        ax.tick_params(axis="y", labelsize=7)
+        ax.set_title(f"where a step's time goes, op by op (XLA fusions)\nbatch {pr['batch']}, "
+                     f"{pr['us_per_vehicle_step']:.1f} us per vehicle-step, {dev}", fontsize=9)
+        fig.tight_layout()
+        p = out_dir / f"{prefix}_profile.png"
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        files.append(p)
     mp = res.get("map")
     if mp and mp.get("stages"):
         st = {k: v for k, v in mp["stages"].items() if "[" not in k}
@@ -764,7 +926,7 @@ def run_suite(vehicle, suites: Sequence[str] = ("rollout",), *, batches=(1, 64, 
               grad_steps: int | None = None, elements: Sequence[int] = (),
               step_list: Sequence[int] = (), device_counts: Sequence[int] = (),
               scale_batch: int = 64, map_vehicle=None, map_end_to_end: bool = True,
-              progress: Callable[[str], None] | None = None) -> dict:
+              profile_batch: int = 32, progress: Callable[[str], None] | None = None) -> dict:
     """Run the named suites on one vehicle; one dict of every number (JSON-able).
 
     ``map_vehicle``: the vehicle of the map and gradient suites (default ``vehicle``;
@@ -799,5 +961,12 @@ def run_suite(vehicle, suites: Sequence[str] = ("rollout",), *, batches=(1, 64, 
                                  scale_batch, repeat, devices,
                                  rollout_rows=(res.get("rollout") or {}).get("table"),
                                  progress=progress)
+    if "profile" in suites:
+        res["profile"] = step_profile(sim, profile_batch, min(steps, 400))
+        if progress:
+            p = res["profile"]
+            progress(f"profile: {p['us_per_vehicle_step']:.2f} us per vehicle-step at batch "
+                     f"{p['batch']}; top ops: " + ", ".join(
+                         f"{o['name']} {100 * o['share']:.0f} %" for o in p["ops"][:3]))
     res["total_s"] = time.perf_counter() - t0
     return res

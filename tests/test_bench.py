@@ -6,6 +6,7 @@ No timing assertions: speed is measured by ``hphjax bench``, never by tests.
 
 import dataclasses
 import json
+import os
 
 import jax
 import jax.numpy as jnp
@@ -144,6 +145,28 @@ def test_c_peer_reproduces_mjx_trajectory(sim):
     assert c["max_abs_qpos_diff"] < bench.PEER_TOL, c
     assert c["lockstep_max_abs_diff"] < bench.PEER_TOL, c
     assert c["ok"]
+
+
+def test_step_profile_attributes_the_step_to_its_functions(sim):
+    """The op profile of a 2-vehicle, 20-step rollout: every counted op ran once per step
+    (the loop body's ops, no control-flow event holding others), the element BEMT is found
+    in the ops it was fused into, and the shares add up."""
+    steps = 20
+    p = bench.step_profile(sim, batch=2, steps=steps, top=10)
+    assert p["steps"] == steps and p["run_s"] > 0 and p["traced_run_s"] > 0
+    assert len(p["ops"]) == 10
+    for o in p["ops"]:
+        assert o["calls"] in (1, steps), o  # the step's ops, or the once-per-rollout set-up
+        assert not o["name"].startswith(("while", "conditional", "call")), o
+    assert sum(o["calls"] == steps for o in p["ops"]) >= 8
+    srcs = {s for o in p["ops"] for s in o["sources"]}
+    assert "hphjax/aero/bemt.py:section_forces" in srcs, srcs
+    assert "hphjax/aero/forces.py" in p["by_file"]
+    assert abs(sum(p["by_file"].values()) - 1.0) < 1e-9
+    assert sum(o["share"] for o in p["ops"]) <= 1.0 + 1e-12
+    # ops on at most every core at once: their summed time fits in the traced wall x cores
+    n_cores = os.cpu_count() or 1
+    assert p["op_us_per_vehicle_step"] * 2 * steps * 1e-6 <= p["traced_run_s"] * n_cores
 
 
 def _strict_json(path):

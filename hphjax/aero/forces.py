@@ -49,6 +49,12 @@ def element_props(v: Vehicle, index: Index, pitch=None, dtype=None) -> ElementPr
         alpha0=f(np.zeros_like(index.el_r) if index.alpha0 is None else index.alpha0))
 
 
+def _dot3(a: jax.Array, b: jax.Array) -> jax.Array:
+    """Row-wise dot product of (n, 3) arrays -> (n,), written out: XLA's CPU backend makes
+    ``jnp.sum(a * b, -1)`` a library reduction over the 3-axis that took 12 % of the step."""
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
+
+
 def aero_loads(mx: mjx.Model, index: Index, props: ElementProps, opts: AeroOptions,
                d: mjx.Data, ground_z: float = 0.0):
     """BEMT loads for the current state (after ``fwd_position`` and ``fwd_velocity``).
@@ -70,7 +76,7 @@ def aero_loads(mx: mjx.Model, index: Index, props: ElementProps, opts: AeroOptio
     vl = jnp.einsum("nji,nj->ni", R, v)  # element-frame velocity
     axis = R[:, :, 2]
     spin = jnp.asarray(index.spin[index.el_rotor], p.dtype)
-    omega_r = spin * jnp.sum(w * axis, axis=-1) * props.radius
+    omega_r = spin * _dot3(w, axis) * props.radius
     z_over_r = (p[:, 2] - ground_z) / props.radius
     Fx, Fz, diag = element_forces(props, props.pitch, vl[:, 0], vl[:, 1], vl[:, 2], omega_r,
                                   z_over_r, index.el_rotor, index.n_rotors, opts)
@@ -81,9 +87,9 @@ def aero_loads(mx: mjx.Model, index: Index, props: ElementProps, opts: AeroOptio
     hub = index.rotor_body[index.el_rotor]
     hub_axis = d.xmat[index.rotor_body][:, :, 2]  # (nr, 3)
     nr = index.n_rotors
-    thrust = jax.ops.segment_sum(jnp.sum(F * hub_axis[index.el_rotor], -1), index.el_rotor,
+    thrust = jax.ops.segment_sum(_dot3(F, hub_axis[index.el_rotor]), index.el_rotor,
                                  num_segments=nr)
-    moment = jnp.sum(jnp.cross(p - d.xpos[hub], F) * hub_axis[index.el_rotor], -1)
+    moment = _dot3(jnp.cross(p - d.xpos[hub], F), hub_axis[index.el_rotor])
     aero_torque = -jnp.asarray(index.spin, p.dtype) * jax.ops.segment_sum(
         moment, index.el_rotor, num_segments=nr)
     return xfrc, dict(thrust=thrust, aero_torque=aero_torque, **diag)

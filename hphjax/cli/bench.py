@@ -7,8 +7,9 @@
 Suites: ``rollout`` (throughput vs batch), ``peers`` (MJX vs MuJoCo C + numpy BEMT at
 ``--peer-batch``), ``map`` (a stability map, time by stage), ``grad`` (spectral-radius
 gradient vs forward), ``scaling`` (cost vs batch, elements per blade, simulated time,
-devices). On CPU ``--sharded`` splits the host into ``--host-devices`` XLA devices (default
-one per core) and shards the batch over them.
+devices), ``profile`` (the step's time op by op, with the functions each op comes from).
+On CPU ``--sharded`` splits the host into ``--host-devices`` XLA devices (default one per
+core) and shards the batch over them.
 """
 
 from __future__ import annotations
@@ -50,7 +51,8 @@ def check_bench_args(args) -> list[str]:
                         ("--check-steps", args.check_steps, 0),
                         ("--grad-cells", args.grad_cells, 1),
                         ("--floquet-newton", args.floquet_newton, 0),
-                        ("--scale-batch", args.scale_batch, 1)):
+                        ("--scale-batch", args.scale_batch, 1),
+                        ("--profile-batch", args.profile_batch, 1)):
         if x < lo:
             raise ConfigError(f"{flag}={x} is invalid: allowed >= {lo}")
     if any(b < 1 for b in args.batch):
@@ -98,7 +100,7 @@ def cmd_bench(args) -> dict:
         grad_newton=args.floquet_newton, grad_steps=args.floquet_steps,
         elements=elements, step_list=step_list, device_counts=dev_counts,
         scale_batch=args.scale_batch, map_vehicle=mv, map_end_to_end=not args.no_end_to_end,
-        progress=progress)
+        profile_batch=args.profile_batch, progress=progress)
     res["argv"] = sys.argv[1:]
     # the rollout table at the top level, as `hphjax bench` printed it before the suite
     if "rollout" in res:
@@ -125,7 +127,8 @@ def register(sub) -> None:
                                      "stages, gradient cost, scaling (JSON + figures)")
     add_vehicle_args(s)
     s.add_argument("--suite", default="rollout",
-                   help="comma-separated: rollout,peers,map,grad,scaling (default rollout)")
+                   help="comma-separated: rollout,peers,map,grad,scaling,profile (default "
+                        "rollout)")
     s.add_argument("--batch", type=int, nargs="+", default=[1, 64, 256],
                    help="rollout batch sizes (vehicles), e.g. 1 64 256 ... 65536")
     s.add_argument("--steps", type=int, default=2000, help="steps per rollout")
@@ -167,4 +170,8 @@ def register(sub) -> None:
     g.add_argument("--scale-devices", default="", help="device counts, e.g. 1,2")
     g.add_argument("--scale-batch", type=int, default=64,
                    help="batch of the elements / steps / devices curves")
+    g = s.add_argument_group("profile")
+    g.add_argument("--profile-batch", type=int, default=32,
+                   help="vehicles of the op profile of the step (one device, --steps up to "
+                        "400)")
     s.set_defaults(func=cmd_bench)
