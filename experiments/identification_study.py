@@ -358,9 +358,13 @@ def direct_study(name: str, args, out: Path) -> dict:
     exc, opts = an.excitation(), an.identify_options()
     N = orbit.period_steps(sim, base)
     dt = N // exc.samples_per_period * sim.dt
-    b = args.batch or 8
-    f = jax.jit(jax.vmap(lambda xi: excitation.experiment(
-        sim, _apply_values(sim, base, names, xi), exc, N)))
+    from hphjax.bench import shard_batch
+
+    devs = jax.local_devices()
+    b = (args.batch or 8) * len(devs)  # --batch cells per device, the batch over the devices
+    f, put = shard_batch(jax.vmap(lambda xi: excitation.experiment(
+        sim, _apply_values(sim, base, names, xi), exc, N)), devs)
+    f = jax.jit(f)
     t0 = time.perf_counter()
     us, ys, t_first = [], [], None
     if args.records:
@@ -372,7 +376,7 @@ def direct_study(name: str, args, out: Path) -> dict:
         us, ys, t_first = [rec["u"]], [rec["y"]], 0.0
     for s in range(0, len(x) if not args.records else 0, b):
         xs = np.concatenate([x[s:s + b], np.repeat(x[-1:], max(0, s + b - len(x)), axis=0)])
-        u, y = (np.asarray(a) for a in f(jnp.asarray(xs)))
+        u, y = (np.asarray(a) for a in f(put(jnp.asarray(xs))))
         n_keep = min(b, len(x) - s)
         us.append(u[:n_keep])
         ys.append(y[:n_keep])
@@ -403,7 +407,8 @@ def direct_study(name: str, args, out: Path) -> dict:
     r1 = reidentify_arrays(u[:k], y[:k], dt, opts, batch=1)
     steps_id = exc.periods * N * exc.n_rollouts
     row = {"n_cells": len(x), "mode": "direct (no sweep)", "exact_and_thesis_from": args.exact,
-           "device": f"{jax.devices()[0].platform}", "analysis": an.to_dict(),
+           "device": f"{jax.devices()[0].platform}", "devices": len(devs),
+           "cells_per_call": b, "analysis": an.to_dict(),
            "dt_identification_s": dt, "metrics": metrics(a),
            "timing": {**({"records_from": args.records} if args.records else {
                           "experiment_s_incl_compile": t_exp,

@@ -433,6 +433,16 @@ def identification(results: Path, records: list, root: Path, report_dir: Path) -
                              "experiments/results/identification --studies gamera_dihedral "
                              "da_vinci_carrier_z --n 101 --checks",
                              "identification/identification.json")
+    out += _identification_studies(s, report_dir)
+    s32 = _load(results, "identification_map32/identification.json", records, root)
+    if s32 is not None:  # the 32 x 32 map, its own run (README: the command)
+        out += _identification_studies(s32, report_dir)
+    return out
+
+
+def _identification_studies(s: Src, report_dir: Path) -> list[str]:
+    """Section 6's tables of one identification_study JSON."""
+    out = []
     try:
         out += [f"From `{s.rel}` (the identification engineer's experiment; device "
                 f"{s.txt('device')}, smoke: {s.txt('smoke')}).", ""]
@@ -451,7 +461,7 @@ def identification(results: Path, records: list, root: Path, report_dir: Path) -
             out += ["Checks (linearity, gradient of the identified radius):", ""]
             out += table(["check", "value"], rows)
     except (KeyError, TypeError, IndexError) as err:
-        out += [f"(identification.json in a format this report does not know: {err!r})", ""]
+        out += [f"({s.rel} in a format this report does not know: {err!r})", ""]
     return out
 
 

@@ -85,7 +85,7 @@ def _round_steps(sim, steps: int) -> int:
     return max(every, steps // every * every)
 
 
-def _sharded(f: Callable, devices) -> tuple[Callable, Callable]:
+def shard_batch(f: Callable, devices) -> tuple[Callable, Callable]:
     """(f over a 1-D mesh of ``devices`` when > 1, a function putting inputs there)."""
     import jax
 
@@ -122,7 +122,7 @@ def mjx_rollout_row(sim, batch: int, steps: int, repeat: int = 2, devices=None) 
         tr = jax.vmap(lambda x: sim.rollout(x, n_steps=steps))(d)
         return tr.pos[:, -1]
 
-    f, put = _sharded(f, devs)
+    f, put = shard_batch(f, devs)
     designs = put(designs)
     c, r, out = _timed(f, designs, repeat=repeat)
     return {"batch": gb, "devices": nd, "steps": steps, "compile_s": c, "run_s": r,
@@ -154,7 +154,7 @@ def mjx_bare_row(sim, batch: int, steps: int, repeat: int = 2, devices=None) -> 
         data, _ = jax.lax.scan(body, data, None, length=steps)
         return data.qpos[:3]
 
-    f, put = _sharded(jax.vmap(one), devs)
+    f, put = shard_batch(jax.vmap(one), devs)
     c, r, _ = _timed(f, put(designs), repeat=repeat)
     return {"batch": gb, "devices": nd, "steps": steps, "compile_s": c, "run_s": r,
             "steps_per_s": gb * steps / r, "vehicle_s_per_s": gb * steps * sim.dt / r}
@@ -358,7 +358,7 @@ def map_stages(sim, grid_specs: Sequence[str], analysis=None, batch: int | None 
     order = analysis.order
     i_rows = sysid.default_block_rows(order)
     dev0 = ev.devices[0]
-    mesh_f = _sharded  # the same 1-D mesh as the sweep
+    mesh_f = shard_batch  # the same 1-D mesh as the sweep
 
     def s_rollout(x):
         designs = jax.vmap(lambda v: sweep._apply_values(sim, ev.base, ev.names, v))(x)
