@@ -21,9 +21,9 @@ Attached: Cl = Cl_alpha (alpha - alpha0) (2.41, with the section's zero-lift ang
 Using atan2 for phi makes (cos phi, sin phi) the direction of (UT, UP) in every quadrant
 (computed as (UT, UP) / sqrt(UT^2 + UP^2), and sin alpha by the angle-difference formula:
 no trigonometric call per element and step besides atan2; sin and cos of the pitch are
-constant over a rollout), so drag always opposes the element's
-in-plane velocity: this covers both of the thesis's
-rotation matrices (2.46 for forward, 2.47 for counter-rotating/negative velocities).
+constant over a rollout), so drag always opposes the element's in-plane velocity: this
+covers both of the thesis's rotation matrices (2.46 for forward, 2.47 for
+counter-rotating/negative velocities).
 Closed-form inflow (2.50, 2.53, Leishman 3.131): derived from the linear lift curve, so a
 cambered section enters them with its pitch from zero lift, theta - alpha0 (eq. 2.50 as
 printed is the symmetric-section case alpha0 = 0).
@@ -149,8 +149,9 @@ def section_forces(props: ElementProps, theta, UT, UR, UP, opts: AeroOptions):
     phi = jnp.where(still, 0.0, jnp.arctan2(jnp.where(still, 0.0, UP), jnp.where(still, 1.0, UT)))
     alpha = theta - phi  # (2.40)
     # cos phi, sin phi of (2.46-2.48) as the direction of (UT, UP) (the same angle, without
-    # two more transcendentals per element: they and sin alpha were half of the step on the
-    # CPU), (1, 0) at rest like phi = 0 there; sin alpha = sin theta cos phi - cos theta sin phi
+    # two more transcendentals per element: with sin alpha, fused into and recomputed by every
+    # force-assembly kernel, they were a third of the CPU step), (1, 0) at rest like phi = 0
+    # there; sin alpha = sin theta cos phi - cos theta sin phi
     u_ip = jnp.sqrt(jnp.where(still, 1.0, UT * UT + UP * UP))
     cphi = jnp.where(still, 1.0, UT / u_ip)
     sphi = jnp.where(still, 0.0, UP / u_ip)
