@@ -306,9 +306,7 @@ def exact_source(name: str, path: str, every: int, axes) -> dict:
         if meta["dims"] != [q for q, _, _ in axes]:
             raise SystemExit(f"--exact {path}: its axes {meta['dims']} are not {name}'s")
         a = np.load(Path(path) / "results.npz")
-        names = {int(k): v for k, v in meta["floquet_verdict_codes"].items()} \
-            if isinstance(meta["floquet_verdict_codes"], dict) else \
-            dict(enumerate(meta["floquet_verdict_codes"]))
+        names = {int(k): v for k, v in meta["floquet_verdict_codes"].items()}
         return {"axes": [np.asarray(a[f"coord:{q}"], float)[::every] for q, _, _ in axes],
                 "sigma_fl": np.asarray(a["sigma_fl"], float)[sl],
                 "sigma_id": np.asarray(a["sigma_id"], float)[sl],

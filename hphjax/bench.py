@@ -680,13 +680,10 @@ def with_elements(vehicle, n: int):
     return config.vehicle_from_dict(d)
 
 
-# --------------------------------------------------------------------------- figures
-
-
 # --------------------------------------------------------------------------- 6. op profile
 
 
-def _hlo_sources(hlo_text: str) -> dict[str, list[str]]:
+def _hlo_sources(hlo_text: str) -> dict[str, dict]:
     """Instruction name -> {"sources": the functions its code comes from ("file.py:function",
     the innermost hphjax / mujoco frame of every instruction of its fused computation, or of
     itself, most frequent first; [] where the module text has no stack frames), "scope": its
@@ -816,6 +813,9 @@ def step_profile(sim, batch: int = 32, steps: int = 200, top: int = 15) -> dict:
             "run_s": run_s, "us_per_vehicle_step": run_s * 1e6 / vs,
             "traced_run_s": wall, "op_us_per_vehicle_step": total / 1e3 / vs,
             "ops": ops, "by_file": dict(by_file.most_common())}
+
+
+# --------------------------------------------------------------------------- figures
 
 
 def plot_suite(res: dict, out_dir: str | Path, prefix: str = "bench") -> list[Path]:
