@@ -8,6 +8,10 @@ matrices (the exact Floquet multipliers). No MJX: every case is a few small comp
 from __future__ import annotations
 
 import dataclasses
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np
@@ -272,8 +276,25 @@ def test_sweep_lifted_identification_of_the_da_vinci_matches_floquet(tmp_path):
     assert np.allclose(a["dt_xid"], 5.0), a["dt_xid"]  # one period
 
 
+EXCITED_SETS = ["ground.enabled=false", "sim.dt=0.01", "sim.duration=12"]
+EXCITED_GRID = "dihedral_deg=0:1:2"
+
+
+@pytest.fixture(scope="module")
+def excited_sweep(tmp_path_factory):
+    """The level and +1 deg Gamera, `Analysis(excite=True, floquet=True)` with the default
+    experiment, one device, both cells in one batch of 2: (analysis, result)."""
+    from hphjax import config, sweep
+
+    v = config.load(preset="gamera", overrides=EXCITED_SETS)
+    an = sweep.Analysis(t_start=1.0, thumb_samples=0, excite=True, floquet=True)
+    res = sweep.run(v, sweep.make_grid([EXCITED_GRID]), tmp_path_factory.mktemp("xs") / "s",
+                    an, batch=2)
+    return an, res
+
+
 @pytest.mark.slow  # one sweep compile (thesis rollout + designed experiment + Floquet)
-def test_sweep_stores_the_excited_identification(tmp_path):
+def test_sweep_stores_the_excited_identification(excited_sweep):
     """Analysis(excite=True) with its default experiment (4 channels, 4 records of 30 rotor
     periods, orders 1..12): the *_xid fields land in the store with the declared shapes, and
     the identified growth rate of the level and +1 deg Gamera equals the exact Floquet
@@ -282,12 +303,7 @@ def test_sweep_stores_the_excited_identification(tmp_path):
     (A reduced experiment - 2 channels, order <= 4 - is not enough here: the records'
     singular values show 10-12 states, the order-1 fit leaves 50 % held-out error and the
     band straddles zero: verdict "uncertain", which is what the CI run of session 4 saw.)"""
-    from hphjax import config, sweep
-
-    v = config.load(preset="gamera", overrides=["ground.enabled=false", "sim.dt=0.01",
-                                                "sim.duration=12"])
-    an = sweep.Analysis(t_start=1.0, thumb_samples=0, excite=True, floquet=True)
-    res = sweep.run(v, sweep.make_grid(["dihedral_deg=0:1:2"]), tmp_path / "s", an, batch=2)
+    an, res = excited_sweep
     a = res.arrays
     for k in ("sigma_xid", "verdict_xid", "s_xid", "order_xid", "exc_u", "exc_y",
               "s_xid_match"):
@@ -300,6 +316,40 @@ def test_sweep_stores_the_excited_identification(tmp_path):
     np.testing.assert_allclose(a["sigma_xid"], exact, rtol=5e-3)
     assert np.all(a["sigma_lo_xid"] <= a["sigma_xid"])
     assert np.all(a["sigma_xid"] <= a["sigma_hi_xid"])
+
+
+@pytest.mark.slow  # one more compile: the same cells sharded, without Floquet, in a process
+def test_sweep_excited_identification_does_not_depend_on_sharding(excited_sweep, tmp_path):
+    """Issue 14's reproducibility: the same 2 cells through the CLI in a fresh process,
+    in a 3-cell grid (-1, 0, 1 deg) sharded 2 per device over 2 forced host devices, so
+    that the 0 and +1 deg cells run on different devices beside other lanes, and without
+    the Floquet stage (another compiled program end to end): the identified radius agrees
+    with the 1-device run above to 1e-6, the growth rate to 1e-6 1/s, the order and the
+    verdict exactly."""
+    from hphjax import sweep
+
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(root)}
+    env.pop("XLA_FLAGS", None)
+    out = tmp_path / "sharded"
+    args = ["--preset", "gamera", *sum((["--set", s] for s in EXCITED_SETS), []),
+            "--grid", "dihedral_deg=-1:1:3", "--t-start", "1", "--thumbs", "0", "--excite",
+            "--batch", "2", "--host-devices", "2", "--no-plot", "--json", "--out", str(out)]
+    r = subprocess.run([sys.executable, "-m", "hphjax.cli", "sweep", *args],
+                       capture_output=True, text=True, env=env, timeout=600, cwd=root)
+    assert r.returncode == 0, r.stderr
+    assert "2 per device x 2 devices" in r.stderr
+    sharded = sweep.load(out)
+    assert sharded.meta["timing"]["local_devices"] == 2
+    assert "floquet_mu" not in sharded.arrays  # not the same program as the reference
+    ref = excited_sweep[1].arrays
+    a = {k: v[1:] for k, v in sharded.arrays.items()}  # the 0 and +1 deg cells
+    np.testing.assert_allclose(a["coord:dihedral_deg"], ref["coord:dihedral_deg"], atol=1e-12)
+    assert np.all(np.isfinite(a["rho_xid"]))
+    np.testing.assert_allclose(a["rho_xid"], ref["rho_xid"], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(a["sigma_xid"], ref["sigma_xid"], rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(a["order_xid"], ref["order_xid"])
+    np.testing.assert_array_equal(a["verdict_xid"], ref["verdict_xid"])
 
 
 @pytest.mark.slow  # one compile of the designed experiment (Gamera, dt 0.005, 30 periods)
