@@ -126,9 +126,11 @@ def contact_points(gc: GroundContact, d: mjx.Data) -> jax.Array:
     ref = np.asarray(gc.ref_body)
     is_site = ref >= SITE
     bid = np.where(ref < 0, gc.carrier_body, np.where(is_site, 0, ref))
-    sid = np.where(is_site, ref - SITE, 0)
-    pos = jnp.where(jnp.asarray(is_site)[:, None], d.site_xpos[sid], d.xpos[bid])
-    mat = jnp.where(jnp.asarray(is_site)[:, None, None], d.site_xmat[sid], d.xmat[bid])
+    pos, mat = d.xpos[bid], d.xmat[bid]
+    if is_site.any():  # blade tips; without them the step reads no site frame (aero_loads)
+        sid = np.where(is_site, ref - SITE, 0)
+        pos = jnp.where(jnp.asarray(is_site)[:, None], d.site_xpos[sid], pos)
+        mat = jnp.where(jnp.asarray(is_site)[:, None, None], d.site_xmat[sid], mat)
     local = jnp.asarray(np.asarray(gc.local, dtype=float), d.xpos.dtype)
     p = pos + jnp.einsum("nij,nj->ni", mat, local)
     return jnp.where(jnp.asarray(ref < 0)[:, None], d.xipos[gc.carrier_body][None], p)

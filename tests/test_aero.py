@@ -511,3 +511,38 @@ def test_performance_labels_the_height_and_reports_oge_beside_ige():
     assert res["ideal_power_ige_W"] == pytest.approx(res["kG_hub"] * ideal, rel=1e-12)
     low = performance.hover_performance(v, height_ratio=0.1)  # deep in ground effect
     assert low["figure_of_merit"] > 1.0 > low["figure_of_merit_oge"]
+
+
+# --------------------------------------------------------------------------- 6. element frames
+
+
+@pytest.mark.parametrize("preset, sets", [
+    ("gamera", ()),  # rigid blades: every element on its hub body
+    ("coaxial", ('rotors.0.blade="hinge"',)),  # hinged: outboard elements on the blade bodies
+    ("test_stand", ('rotors.0.blade="elastic"', "rotors.0.elastic.ei_flap=50.0")),  # chains
+])
+def test_element_frames_equal_mujoco_site_kinematics(preset, sets):
+    """`element_frames` builds each element's position and axes from its body's frame and
+    the site's placement; MuJoCo C's mj_kinematics of the same model at a random pose
+    (tilted, rotors turned, hinges and chain joints deflected) gives site_xpos / site_xmat:
+    equal to round-off, for rigid, hinged and elastic blades."""
+    b = model.build(config.load(preset, overrides=list(sets)))
+    m, idx = b.mj_model, b.index
+    rng = np.random.default_rng(7)
+    d = mujoco.MjData(m)
+    d.qpos[:] = m.qpos0 + 0.3 * rng.normal(size=m.nq)
+    for j in range(m.njnt):  # unit quaternions of the free / ball joints
+        a = int(m.jnt_qposadr[j])
+        n = {mujoco.mjtJoint.mjJNT_FREE: (a + 3, 4), mujoco.mjtJoint.mjJNT_BALL: (a, 4)}.get(
+            int(m.jnt_type[j]))
+        if n:
+            d.qpos[n[0]:n[0] + 4] /= np.linalg.norm(d.qpos[n[0]:n[0] + 4])
+    mujoco.mj_kinematics(m, d)
+    on_blades = set(np.asarray(idx.el_body).tolist()) - set(np.asarray(idx.rotor_body).tolist())
+    assert bool(on_blades) == bool(sets)  # hinged / elastic: elements on the blade bodies
+    p, M, L = jax.jit(lambda dx: aero.forces.element_frames(b.mjx_model, idx, dx))(
+        mjx.put_data(m, d))
+    np.testing.assert_allclose(np.asarray(p), d.site_xpos[idx.el_site], rtol=0, atol=1e-12)
+    R = np.einsum("nij,njk->nik", np.asarray(M), np.asarray(L))
+    np.testing.assert_allclose(R, d.site_xmat[idx.el_site].reshape(-1, 3, 3), rtol=0,
+                               atol=1e-13)

@@ -6,6 +6,12 @@ MJX facts used here (MJX documentation and source, mjx/_src/support.py):
   v(p) = cvel[3:] + cvel[:3] x (p - subtree_com[root]).
 - ``d.xfrc_applied[b]`` = [force, torque] in the world frame, the torque about the body COM
   ``xipos``; a force F at p adds the torque (p - xipos) x F.
+- An element's site is fixed in its body: world position xpos_b + M_b s and axes M_b L, with
+  M_b = ``d.xmat[b]`` and (s, L) the site's ``site_pos`` and ``mat(site_quat)`` in the body
+  (MuJoCo's site kinematics, mj_kinematics). `element_frames` evaluates that from the body
+  frames instead of reading ``d.site_xpos`` / ``d.site_xmat``: the same numbers to rounding
+  (tests/test_aero.py), and the step no longer gathers (ne, 3, 3) site matrices: 10-13 %
+  of the CPU step (README, Performance).
 """
 
 from __future__ import annotations
@@ -55,6 +61,39 @@ def _dot3(a: jax.Array, b: jax.Array) -> jax.Array:
     return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
 
 
+def _quat_to_mat(q: jax.Array) -> jax.Array:
+    """Unit quaternions (n, 4) (w, x, y, z) -> rotation matrices (n, 3, 3) (mju_quat2Mat)."""
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return jnp.stack([
+        jnp.stack([w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        jnp.stack([2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)], -1),
+        jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z], -1),
+    ], -2)
+
+
+def element_frames(mx: mjx.Model, index: Index, d: mjx.Data):
+    """Each element's position and frame from its body's frame (after ``fwd_position``).
+
+    Returns p (ne, 3) world position, M (ne, 3, 3) the body's axes in the world (columns)
+    and L (ne, 3, 3) the element's axes in the body: the element axes in the world are
+    M L (= ``d.site_xmat`` of the element sites), p = ``d.site_xpos``.
+    """
+    sites, bodies = index.el_site, index.el_body
+    M = d.xmat[bodies]
+    L = _quat_to_mat(mx.site_quat[sites])
+    return d.xpos[bodies] + _matvec(M, mx.site_pos[sites]), M, L
+
+
+def _matvec(A: jax.Array, x: jax.Array) -> jax.Array:
+    """A x for stacks A (n, 3, 3), x (n, 3) -> (n, 3)."""
+    return jnp.einsum("nij,nj->ni", A, x)
+
+
+def _tmatvec(A: jax.Array, x: jax.Array) -> jax.Array:
+    """A^T x for stacks A (n, 3, 3), x (n, 3) -> (n, 3)."""
+    return jnp.einsum("nji,nj->ni", A, x)
+
+
 def aero_loads(mx: mjx.Model, index: Index, props: ElementProps, opts: AeroOptions,
                d: mjx.Data, ground_z: float = 0.0):
     """BEMT loads for the current state (after ``fwd_position`` and ``fwd_velocity``).
@@ -65,22 +104,21 @@ def aero_loads(mx: mjx.Model, index: Index, props: ElementProps, opts: AeroOptio
         (the drag torque the drive must overcome, positive against the spin), and per-element
         diagnostics (ne,).
     """
-    sites = index.el_site
     bodies = index.el_body
-    p = d.site_xpos[sites]  # (ne, 3)
-    R = d.site_xmat[sites]  # (ne, 3, 3), columns = element axes in world
+    p, M, L = element_frames(mx, index, d)  # (ne, 3), element axes in the world = M L
     root = np.asarray(mx.body_rootid)[bodies]
     cvel = d.cvel[bodies]
     w = cvel[:, :3]
     v = cvel[:, 3:] + jnp.cross(w, p - d.subtree_com[root])
-    vl = jnp.einsum("nji,nj->ni", R, v)  # element-frame velocity
-    axis = R[:, :, 2]
+    vl = _tmatvec(L, _tmatvec(M, v))  # element-frame velocity (M L)^T v
+    chord_dir = _matvec(M, L[:, :, 0])  # element x axis in the world
+    axis = _matvec(M, L[:, :, 2])  # element z axis (the rotor axis for a rigid blade)
     spin = jnp.asarray(index.spin[index.el_rotor], p.dtype)
     omega_r = spin * _dot3(w, axis) * props.radius
     z_over_r = (p[:, 2] - ground_z) / props.radius
     Fx, Fz, diag = element_forces(props, props.pitch, vl[:, 0], vl[:, 1], vl[:, 2], omega_r,
                                   z_over_r, index.el_rotor, index.n_rotors, opts)
-    F = R[:, :, 0] * Fx[:, None] + R[:, :, 2] * Fz[:, None]  # world-frame element forces
+    F = chord_dir * Fx[:, None] + axis * Fz[:, None]  # world-frame element forces
     tau = jnp.cross(p - d.xipos[bodies], F)
     xfrc = jnp.zeros((mx.nbody, 6), p.dtype)
     xfrc = xfrc.at[bodies, :3].add(F).at[bodies, 3:].add(tau)
