@@ -94,6 +94,15 @@ def _tmatvec(A: jax.Array, x: jax.Array) -> jax.Array:
     return jnp.einsum("nji,nj->ni", A, x)
 
 
+def _cross(a: jax.Array, b: jax.Array) -> jax.Array:
+    """Row-wise cross product of (n, 3) arrays, written out: ``jnp.cross`` moves the vector
+    axis to the front and back, and XLA's CPU backend fused those transposes with the force
+    tail into the step's largest kernel (9 % of it; written out the step is 7-10 % faster)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return jnp.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
+
+
 def aero_loads(mx: mjx.Model, index: Index, props: ElementProps, opts: AeroOptions,
                d: mjx.Data, ground_z: float = 0.0):
     """BEMT loads for the current state (after ``fwd_position`` and ``fwd_velocity``).
@@ -109,7 +118,7 @@ def aero_loads(mx: mjx.Model, index: Index, props: ElementProps, opts: AeroOptio
     root = np.asarray(mx.body_rootid)[bodies]
     cvel = d.cvel[bodies]
     w = cvel[:, :3]
-    v = cvel[:, 3:] + jnp.cross(w, p - d.subtree_com[root])
+    v = cvel[:, 3:] + _cross(w, p - d.subtree_com[root])
     vl = _tmatvec(L, _tmatvec(M, v))  # element-frame velocity (M L)^T v
     chord_dir = _matvec(M, L[:, :, 0])  # element x axis in the world
     axis = _matvec(M, L[:, :, 2])  # element z axis (the rotor axis for a rigid blade)
@@ -119,7 +128,7 @@ def aero_loads(mx: mjx.Model, index: Index, props: ElementProps, opts: AeroOptio
     Fx, Fz, diag = element_forces(props, props.pitch, vl[:, 0], vl[:, 1], vl[:, 2], omega_r,
                                   z_over_r, index.el_rotor, index.n_rotors, opts)
     F = chord_dir * Fx[:, None] + axis * Fz[:, None]  # world-frame element forces
-    tau = jnp.cross(p - d.xipos[bodies], F)
+    tau = _cross(p - d.xipos[bodies], F)
     xfrc = jnp.zeros((mx.nbody, 6), p.dtype)
     xfrc = xfrc.at[bodies, :3].add(F).at[bodies, 3:].add(tau)
     hub = index.rotor_body[index.el_rotor]
@@ -127,7 +136,7 @@ def aero_loads(mx: mjx.Model, index: Index, props: ElementProps, opts: AeroOptio
     nr = index.n_rotors
     thrust = jax.ops.segment_sum(_dot3(F, hub_axis[index.el_rotor]), index.el_rotor,
                                  num_segments=nr)
-    moment = _dot3(jnp.cross(p - d.xpos[hub], F), hub_axis[index.el_rotor])
+    moment = _dot3(_cross(p - d.xpos[hub], F), hub_axis[index.el_rotor])
     aero_torque = -jnp.asarray(index.spin, p.dtype) * jax.ops.segment_sum(
         moment, index.el_rotor, num_segments=nr)
     return xfrc, dict(thrust=thrust, aero_torque=aero_torque, **diag)
