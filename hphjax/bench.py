@@ -53,6 +53,19 @@ def device_info(devices=None) -> dict:
             "jax": jax.__version__, "x64": bool(jax.config.jax_enable_x64)}
 
 
+def _best_of(c: Callable, *args, repeat: int = 2) -> tuple[float, object]:
+    """(best wall s, output) of ``repeat`` calls of a compiled ``c(*args)``, each to
+    ``block_until_ready`` (no warm-up: the caller's)."""
+    import jax
+
+    best, out = math.inf, None
+    for _ in range(max(1, repeat)):
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(c(*args))
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
 def _timed(fn: Callable, *args, repeat: int = 2) -> tuple[float, float, object]:
     """(compile_s, best run_s, output) of ``jit(fn)(*args)``; one warm-up call."""
     import jax
@@ -60,12 +73,8 @@ def _timed(fn: Callable, *args, repeat: int = 2) -> tuple[float, float, object]:
     t0 = time.perf_counter()
     c = jax.jit(fn).lower(*args).compile()
     t1 = time.perf_counter()
-    out = jax.block_until_ready(c(*args))
-    best = math.inf
-    for _ in range(max(1, repeat)):
-        t2 = time.perf_counter()
-        out = jax.block_until_ready(c(*args))
-        best = min(best, time.perf_counter() - t2)
+    jax.block_until_ready(c(*args))
+    best, out = _best_of(c, *args, repeat=repeat)
     return t1 - t0, best, out
 
 
@@ -447,11 +456,7 @@ def map_stages(sim, grid_specs: Sequence[str], analysis=None, batch: int | None 
             st["c"] = jax.jit(fn).lower(*args).compile()
             st["compile_s"] = time.perf_counter() - t0
             jax.block_until_ready(st["c"](*args))  # warm-up
-        best, out = math.inf, None
-        for _ in range(max(1, reps)):
-            t0 = time.perf_counter()
-            out = jax.block_until_ready(st["c"](*args))
-            best = min(best, time.perf_counter() - t0)
+        best, out = _best_of(st["c"], *args, repeat=reps)
         st["run_s"] += best
         st["calls"] += 1
         return out
@@ -584,12 +589,8 @@ def grad_cost(sim, cells: int = 2, params: str = "dihedral_deg", newton_iters: i
     for name, fn in (("forward", fwd), ("gradient", grd)):
         mem = gradients.compiled_memory(fn, thetas)
         c = mem.pop("compiled")
-        out = jax.block_until_ready(c(thetas))
-        best = math.inf
-        for _ in range(max(1, repeat)):
-            t0 = time.perf_counter()
-            out = jax.block_until_ready(c(thetas))
-            best = min(best, time.perf_counter() - t0)
+        jax.block_until_ready(c(thetas))
+        best, out = _best_of(c, thetas, repeat=repeat)
         res[name] = {"run_s": best, "cells_per_s": cells / best, **mem}
         if name == "gradient":
             res["gradient"]["d_radius"] = np.asarray(out[1]).tolist()
@@ -772,11 +773,7 @@ def step_profile(sim, batch: int = 32, steps: int = 200, top: int = 15) -> dict:
     f = jax.jit(lambda d: jax.vmap(lambda x: sim.rollout(x, n_steps=steps))(d).pos[:, -1])
     c = f.lower(designs).compile()
     jax.block_until_ready(c(designs))
-    run_s = math.inf  # untraced (the profiler slows the ops down): best of 2
-    for _ in range(2):
-        t0 = time.perf_counter()
-        jax.block_until_ready(c(designs))
-        run_s = min(run_s, time.perf_counter() - t0)
+    run_s, _ = _best_of(c, designs, repeat=2)  # untraced (the profiler slows the ops down)
     sources = _hlo_sources(c.as_text())
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
