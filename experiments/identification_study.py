@@ -223,10 +223,8 @@ def run_study(name: str, args, out: Path) -> dict:
     v = config.load(preset=spec["preset"], overrides=sets)
     n = args.n_map if name == "map2d" else args.n
     grid = sweep.make_grid([f"{p}={lo}:{hi}:{n}" for p, lo, hi in spec["axes"]])
-    ext = None
-    if args.exact and len(spec["axes"]) == 1:
-        ext = json.loads(Path(args.exact).read_text())["studies"].get(name, {}) \
-            .get("grids", {}).get("fine")
+    # exact growth rates of the same grid from an earlier run (any grid, `exact_source`)
+    ext = exact_source(name, args.exact, 1, spec["axes"]) if args.exact else None
     an = analysis(spec, args.smoke, floquet=ext is None)
     store = out / f"{name}_n{n}"
     t0 = time.perf_counter()
@@ -235,12 +233,14 @@ def run_study(name: str, args, out: Path) -> dict:
                               "overrides": sets})
     wall = time.perf_counter() - t0
     a = dict(res.arrays)
-    if ext is not None:  # exact growth rates of the same grid from an earlier run
-        p = spec["axes"][0][0]
-        if not np.allclose(ext["values"], a[f"coord:{p}"]):
-            raise SystemExit(f"--exact {args.exact}: its {name} grid differs from this one")
-        a["sigma_fl"] = np.asarray(ext["sigma_fl"], float)
-        a["floquet_verdict"] = floquet_codes(ext["floquet_verdict"])
+    if ext is not None:
+        for (q, _, _), values in zip(spec["axes"], ext["axes"]):
+            if np.shape(values) != np.shape(a[f"coord:{q}"]) or not np.allclose(
+                    values, a[f"coord:{q}"]):
+                raise SystemExit(f"--exact {args.exact}: its {name} grid differs from this "
+                                 f"one (axis {q})")
+        a["sigma_fl"] = ext["sigma_fl"]
+        a["floquet_verdict"] = ext["floquet_verdict"]
     if "sigma_fl" not in a:  # (--smoke: no exact values)
         a["sigma_fl"] = np.full(np.shape(a["sigma_xid"]), np.nan)
         a["floquet_verdict"] = np.full(np.shape(a["sigma_xid"]), 3)

@@ -687,7 +687,8 @@ def with_elements(vehicle, n: int):
 def _hlo_sources(hlo_text: str) -> dict[str, dict]:
     """Instruction name -> {"sources": the functions its code comes from ("file.py:function",
     the innermost hphjax / mujoco frame of every instruction of its fused computation, or of
-    itself, most frequent first; [] where the module text has no stack frames), "scope": its
+    itself, most frequent first; for an instruction without stack frames, its operands'
+    sources; [] where there are none), "sources_from": "self" | "operands" | "none", "scope": its
     JAX op name inside the loop body (e.g. ``fwd_position/vmap(jit(cross))/mul``)}, for
     every instruction of an optimized HLO module's text (its FileNames / FunctionNames /
     FileLocations / StackFrames tables and op_name metadata)."""
@@ -725,13 +726,16 @@ def _hlo_sources(hlo_text: str) -> dict[str, dict]:
     calls: dict[str, str] = {}
     names: set[str] = set()
     scope: dict[str, str] = {}
+    operands: dict[str, list[str]] = {}
     for line in hlo_text.splitlines():
         if m := re.match(r"^(?:ENTRY )?%(\S+) .*\{$", line):
             cur = m.group(1)
             comps[cur] = Counter()
             continue
-        if m := re.match(r"^\s+(?:ROOT )?%(\S+) = .*", line):
+        if m := re.match(r"^\s+(?:ROOT )?%(\S+) = (.*)", line):
             names.add(m.group(1))
+            args = m.group(2).split("), ", 1)[0]  # the operand list (before the attributes)
+            operands[m.group(1)] = re.findall(r"%([\w.\-]+)", args)
             if (o := re.search(r'op_name="([^"]*)"', line)):
                 scope[m.group(1)] = o.group(1).split("while/body/")[-1]
             if (c := re.search(r"calls=%([\w.\-]+)", line)):
@@ -741,10 +745,16 @@ def _hlo_sources(hlo_text: str) -> dict[str, dict]:
                 if w:
                     comps[cur][w] += 1
                     comps.setdefault("%" + m.group(1), Counter())[w] += 1
+    def own(op: str) -> Counter:
+        return comps.get(calls.get(op, ""), Counter()) or comps.get("%" + op, Counter())
+
     out = {}
     for op in names:
-        c = comps.get(calls.get(op, ""), Counter()) or comps.get("%" + op, Counter())
-        out[op] = {"sources": [w for w, _ in c.most_common(4)], "scope": scope.get(op, "")}
+        c, via = own(op), "self"
+        if not c:  # e.g. a dot that an XLA pass made without metadata: its operands' sources
+            c, via = sum((own(a) for a in operands.get(op, ())), Counter()), "operands"
+        out[op] = {"sources": [w for w, _ in c.most_common(4)], "scope": scope.get(op, ""),
+                   "sources_from": via if c else "none"}
     return out
 
 

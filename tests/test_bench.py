@@ -169,6 +169,40 @@ def test_step_profile_attributes_the_step_to_its_functions(sim):
     assert p["op_us_per_vehicle_step"] * 2 * steps * 1e-6 <= p["traced_run_s"] * n_cores
 
 
+HLO_TINY = """HloModule m
+
+FileNames
+1 "/site/hphjax/aero/forces.py"
+
+FunctionNames
+1 "element_frames"
+
+FileLocations
+1 {file_name_id=1 function_name_id=1 line=1 end_line=1 column=1 end_column=2}
+
+StackFrames
+1 {file_location_id=1}
+
+ENTRY %main (p: f64[3]) -> f64[] {
+  %p = f64[3]{0} parameter(0)
+  %neg.1 = f64[3]{0} negate(%p), metadata={op_name="jit(f)/while/body/neg" stack_frame_id=1}
+  ROOT %dot.9 = f64[] dot(%neg.1, %p), lhs_contracting_dims={0}, rhs_contracting_dims={0}
+}
+"""
+
+
+def test_hlo_sources_reads_frames_and_falls_back_to_operands():
+    """A hand-written module: the negate's stack frame names its function; the dot, which
+    (like the dots XLA's CPU passes make) carries no metadata, gets its operands' sources;
+    the parameter has none."""
+    src = bench._hlo_sources(HLO_TINY)
+    assert src["neg.1"] == {"sources": ["hphjax/aero/forces.py:element_frames"],
+                            "scope": "neg", "sources_from": "self"}
+    assert src["dot.9"]["sources"] == ["hphjax/aero/forces.py:element_frames"]
+    assert src["dot.9"]["sources_from"] == "operands"
+    assert src["p"]["sources"] == [] and src["p"]["sources_from"] == "none"
+
+
 def _strict_json(path):
     def bad(x):
         raise ValueError(f"non-finite number {x} in {path}")
