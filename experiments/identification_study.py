@@ -356,7 +356,7 @@ def direct_study(name: str, args, out: Path) -> dict:
     exc, opts = an.excitation(), an.identify_options()
     N = orbit.period_steps(sim, base)
     dt = N // exc.samples_per_period * sim.dt
-    from hphjax.bench import shard_batch
+    from hphjax.api import shard_batch
 
     devs = jax.local_devices()
     b = (args.batch or 8) * len(devs)  # --batch cells per device, the batch over the devices

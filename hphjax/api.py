@@ -28,6 +28,24 @@ def split_host_devices(n: int | None) -> None:
         sys.stderr.write(f"[hphjax] note: --host-devices {n} ignored ({err})\n")
 
 
+def shard_batch(f, devices, always: bool = False):
+    """``f`` over a 1-D mesh ``("batch",)`` of ``devices`` (`jax.shard_map`, the leading axis
+    split across them) and a function putting an input there: ``(g, put)``. With one device
+    and not ``always``, ``g`` is ``f`` itself on that device; ``always`` keeps the shard_map
+    even then, so that the per-device program is the same whatever the device count (the
+    sweep's bit-identical cells)."""
+    import numpy as np
+    from jax.sharding import Mesh, NamedSharding
+    from jax.sharding import PartitionSpec as P
+
+    devices = list(devices)
+    if len(devices) <= 1 and not always:
+        return f, (lambda x: jax.device_put(x, devices[0]))
+    mesh = Mesh(np.asarray(devices), ("batch",))
+    g = jax.shard_map(f, mesh=mesh, in_specs=P("batch"), out_specs=P("batch"), check_vma=False)
+    return g, (lambda x: jax.device_put(x, NamedSharding(mesh, P("batch"))))
+
+
 def configure(float64: bool = True, cache_dir: str | None = None,
               host_devices: int | None = 1) -> None:
     """JAX settings of the CLI for scripts: precision, the persistent compilation cache

@@ -94,21 +94,6 @@ def _round_steps(sim, steps: int) -> int:
     return max(every, steps // every * every)
 
 
-def shard_batch(f: Callable, devices) -> tuple[Callable, Callable]:
-    """(f over a 1-D mesh of ``devices`` when > 1, a function putting inputs there)."""
-    import jax
-
-    if len(devices) <= 1:
-        return f, (lambda x: jax.device_put(x, devices[0]))
-    from jax.sharding import Mesh, NamedSharding
-    from jax.sharding import PartitionSpec as P
-
-    mesh = Mesh(np.asarray(devices), ("batch",))
-    g = jax.shard_map(f, mesh=mesh, in_specs=P("batch"), out_specs=P("batch"),
-                      check_vma=False)
-    return g, (lambda x: jax.device_put(x, NamedSharding(mesh, P("batch"))))
-
-
 # --------------------------------------------------------------------------- 1. rollout
 
 
@@ -130,6 +115,8 @@ def mjx_rollout_row(sim, batch: int, steps: int, repeat: int = 2, devices=None) 
     def f(d):
         tr = jax.vmap(lambda x: sim.rollout(x, n_steps=steps))(d)
         return tr.pos[:, -1]
+
+    from hphjax.api import shard_batch
 
     f, put = shard_batch(f, devs)
     designs = put(designs)
@@ -162,6 +149,8 @@ def mjx_bare_row(sim, batch: int, steps: int, repeat: int = 2, devices=None) -> 
 
         data, _ = jax.lax.scan(body, data, None, length=steps)
         return data.qpos[:3]
+
+    from hphjax.api import shard_batch
 
     f, put = shard_batch(jax.vmap(one), devs)
     c, r, _ = _timed(f, put(designs), repeat=repeat)
@@ -367,7 +356,10 @@ def map_stages(sim, grid_specs: Sequence[str], analysis=None, batch: int | None 
     order = analysis.order
     i_rows = sysid.default_block_rows(order)
     dev0 = ev.devices[0]
-    mesh_f = shard_batch  # the same 1-D mesh as the sweep
+    from hphjax.api import shard_batch
+
+    def mesh_f(f, devices):  # the sweep's mesh: shard_map on any device count
+        return shard_batch(f, devices, always=True)
 
     def s_rollout(x):
         designs = jax.vmap(lambda v: sweep._apply_values(sim, ev.base, ev.names, v))(x)

@@ -414,14 +414,13 @@ class Evaluator:
         """Jitted stage 1 over the device mesh; input (batch x n_devices, P)."""
         if "stage1" not in self._compiled:
             import jax
-            from jax.sharding import Mesh
-            from jax.sharding import PartitionSpec as P
+
+            from hphjax.api import shard_batch
 
             # shard_map even on one device: the per-device program is then the same
             # whatever the device count (bit-identical cells)
-            mesh = Mesh(np.asarray(self.devices), ("batch",))
-            f = jax.shard_map(self._local_stage1, mesh=mesh, in_specs=P("batch"),
-                              out_specs=P("batch"), check_vma=False)
+            f, self._compiled["put"] = shard_batch(self._local_stage1, self.devices,
+                                                   always=True)
             self._compiled["stage1"] = jax.jit(f)
         return self._compiled["stage1"]
 
@@ -435,12 +434,6 @@ class Evaluator:
 
             self._compiled["stage2"] = jax.jit(f)
         return self._compiled["stage2"]
-
-    def input_sharding(self):
-        from jax.sharding import Mesh, NamedSharding
-        from jax.sharding import PartitionSpec as P
-
-        return NamedSharding(Mesh(np.asarray(self.devices), ("batch",)), P("batch"))
 
     def pad(self, values: np.ndarray) -> np.ndarray:
         """``values`` (n, P) padded with copies of the last row to whole device steps."""
@@ -470,8 +463,8 @@ class Evaluator:
         dtype = self.base.height.dtype
         parts = []
         for s in range(0, n_pad, step):
-            x = jax.device_put(np.asarray(vals[s:s + step], dtype), self.input_sharding())
-            out = self.stage1()(x)
+            stage1 = self.stage1()
+            out = stage1(self._compiled["put"](np.asarray(vals[s:s + step], dtype)))
             out = {k: np.asarray(v) for k, v in out.items()}
             if not self.fused:
                 u, y = out.pop("u"), out.pop("y")
