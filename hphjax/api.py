@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 import sys
 import weakref
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import jax
 
@@ -28,7 +28,8 @@ def split_host_devices(n: int | None) -> None:
         sys.stderr.write(f"[hphjax] note: --host-devices {n} ignored ({err})\n")
 
 
-def shard_batch(f, devices, always: bool = False):
+def shard_batch(f: Callable, devices: Sequence, always: bool = False
+                ) -> tuple[Callable, Callable]:
     """``f`` over a 1-D mesh ``("batch",)`` of ``devices`` (`jax.shard_map`, the leading axis
     split across them) and a function putting an input there: ``(g, put)``. With one device
     and not ``always``, ``g`` is ``f`` itself on that device; ``always`` keeps the shard_map

@@ -737,6 +737,7 @@ def _hlo_sources(hlo_text: str) -> dict[str, dict]:
                 if w:
                     comps[cur][w] += 1
                     comps.setdefault("%" + m.group(1), Counter())[w] += 1
+
     def own(op: str) -> Counter:
         return comps.get(calls.get(op, ""), Counter()) or comps.get("%" + op, Counter())
 

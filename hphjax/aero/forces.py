@@ -10,8 +10,8 @@ MJX facts used here (MJX documentation and source, mjx/_src/support.py):
   M_b = ``d.xmat[b]`` and (s, L) the site's ``site_pos`` and ``mat(site_quat)`` in the body
   (MuJoCo's site kinematics, mj_kinematics). `element_frames` evaluates that from the body
   frames instead of reading ``d.site_xpos`` / ``d.site_xmat``: the same numbers to rounding
-  (tests/test_aero.py), and the step no longer gathers (ne, 3, 3) site matrices: 10-13 %
-  of the CPU step (README, Performance).
+  (tests/test_aero.py), and the step no longer gathers (ne, 3, 3) site matrices: the CPU
+  step 1.2-1.44x faster, side by side (README, Performance).
 """
 
 from __future__ import annotations
@@ -71,7 +71,8 @@ def _quat_to_mat(q: jax.Array) -> jax.Array:
     ], -2)
 
 
-def element_frames(mx: mjx.Model, index: Index, d: mjx.Data):
+def element_frames(mx: mjx.Model, index: Index,
+                   d: mjx.Data) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Each element's position and frame from its body's frame (after ``fwd_position``).
 
     Returns p (ne, 3) world position, M (ne, 3, 3) the body's axes in the world (columns)
@@ -97,7 +98,7 @@ def _tmatvec(A: jax.Array, x: jax.Array) -> jax.Array:
 def _cross(a: jax.Array, b: jax.Array) -> jax.Array:
     """Row-wise cross product of (n, 3) arrays, written out: ``jnp.cross`` moves the vector
     axis to the front and back, and XLA's CPU backend fused those transposes with the force
-    tail into the step's largest kernel (9 % of it; written out the step is 7-10 % faster)."""
+    tail into the step's largest kernel (9 % of it; written out the step is 5-10 % faster)."""
     a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
     b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
     return jnp.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
