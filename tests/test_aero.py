@@ -523,9 +523,9 @@ def test_performance_labels_the_height_and_reports_oge_beside_ige():
 ])
 def test_element_frames_equal_mujoco_site_kinematics(preset, sets):
     """`element_frames` builds each element's position and axes from its body's frame and
-    the site's placement; MuJoCo C's mj_kinematics of the same model at a random pose
-    (tilted, rotors turned, hinges and chain joints deflected) gives site_xpos / site_xmat:
-    equal to round-off, for rigid, hinged and elastic blades."""
+    the element's placement in the index; MuJoCo C's mj_kinematics of the same model at a
+    random pose (tilted, rotors turned, hinges and chain joints deflected) gives site_xpos /
+    site_xmat: equal to round-off, for rigid, hinged and elastic blades."""
     b = model.build(config.load(preset, overrides=list(sets)))
     m, idx = b.mj_model, b.index
     rng = np.random.default_rng(7)
@@ -540,7 +540,7 @@ def test_element_frames_equal_mujoco_site_kinematics(preset, sets):
     mujoco.mj_kinematics(m, d)
     on_blades = set(np.asarray(idx.el_body).tolist()) - set(np.asarray(idx.rotor_body).tolist())
     assert bool(on_blades) == bool(sets)  # hinged / elastic: elements on the blade bodies
-    p, M, L = jax.jit(lambda dx: aero.forces.element_frames(b.mjx_model, idx, dx))(
+    p, M, L = jax.jit(lambda dx: aero.forces.element_frames(idx, dx))(
         mjx.put_data(m, d))
     np.testing.assert_allclose(np.asarray(p), d.site_xpos[idx.el_site], rtol=0, atol=1e-12)
     R = np.einsum("nij,njk->nik", np.asarray(M), np.asarray(L))

@@ -7,8 +7,9 @@ MJX facts used here (MJX documentation and source, mjx/_src/support.py):
 - ``d.xfrc_applied[b]`` = [force, torque] in the world frame, the torque about the body COM
   ``xipos``; a force F at p adds the torque (p - xipos) x F.
 - An element's site is fixed in its body: world position xpos_b + M_b s and axes M_b L, with
-  M_b = ``d.xmat[b]`` and (s, L) the site's ``site_pos`` and ``mat(site_quat)`` in the body
-  (MuJoCo's site kinematics, mj_kinematics). `element_frames` evaluates that from the body
+  M_b = ``d.xmat[b]`` and (s, L) the placement the site was built with (``site_pos``,
+  ``site_quat``; `hphjax.model.Index` ``el_local_pos``, ``el_local_mat``): MuJoCo's site
+  kinematics, mj_kinematics. `element_frames` evaluates that from the body
   frames instead of reading ``d.site_xpos`` / ``d.site_xmat``: the same numbers to rounding
   (tests/test_aero.py), and the step no longer gathers (ne, 3, 3) site matrices: the CPU
   step 1.2-1.44x faster, side by side (README, Performance).
@@ -61,28 +62,18 @@ def _dot3(a: jax.Array, b: jax.Array) -> jax.Array:
     return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
 
 
-def _quat_to_mat(q: jax.Array) -> jax.Array:
-    """Unit quaternions (n, 4) (w, x, y, z) -> rotation matrices (n, 3, 3) (mju_quat2Mat)."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return jnp.stack([
-        jnp.stack([w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        jnp.stack([2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)], -1),
-        jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z], -1),
-    ], -2)
-
-
-def element_frames(mx: mjx.Model, index: Index,
-                   d: mjx.Data) -> tuple[jax.Array, jax.Array, jax.Array]:
+def element_frames(index: Index, d: mjx.Data) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Each element's position and frame from its body's frame (after ``fwd_position``).
 
     Returns p (ne, 3) world position, M (ne, 3, 3) the body's axes in the world (columns)
-    and L (ne, 3, 3) the element's axes in the body: the element axes in the world are
-    M L (= ``d.site_xmat`` of the element sites), p = ``d.site_xpos``.
+    and L (ne, 3, 3) the element's axes in the body (``index.el_local_mat``, the placement
+    its site was built with, like ``index.el_local_pos``): the element axes in the world
+    are M L (= ``d.site_xmat`` of the element sites), p = ``d.site_xpos``.
     """
-    sites, bodies = index.el_site, index.el_body
+    bodies = index.el_body
     M = d.xmat[bodies]
-    L = _quat_to_mat(mx.site_quat[sites])
-    return d.xpos[bodies] + _matvec(M, mx.site_pos[sites]), M, L
+    L = jnp.asarray(index.el_local_mat, M.dtype)
+    return d.xpos[bodies] + _matvec(M, jnp.asarray(index.el_local_pos, M.dtype)), M, L
 
 
 def _matvec(A: jax.Array, x: jax.Array) -> jax.Array:
@@ -115,7 +106,7 @@ def aero_loads(mx: mjx.Model, index: Index, props: ElementProps, opts: AeroOptio
         diagnostics (ne,).
     """
     bodies = index.el_body
-    p, M, L = element_frames(mx, index, d)  # (ne, 3), element axes in the world = M L
+    p, M, L = element_frames(index, d)  # (ne, 3), element axes in the world = M L
     root = np.asarray(mx.body_rootid)[bodies]
     cvel = d.cvel[bodies]
     w = cvel[:, :3]
