@@ -216,9 +216,7 @@ class NumpyLoads:
     omega_cmd: np.ndarray  # (nr,)
     dt: float
     gc: object  # GroundContact
-    g_site: np.ndarray  # (nc,) bool
-    g_sid: np.ndarray
-    g_bid: np.ndarray
+    g_bid: np.ndarray  # (nc,) body whose frame carries the point
     g_com: np.ndarray
     g_local: np.ndarray  # (nc, 3)
     g_root: np.ndarray
@@ -246,12 +244,8 @@ class NumpyLoads:
         """xfrc (..., nbody, 6) of the smooth ground (`hphjax.ground_contact.ground_loads`)."""
         gc = self.gc
         xmat = kin["xmat"].reshape(kin["xmat"].shape[:-1] + (3, 3))
-        smat = kin["site_xmat"].reshape(kin["site_xmat"].shape[:-1] + (3, 3))
-        pos = np.where(self.g_site[:, None], kin["site_xpos"][..., self.g_sid, :],
-                       kin["xpos"][..., self.g_bid, :])
-        mat = np.where(self.g_site[:, None, None], smat[..., self.g_sid, :, :],
-                       xmat[..., self.g_bid, :, :])
-        pt = pos + np.einsum("...nij,nj->...ni", mat, self.g_local)
+        pt = kin["xpos"][..., self.g_bid, :] + np.einsum(
+            "...nij,nj->...ni", xmat[..., self.g_bid, :, :], self.g_local)
         pt = np.where(self.g_com[:, None], kin["xipos"][..., [gc.carrier_body], :], pt)
         cvel = kin["cvel"][..., self.g_body, :]
         v = cvel[..., 3:] + np.cross(cvel[..., :3], pt - kin["subtree_com"][..., self.g_root, :])
@@ -337,9 +331,6 @@ def numpy_loads(sim, design=None) -> NumpyLoads:
     sc[idx.el_body, np.arange(ne)] = 1.0
     gc = sim.ground
     ref = np.asarray(gc.ref_body)
-    from hphjax.ground_contact import SITE
-
-    g_site = ref >= SITE
     g_body = np.asarray(gc.force_body)
     scg = np.zeros((m.nbody, len(ref)))
     scg[g_body, np.arange(len(ref))] = 1.0
@@ -351,8 +342,7 @@ def numpy_loads(sim, design=None) -> NumpyLoads:
         hub_dof=np.asarray(idx.hub_dof), actuator=np.asarray(idx.actuator),
         spin=np.asarray(idx.spin, float), driven=idx.driven_mask(), gains=sim.gains,
         omega_cmd=np.asarray(design.omega_cmd, float), dt=float(sim.dt), gc=gc,
-        g_site=g_site, g_sid=np.where(g_site, ref - SITE, 0),
-        g_bid=np.where(ref < 0, gc.carrier_body, np.where(g_site, 0, ref)),
+        g_bid=np.where(ref < 0, gc.carrier_body, ref),
         g_com=ref < 0, g_local=np.asarray(gc.local, float),
         g_root=np.asarray(m.body_rootid)[g_body], g_body=g_body, scatter_g=scg)
 

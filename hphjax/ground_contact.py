@@ -8,8 +8,9 @@ contact points and enters ``xfrc_applied`` next to the BEMT loads.
 Contact points (nc = 1 + nr [+ nr n_blades]):
   - the carrier COM ``xipos[carrier]`` (follows the traced ``carrier_z``),
   - each rotor hub (the hub joint's anchor on the carrier frame, ``xpos[rotor_i]``),
-  - optionally each blade tip (a point of the rotor body at r = R along the blade).
-The COM and hub points act on the carrier body, the tips on their rotor body.
+  - optionally each blade tip (`hphjax.model.Index` ``tip_body`` / ``tip_local``: the point
+    r = R of the blade's outermost body, the hub for a rigid blade).
+The COM and hub points act on the carrier body, the tips on the body that carries them.
 
 Force law at a point p with velocity v (penetration d = ground_z - p_z, s = smoothing):
 
@@ -43,13 +44,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from hphjax import vec3
 from hphjax._mjx import mjx
 from hphjax.config import Vehicle
 from hphjax.model import Index
 
 CLAMP_EPS = 0.1  # eps of the no-pull smooth max N = S eps softplus((1 + D/S) / eps)
 MIN_SLIP_VELOCITY = 0.05  # m/s, v_eps of the smooth Coulomb friction (lower bound)
-SITE = 1_000_000  # ref_body >= SITE: the point is in the frame of site ref_body - SITE
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,8 +61,7 @@ class GroundContact:
       enabled: apply the ground force at all (``ground.enabled``).
       stiffness: N/m per point. damping: N s/m per point. friction: Coulomb mu.
       smoothing: m, softplus width s. ground_z: m, ground height. slip_velocity: m/s.
-      ref_body: (nc,) body whose frame carries the point (``-1``: the carrier COM xipos;
-        ``SITE + k``: the frame of site k, used for blade tips).
+      ref_body: (nc,) body whose frame carries the point (``-1``: the carrier COM xipos).
       local: (nc, 3) point in that frame, m (unused for the COM point).
       force_body: (nc,) body the force acts on.
       names: (nc,) labels ("com", "hub0", ..., "tip0_1").
@@ -100,19 +100,14 @@ def make(v: Vehicle, index: Index, blade_tips: bool | None = None) -> GroundCont
         local.append((0.0, 0.0, 0.0))
         force.append(c)
         names.append(f"hub{i}")
-    if tips:
-        for i, rot in enumerate(v.rotors):
-            sel = np.nonzero(index.el_rotor == i)[0]
-            n = rot.n_elements
-            for blade in range(rot.n_blades):
-                j = int(sel[blade * n + n - 1])  # outermost element of the blade
-                # element frame: y = z x x = -spin e_r, so the tip lies (1 - r) R along
-                # -spin y from the element centre (rigid, hinged and elastic blades alike)
-                out = (1.0 - float(index.el_r[j])) * float(index.radius[i])
-                ref.append(SITE + int(index.el_site[j]))
-                local.append((0.0, -float(index.spin[i]) * out, 0.0))
-                force.append(int(index.el_body[j]))
-                names.append(f"tip{i}_{blade}")
+    if tips:  # the model's blade tips (r = R on the blade's outermost body)
+        blade = np.zeros(index.n_rotors, dtype=int)
+        for b, p, i in zip(index.tip_body, index.tip_local, index.tip_rotor):
+            ref.append(int(b))
+            local.append(tuple(float(x) for x in p))
+            force.append(int(b))
+            names.append(f"tip{int(i)}_{blade[i]}")
+            blade[i] += 1
     slip = max(MIN_SLIP_VELOCITY, g.friction * v.env.g * v.sim.dt)
     return GroundContact(enabled=bool(g.enabled), stiffness=float(g.stiffness),
                          damping=float(g.damping), friction=float(g.friction),
@@ -124,15 +119,9 @@ def make(v: Vehicle, index: Index, blade_tips: bool | None = None) -> GroundCont
 def contact_points(gc: GroundContact, d: mjx.Data) -> jax.Array:
     """World positions (nc, 3) of the contact points (after ``fwd_position``)."""
     ref = np.asarray(gc.ref_body)
-    is_site = ref >= SITE
-    bid = np.where(ref < 0, gc.carrier_body, np.where(is_site, 0, ref))
-    pos, mat = d.xpos[bid], d.xmat[bid]
-    if is_site.any():  # blade tips; without them the step reads no site frame (aero_loads)
-        sid = np.where(is_site, ref - SITE, 0)
-        pos = jnp.where(jnp.asarray(is_site)[:, None], d.site_xpos[sid], pos)
-        mat = jnp.where(jnp.asarray(is_site)[:, None, None], d.site_xmat[sid], mat)
+    bid = np.where(ref < 0, gc.carrier_body, ref)
     local = jnp.asarray(np.asarray(gc.local, dtype=float), d.xpos.dtype)
-    p = pos + jnp.einsum("nij,nj->ni", mat, local)
+    p = d.xpos[bid] + vec3.matvec(d.xmat[bid], local)
     return jnp.where(jnp.asarray(ref < 0)[:, None], d.xipos[gc.carrier_body][None], p)
 
 
@@ -172,13 +161,13 @@ def ground_loads(mx: mjx.Model, gc: GroundContact, d: mjx.Data) -> tuple[jax.Arr
     vel_body = np.asarray(gc.force_body)  # the point moves with the body it pushes on
     root = np.asarray(mx.body_rootid)[vel_body]
     cvel = d.cvel[vel_body]  # [angular, linear at subtree_com[root]] (MJX convention)
-    v = cvel[:, 3:] + jnp.cross(cvel[:, :3], p - d.subtree_com[root])
+    v = cvel[:, 3:] + vec3.cross(cvel[:, :3], p - d.subtree_com[root])
     depth = gc.ground_z - p[:, 2]
     n = normal_force(gc, depth, -v[:, 2])
     vt = v * jnp.asarray([1.0, 1.0, 0.0], v.dtype)
     f = friction_force(gc, n, vt) + n[:, None] * jnp.asarray([0.0, 0.0, 1.0], v.dtype)
     fb = np.asarray(gc.force_body)
-    tau = jnp.cross(p - d.xipos[fb], f)
+    tau = vec3.cross(p - d.xipos[fb], f)
     xfrc = jnp.zeros((mx.nbody, 6), p.dtype).at[fb, :3].add(f).at[fb, 3:].add(tau)
     return xfrc, dict(ground_force=f, ground_depth=depth, ground_normal=n)
 

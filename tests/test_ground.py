@@ -8,10 +8,11 @@ import math
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
 
-from hphjax import config, ground_contact, rollout
+from hphjax import config, ground_contact, model, rollout
 from hphjax._mjx import mjx
 
 # The drop tests use a small Gamera (2 elements per blade: same 5 contact points, cheaper)
@@ -176,3 +177,47 @@ def test_thesis_baseline_does_not_touch_the_ground():
     on, off = trs
     assert float(off.pos[:, 2].min()) > 0.3
     np.testing.assert_allclose(np.asarray(on.qpos), np.asarray(off.qpos), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("preset, sets", [
+    ("gamera", ()),  # rigid blades: the tips on the hub bodies
+    ("coaxial", ('rotors.0.blade="hinge"',)),  # hinged: on the blade bodies
+    ("test_stand", ('rotors.0.blade="elastic"', "rotors.0.elastic.ei_flap=50.0")),  # chains
+])
+def test_blade_tip_contact_points_follow_the_outermost_element(preset, sets):
+    """The blade-tip contact points (the model's ``tip_body`` / ``tip_local``) at a random
+    pose (tilted, rotors turned, hinges and chain joints deflected) == the tip built here from
+    MuJoCo C's mj_kinematics of the outermost element site of each blade: (1 - r) R further
+    along the blade, which in the element frame is -spin y (y = z x x = -spin e_r)."""
+    v = config.load(preset, overrides=list(sets))
+    b = model.build(v)
+    m, idx = b.mj_model, b.index
+    gc = ground_contact.make(v, idx, blade_tips=True)
+    d = mujoco.MjData(m)
+    d.qpos[:] = m.qpos0 + 0.3 * np.random.default_rng(5).normal(size=m.nq)
+    for j in range(m.njnt):  # unit quaternions of the free / ball joints
+        a = int(m.jnt_qposadr[j])
+        q = {mujoco.mjtJoint.mjJNT_FREE: a + 3, mujoco.mjtJoint.mjJNT_BALL: a}.get(
+            int(m.jnt_type[j]))
+        if q is not None:
+            d.qpos[q:q + 4] /= np.linalg.norm(d.qpos[q:q + 4])
+    mujoco.mj_kinematics(m, d)
+    want, bodies = [], []
+    for i, rot in enumerate(v.rotors):
+        sel = np.nonzero(idx.el_rotor == i)[0]
+        n = rot.n_elements
+        for blade in range(rot.n_blades):
+            j = int(sel[blade * n + n - 1])  # outermost element of the blade
+            s = int(idx.el_site[j])
+            out = (1.0 - float(idx.el_r[j])) * float(idx.radius[i])
+            want.append(d.site_xpos[s] + d.site_xmat[s].reshape(3, 3)
+                        @ np.array([0.0, -float(idx.spin[i]) * out, 0.0]))
+            bodies.append(int(m.site_bodyid[s]))
+    p = np.asarray(jax.jit(ground_contact.contact_points, static_argnums=0)(
+        gc, mjx.put_data(m, d)))
+    nt = len(want)
+    assert gc.n_points == 1 + idx.n_rotors + nt and gc.names[-1].startswith("tip")
+    np.testing.assert_allclose(p[-nt:], np.array(want), rtol=0, atol=1e-12)
+    assert list(gc.force_body[-nt:]) == bodies  # each pushes on the body its element is on
+    on_hub = [bb == int(idx.rotor_body[0]) for bb in bodies[:v.rotors[0].n_blades]]
+    assert all(on_hub) if not sets else not any(on_hub)  # rotor 0: rigid / hinged / elastic

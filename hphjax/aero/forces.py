@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from hphjax import vec3
 from hphjax._mjx import mjx
 from hphjax.aero.bemt import AeroOptions, ElementProps, element_forces
 from hphjax.config import Vehicle
@@ -56,12 +57,6 @@ def element_props(v: Vehicle, index: Index, pitch=None, dtype=None) -> ElementPr
         alpha0=f(np.zeros_like(index.el_r) if index.alpha0 is None else index.alpha0))
 
 
-def _dot3(a: jax.Array, b: jax.Array) -> jax.Array:
-    """Row-wise dot product of (n, 3) arrays -> (n,), written out: XLA's CPU backend makes
-    ``jnp.sum(a * b, -1)`` a library reduction over the 3-axis that took 12 % of the step."""
-    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
-
-
 def element_frames(index: Index, d: mjx.Data) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Each element's position and frame from its body's frame (after ``fwd_position``).
 
@@ -73,26 +68,7 @@ def element_frames(index: Index, d: mjx.Data) -> tuple[jax.Array, jax.Array, jax
     bodies = index.el_body
     M = d.xmat[bodies]
     L = jnp.asarray(index.el_local_mat, M.dtype)
-    return d.xpos[bodies] + _matvec(M, jnp.asarray(index.el_local_pos, M.dtype)), M, L
-
-
-def _matvec(A: jax.Array, x: jax.Array) -> jax.Array:
-    """A x for stacks A (n, 3, 3), x (n, 3) -> (n, 3)."""
-    return jnp.einsum("nij,nj->ni", A, x)
-
-
-def _tmatvec(A: jax.Array, x: jax.Array) -> jax.Array:
-    """A^T x for stacks A (n, 3, 3), x (n, 3) -> (n, 3)."""
-    return jnp.einsum("nji,nj->ni", A, x)
-
-
-def _cross(a: jax.Array, b: jax.Array) -> jax.Array:
-    """Row-wise cross product of (n, 3) arrays, written out: ``jnp.cross`` moves the vector
-    axis to the front and back, and XLA's CPU backend fused those transposes with the force
-    tail into the step's largest kernel (9 % of it; written out the step is 5-10 % faster)."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    return jnp.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
+    return d.xpos[bodies] + vec3.matvec(M, jnp.asarray(index.el_local_pos, M.dtype)), M, L
 
 
 def aero_loads(mx: mjx.Model, index: Index, props: ElementProps, opts: AeroOptions,
@@ -110,25 +86,25 @@ def aero_loads(mx: mjx.Model, index: Index, props: ElementProps, opts: AeroOptio
     root = np.asarray(mx.body_rootid)[bodies]
     cvel = d.cvel[bodies]
     w = cvel[:, :3]
-    v = cvel[:, 3:] + _cross(w, p - d.subtree_com[root])
-    vl = _tmatvec(L, _tmatvec(M, v))  # element-frame velocity (M L)^T v
-    chord_dir = _matvec(M, L[:, :, 0])  # element x axis in the world
-    axis = _matvec(M, L[:, :, 2])  # element z axis (the rotor axis for a rigid blade)
+    v = cvel[:, 3:] + vec3.cross(w, p - d.subtree_com[root])
+    vl = vec3.tmatvec(L, vec3.tmatvec(M, v))  # element-frame velocity (M L)^T v
+    chord_dir = vec3.matvec(M, L[:, :, 0])  # element x axis in the world
+    axis = vec3.matvec(M, L[:, :, 2])  # element z axis (the rotor axis for a rigid blade)
     spin = jnp.asarray(index.spin[index.el_rotor], p.dtype)
-    omega_r = spin * _dot3(w, axis) * props.radius
+    omega_r = spin * vec3.dot(w, axis) * props.radius
     z_over_r = (p[:, 2] - ground_z) / props.radius
     Fx, Fz, diag = element_forces(props, props.pitch, vl[:, 0], vl[:, 1], vl[:, 2], omega_r,
                                   z_over_r, index.el_rotor, index.n_rotors, opts)
     F = chord_dir * Fx[:, None] + axis * Fz[:, None]  # world-frame element forces
-    tau = _cross(p - d.xipos[bodies], F)
+    tau = vec3.cross(p - d.xipos[bodies], F)
     xfrc = jnp.zeros((mx.nbody, 6), p.dtype)
     xfrc = xfrc.at[bodies, :3].add(F).at[bodies, 3:].add(tau)
     hub = index.rotor_body[index.el_rotor]
     hub_axis = d.xmat[index.rotor_body][:, :, 2]  # (nr, 3)
     nr = index.n_rotors
-    thrust = jax.ops.segment_sum(_dot3(F, hub_axis[index.el_rotor]), index.el_rotor,
+    thrust = jax.ops.segment_sum(vec3.dot(F, hub_axis[index.el_rotor]), index.el_rotor,
                                  num_segments=nr)
-    moment = _dot3(_cross(p - d.xpos[hub], F), hub_axis[index.el_rotor])
+    moment = vec3.dot(vec3.cross(p - d.xpos[hub], F), hub_axis[index.el_rotor])
     aero_torque = -jnp.asarray(index.spin, p.dtype) * jax.ops.segment_sum(
         moment, index.el_rotor, num_segments=nr)
     return xfrc, dict(thrust=thrust, aero_torque=aero_torque, **diag)
