@@ -4,8 +4,10 @@ What a user writes instead of hphjax, on the same vehicle and the same force mod
 
 * `NumpyLoads`: a numpy port of the per-element BEMT (`hphjax.aero.bemt.element_forces`,
   inflow models ``local``, ``tiploss``, ``momentum``, ``uniform``; analytic airfoil), the
-  kinematics of `hphjax.aero.forces.aero_loads` (element velocities from ``cvel``, forces
-  at the element sites, torques about each body COM), the smooth penalty ground
+  loads of `hphjax.aero.forces.aero_loads` written the direct way, from MuJoCo's element
+  site frames (element velocities from ``cvel`` at ``site_xpos``, forces along the site
+  axes, torques about each body COM) where `aero_loads` maps per-body numbers through
+  `hphjax.aero.forces.ElementMaps`: the tests compare the two, the smooth penalty ground
   (`hphjax.ground_contact.ground_loads`) and the PID speed loop
   (`hphjax.powerplant.pid_torque`). Every function broadcasts over leading batch axes:
   the same code serves one vehicle ((ne,) arrays) and a lockstep batch ((B, ne)).

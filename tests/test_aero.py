@@ -513,7 +513,7 @@ def test_performance_labels_the_height_and_reports_oge_beside_ige():
     assert low["figure_of_merit"] > 1.0 > low["figure_of_merit_oge"]
 
 
-# --------------------------------------------------------------------------- 6. element frames
+# --------------------------------------------------------------------------- 6. element kinematics
 
 
 @pytest.mark.parametrize("preset, sets", [
@@ -521,11 +521,12 @@ def test_performance_labels_the_height_and_reports_oge_beside_ige():
     ("coaxial", ('rotors.0.blade="hinge"',)),  # hinged: outboard elements on the blade bodies
     ("test_stand", ('rotors.0.blade="elastic"', "rotors.0.elastic.ei_flap=50.0")),  # chains
 ])
-def test_element_frames_equal_mujoco_site_kinematics(preset, sets):
-    """`element_frames` builds each element's position and axes from its body's frame and
-    the element's placement in the index; MuJoCo C's mj_kinematics of the same model at a
-    random pose (tilted, rotors turned, hinges and chain joints deflected) gives site_xpos /
-    site_xmat: equal to round-off, for rigid, hinged and elastic blades."""
+def test_element_kinematics_equal_mujoco_site_velocities(preset, sets):
+    """`element_kinematics` (the static per-body -> per-element map of `ElementMaps`) at a
+    random pose and velocity (tilted, moving, rotors turned and spinning, hinges and chain
+    joints deflected and moving) == MuJoCo C of the same model: ``mj_objectVelocity`` of each
+    element site in its own frame (the element-frame velocity of its centre, and its spin
+    about its z axis) and ``site_xpos`` (its height), for rigid, hinged and elastic blades."""
     b = model.build(config.load(preset, overrides=list(sets)))
     m, idx = b.mj_model, b.index
     rng = np.random.default_rng(7)
@@ -537,12 +538,23 @@ def test_element_frames_equal_mujoco_site_kinematics(preset, sets):
             int(m.jnt_type[j]))
         if n:
             d.qpos[n[0]:n[0] + 4] /= np.linalg.norm(d.qpos[n[0]:n[0] + 4])
-    mujoco.mj_kinematics(m, d)
+    d.qvel[:] = rng.normal(0.0, 0.5, m.nv)
+    d.qvel[idx.hub_dof] = np.asarray(idx.spin) * 2.0  # rad/s
+    mujoco.mj_forward(m, d)
     on_blades = set(np.asarray(idx.el_body).tolist()) - set(np.asarray(idx.rotor_body).tolist())
     assert bool(on_blades) == bool(sets)  # hinged / elastic: elements on the blade bodies
-    p, M, L = jax.jit(lambda dx: aero.forces.element_frames(idx, dx))(
-        mjx.put_data(m, d))
-    np.testing.assert_allclose(np.asarray(p), d.site_xpos[idx.el_site], rtol=0, atol=1e-12)
-    R = np.einsum("nij,njk->nik", np.asarray(M), np.asarray(L))
-    np.testing.assert_allclose(R, d.site_xmat[idx.el_site].reshape(-1, 3, 3), rtol=0,
-                               atol=1e-13)
+    mx = mjx.put_model(m)
+
+    def kin(dx):
+        dx = mjx.fwd_velocity(mx, mjx.fwd_position(mx, dx))
+        return aero.forces.element_kinematics(mx, idx, dx)[:3]
+
+    vl, wz, pz = (np.asarray(a) for a in jax.jit(kin)(mjx.put_data(m, d)))
+    ref = np.empty((len(idx.el_site), 6))
+    for e, sid in enumerate(idx.el_site):  # [angular, linear], site frame
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, int(sid), ref[e], 1)
+    scale = np.abs(ref[:, 3:]).max()
+    assert scale > 1.0  # the elements move
+    np.testing.assert_allclose(vl, ref[:, 3:], rtol=0, atol=1e-13 * scale)
+    np.testing.assert_allclose(wz, ref[:, 2], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(pz, d.site_xpos[idx.el_site, 2], rtol=0, atol=1e-12)

@@ -175,7 +175,7 @@ FileNames
 1 "/site/hphjax/aero/forces.py"
 
 FunctionNames
-1 "element_frames"
+1 "element_kinematics"
 
 FileLocations
 1 {file_name_id=1 function_name_id=1 line=1 end_line=1 column=1 end_column=2}
@@ -196,9 +196,9 @@ def test_hlo_sources_reads_frames_and_falls_back_to_operands():
     (like the dots XLA's CPU passes make) carries no metadata, gets its operands' sources;
     the parameter has none."""
     src = bench._hlo_sources(HLO_TINY)
-    assert src["neg.1"] == {"sources": ["hphjax/aero/forces.py:element_frames"],
+    assert src["neg.1"] == {"sources": ["hphjax/aero/forces.py:element_kinematics"],
                             "scope": "neg", "sources_from": "self"}
-    assert src["dot.9"]["sources"] == ["hphjax/aero/forces.py:element_frames"]
+    assert src["dot.9"]["sources"] == ["hphjax/aero/forces.py:element_kinematics"]
     assert src["dot.9"]["sources_from"] == "operands"
     assert src["p"]["sources"] == [] and src["p"]["sources_from"] == "none"
 

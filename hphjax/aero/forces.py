@@ -9,13 +9,18 @@ MJX facts used here (MJX documentation and source, mjx/_src/support.py):
 - An element's site is fixed in its body: world position xpos_b + M_b s and axes M_b L, with
   M_b = ``d.xmat[b]`` and (s, L) the placement the site was built with (``site_pos``,
   ``site_quat``; `hphjax.model.Index` ``el_local_pos``, ``el_local_mat``): MuJoCo's site
-  kinematics, mj_kinematics. `element_frames` evaluates that from the body
-  frames instead of reading ``d.site_xpos`` / ``d.site_xmat``: the same numbers to rounding
-  (tests/test_aero.py), and the step no longer gathers (ne, 3, 3) site matrices: the CPU
-  step 1.2-1.44x faster, side by side (README, Performance).
+  kinematics, mj_kinematics. Designs never move the sites within their bodies, so
+  everything per element is a fixed linear map of a few numbers per body (`ElementMaps`):
+  the element-frame velocities, spin rate and height from each element body's velocity and
+  frame, and the body forces and moments from the element forces (Fx, Fz). The step computes
+  those per-body numbers, applies the two maps as matrix products and rotates once per body;
+  it gathers nothing per element (README, Performance: 1.2-1.44x for reading the body frames
+  instead of the site frames, and again for the maps, side by side).
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -57,18 +62,90 @@ def element_props(v: Vehicle, index: Index, pitch=None, dtype=None) -> ElementPr
         alpha0=f(np.zeros_like(index.el_r) if index.alpha0 is None else index.alpha0))
 
 
-def element_frames(index: Index, d: mjx.Data) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """Each element's position and frame from its body's frame (after ``fwd_position``).
+@dataclasses.dataclass(frozen=True)
+class ElementMaps:
+    """The static linear maps between element bodies and elements (numpy, from the Index).
 
-    Returns p (ne, 3) world position, M (ne, 3, 3) the body's axes in the world (columns)
-    and L (ne, 3, 3) the element's axes in the body (``index.el_local_mat``, the placement
-    its site was built with, like ``index.el_local_pos``): the element axes in the world
-    are M L (= ``d.site_xmat`` of the element sites), p = ``d.site_xpos``.
+    Attributes:
+      bodies: (nb,) the bodies that carry elements (sorted), ``element_body`` (ne,) the
+        position of each element's body in ``bodies``, ``body_rotor`` (nb,) its rotor.
+      kinematics: per body b, (10, 5 * n_b): its state q_b = [u_b, w_b, z_b, m_b] (the
+        body-frame velocity of the body origin (3), the body-frame angular velocity (3), the
+        world height of the origin (1), the world z row of the body's axes (3)) -> for each of
+        its n_b elements [v_l (3), w_l,z, p_z] (rows of 5 x n_b): the element-frame velocity
+        of the element centre v_l = L^T (u_b + w_b x s) = L^T u_b + ([s]x L)^T w_b, its spin
+        about its z axis w_l,z = L[:, 2] . w_b and its height p_z = z_b + m_b . s. One block
+        per body, not one (nb * 10, 5 * ne) matrix of which each element uses one body's rows:
+        the step's largest op at 13 %, 4x the work (Gamera); blocks: 1.03-1.08x side by side.
+      order: (ne,) the elements in block order (None: already in order).
+      loads: (2 * ne, nb * 6): the element forces [Fx; Fz] (along the element x and z axes)
+        -> per body [sum F, sum s x F] in the body frame (F = L[:, 0] Fx + L[:, 2] Fz).
     """
-    bodies = index.el_body
-    M = d.xmat[bodies]
-    L = jnp.asarray(index.el_local_mat, M.dtype)
-    return d.xpos[bodies] + vec3.matvec(M, jnp.asarray(index.el_local_pos, M.dtype)), M, L
+
+    bodies: np.ndarray
+    element_body: np.ndarray
+    body_rotor: np.ndarray
+    kinematics: tuple[np.ndarray, ...]
+    order: np.ndarray | None
+    loads: np.ndarray
+
+
+def element_maps(index: Index) -> ElementMaps:
+    """`ElementMaps` of a model's elements (numpy; cheap, evaluated when a step is traced)."""
+    bodies, k = np.unique(np.asarray(index.el_body), return_inverse=True)
+    nb, ne = len(bodies), len(k)
+    j = np.arange(ne)
+    s = np.asarray(index.el_local_pos, float)  # (ne, 3)
+    L = np.asarray(index.el_local_mat, float)  # (ne, 3, 3), columns: element axes in the body
+    skew = np.zeros((ne, 3, 3))  # [s]x, [s]x w = s x w
+    skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -s[:, 2], s[:, 1], -s[:, 0]
+    skew -= np.swapaxes(skew, 1, 2)
+    K = np.zeros((nb, 10, 5, ne))  # [body, state, output, element]
+    K[k, 0:3, 0:3, j] = L  # v_l += L^T u_b
+    K[k, 3:6, 0:3, j] = skew @ L  # v_l += L^T (w_b x s) = ([s]x L)^T w_b
+    K[k, 3:6, 3, j] = L[:, :, 2]
+    K[k, 6, 4, j] = 1.0
+    K[k, 7:10, 4, j] = s
+    G = np.zeros((2, ne, nb, 6))  # [Fx | Fz, element, body, (F, s x F)]
+    for c, col in ((0, 0), (1, 2)):
+        G[c, j, k, 0:3] = L[:, :, col]
+        G[c, j, k, 3:6] = np.cross(s, L[:, :, col])
+    rot = np.zeros(nb, dtype=int)
+    rot[k] = np.asarray(index.el_rotor)
+    sel = [np.nonzero(k == b)[0] for b in range(nb)]
+    order = np.concatenate(sel)
+    return ElementMaps(bodies=bodies, element_body=k, body_rotor=rot,
+                       kinematics=tuple(K[b][:, :, e].reshape(10, -1) for b, e in enumerate(sel)),
+                       order=None if np.array_equal(order, j) else order,
+                       loads=G.reshape(2 * ne, nb * 6))
+
+
+def _map(x: jax.Array, A: np.ndarray) -> jax.Array:
+    """x @ A with a static matrix A, exact in float32 too (no TF32 on GPUs)."""
+    return jnp.dot(x, jnp.asarray(A, x.dtype), precision=jax.lax.Precision.HIGHEST)
+
+
+def element_kinematics(mx: mjx.Model, index: Index, d: mjx.Data, maps: ElementMaps | None = None):
+    """Every element's velocity in its own frame, spin and height (after ``fwd_velocity``).
+
+    Returns (v_l (ne, 3) m/s: the element-frame velocity of the element centre (x chord,
+    z the element's axis); w_z (ne,) rad/s: the angular velocity about the element's z axis;
+    p_z (ne,) m: the world height of the centre) and, for `aero_loads`, the element bodies'
+    frames M (nb, 3, 3) and positions (nb, 3). The same numbers as MuJoCo C's site
+    kinematics and ``mj_objectVelocity`` of the element sites (tests/test_aero.py).
+    """
+    maps = element_maps(index) if maps is None else maps
+    b = maps.bodies
+    M, x = d.xmat[b], d.xpos[b]
+    cv = d.cvel[b]  # [angular, linear at subtree_com[root]], world frame
+    w = cv[:, :3]
+    u = vec3.tmatvec(M, cv[:, 3:] + vec3.cross(w, x - d.subtree_com[np.asarray(mx.body_rootid)[b]]))
+    q = jnp.concatenate([u, vec3.tmatvec(M, w), x[:, 2:3], M[:, 2, :]], -1)  # (nb, 10)
+    e = jnp.concatenate([_map(q[b], K).reshape(5, -1) for b, K in enumerate(maps.kinematics)],
+                        -1)  # (5, ne) in block order
+    if maps.order is not None:
+        e = e[:, np.argsort(maps.order)]
+    return e[:3].T, e[3], e[4], M, x
 
 
 def aero_loads(mx: mjx.Model, index: Index, props: ElementProps, opts: AeroOptions,
@@ -81,32 +158,25 @@ def aero_loads(mx: mjx.Model, index: Index, props: ElementProps, opts: AeroOptio
         (the drag torque the drive must overcome, positive against the spin), and per-element
         diagnostics (ne,).
     """
-    bodies = index.el_body
-    p, M, L = element_frames(index, d)  # (ne, 3), element axes in the world = M L
-    root = np.asarray(mx.body_rootid)[bodies]
-    cvel = d.cvel[bodies]
-    w = cvel[:, :3]
-    v = cvel[:, 3:] + vec3.cross(w, p - d.subtree_com[root])
-    vl = vec3.tmatvec(L, vec3.tmatvec(M, v))  # element-frame velocity (M L)^T v
-    chord_dir = vec3.matvec(M, L[:, :, 0])  # element x axis in the world
-    axis = vec3.matvec(M, L[:, :, 2])  # element z axis (the rotor axis for a rigid blade)
-    spin = jnp.asarray(index.spin[index.el_rotor], p.dtype)
-    omega_r = spin * vec3.dot(w, axis) * props.radius
-    z_over_r = (p[:, 2] - ground_z) / props.radius
-    Fx, Fz, diag = element_forces(props, props.pitch, vl[:, 0], vl[:, 1], vl[:, 2], omega_r,
-                                  z_over_r, index.el_rotor, index.n_rotors, opts)
-    F = chord_dir * Fx[:, None] + axis * Fz[:, None]  # world-frame element forces
-    tau = vec3.cross(p - d.xipos[bodies], F)
-    xfrc = jnp.zeros((mx.nbody, 6), p.dtype)
-    xfrc = xfrc.at[bodies, :3].add(F).at[bodies, 3:].add(tau)
-    hub = index.rotor_body[index.el_rotor]
-    hub_axis = d.xmat[index.rotor_body][:, :, 2]  # (nr, 3)
+    maps = element_maps(index)
+    vl, wz, pz, M, x = element_kinematics(mx, index, d, maps)
+    spin = jnp.asarray(index.spin[index.el_rotor], vl.dtype)
+    Fx, Fz, diag = element_forces(props, props.pitch, vl[:, 0], vl[:, 1], vl[:, 2],
+                                  spin * wz * props.radius, (pz - ground_z) / props.radius,
+                                  index.el_rotor, index.n_rotors, opts)
+    y = _map(jnp.concatenate([Fx, Fz]), maps.loads).reshape(-1, 6)  # per body, body frame
+    F, S = y[:, :3], y[:, 3:]  # sum F, sum s x F
+    b = maps.bodies
+    tau = S - vec3.cross(vec3.tmatvec(M, d.xipos[b] - x), F)  # about the body COM xipos
+    xfrc = jnp.zeros((mx.nbody, 6), vl.dtype).at[b].set(
+        jnp.concatenate([vec3.matvec(M, F), vec3.matvec(M, tau)], -1))
+    hub = index.rotor_body[maps.body_rotor]
+    h = vec3.tmatvec(M, d.xmat[hub][:, :, 2])  # each rotor's hub axis in its element bodies
     nr = index.n_rotors
-    thrust = jax.ops.segment_sum(vec3.dot(F, hub_axis[index.el_rotor]), index.el_rotor,
-                                 num_segments=nr)
-    moment = vec3.dot(vec3.cross(p - d.xpos[hub], F), hub_axis[index.el_rotor])
-    aero_torque = -jnp.asarray(index.spin, p.dtype) * jax.ops.segment_sum(
-        moment, index.el_rotor, num_segments=nr)
+    thrust = jax.ops.segment_sum(vec3.dot(F, h), maps.body_rotor, num_segments=nr)
+    moment = vec3.dot(S + vec3.cross(vec3.tmatvec(M, x - d.xpos[hub]), F), h)  # about the hub
+    aero_torque = -jnp.asarray(index.spin, vl.dtype) * jax.ops.segment_sum(
+        moment, maps.body_rotor, num_segments=nr)
     return xfrc, dict(thrust=thrust, aero_torque=aero_torque, **diag)
 
 
