@@ -28,3 +28,25 @@ def _float64_every_test():
     jax.config.update("jax_enable_x64", True)
     yield
     jax.config.update("jax_enable_x64", True)
+
+
+@pytest.fixture(scope="session")
+def random_pose():
+    """``f(m, seed) -> mujoco.MjData``: model ``m`` at qpos0 + 0.3 N(0, 1) with the free and
+    ball joints' quaternions normalised (tilted, rotors turned, hinges and chain joints
+    deflected); velocities zero, no kinematics computed."""
+    import mujoco
+    import numpy as np
+
+    def f(m, seed: int):
+        d = mujoco.MjData(m)
+        d.qpos[:] = m.qpos0 + 0.3 * np.random.default_rng(seed).normal(size=m.nq)
+        for j in range(m.njnt):
+            a = int(m.jnt_qposadr[j])
+            q = {mujoco.mjtJoint.mjJNT_FREE: a + 3, mujoco.mjtJoint.mjJNT_BALL: a}.get(
+                int(m.jnt_type[j]))
+            if q is not None:
+                d.qpos[q:q + 4] /= np.linalg.norm(d.qpos[q:q + 4])
+        return d
+
+    return f

@@ -521,7 +521,7 @@ def test_performance_labels_the_height_and_reports_oge_beside_ige():
     ("coaxial", ('rotors.0.blade="hinge"',)),  # hinged: outboard elements on the blade bodies
     ("test_stand", ('rotors.0.blade="elastic"', "rotors.0.elastic.ei_flap=50.0")),  # chains
 ])
-def test_element_kinematics_equal_mujoco_site_velocities(preset, sets):
+def test_element_kinematics_equal_mujoco_site_velocities(preset, sets, random_pose):
     """`element_kinematics` (the static per-body -> per-element map of `ElementMaps`) at a
     random pose and velocity (tilted, moving, rotors turned and spinning, hinges and chain
     joints deflected and moving) == MuJoCo C of the same model: ``mj_objectVelocity`` of each
@@ -529,15 +529,8 @@ def test_element_kinematics_equal_mujoco_site_velocities(preset, sets):
     about its z axis) and ``site_xpos`` (its height), for rigid, hinged and elastic blades."""
     b = model.build(config.load(preset, overrides=list(sets)))
     m, idx = b.mj_model, b.index
-    rng = np.random.default_rng(7)
-    d = mujoco.MjData(m)
-    d.qpos[:] = m.qpos0 + 0.3 * rng.normal(size=m.nq)
-    for j in range(m.njnt):  # unit quaternions of the free / ball joints
-        a = int(m.jnt_qposadr[j])
-        n = {mujoco.mjtJoint.mjJNT_FREE: (a + 3, 4), mujoco.mjtJoint.mjJNT_BALL: (a, 4)}.get(
-            int(m.jnt_type[j]))
-        if n:
-            d.qpos[n[0]:n[0] + 4] /= np.linalg.norm(d.qpos[n[0]:n[0] + 4])
+    d = random_pose(m, 7)
+    rng = np.random.default_rng(8)
     d.qvel[:] = rng.normal(0.0, 0.5, m.nv)
     d.qvel[idx.hub_dof] = np.asarray(idx.spin) * 2.0  # rad/s
     mujoco.mj_forward(m, d)

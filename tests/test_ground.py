@@ -184,7 +184,7 @@ def test_thesis_baseline_does_not_touch_the_ground():
     ("coaxial", ('rotors.0.blade="hinge"',)),  # hinged: on the blade bodies
     ("test_stand", ('rotors.0.blade="elastic"', "rotors.0.elastic.ei_flap=50.0")),  # chains
 ])
-def test_blade_tip_contact_points_follow_the_outermost_element(preset, sets):
+def test_blade_tip_contact_points_follow_the_outermost_element(preset, sets, random_pose):
     """The blade-tip contact points (the model's ``tip_body`` / ``tip_local``) at a random
     pose (tilted, rotors turned, hinges and chain joints deflected) == the tip built here from
     MuJoCo C's mj_kinematics of the outermost element site of each blade: (1 - r) R further
@@ -193,14 +193,7 @@ def test_blade_tip_contact_points_follow_the_outermost_element(preset, sets):
     b = model.build(v)
     m, idx = b.mj_model, b.index
     gc = ground_contact.make(v, idx, blade_tips=True)
-    d = mujoco.MjData(m)
-    d.qpos[:] = m.qpos0 + 0.3 * np.random.default_rng(5).normal(size=m.nq)
-    for j in range(m.njnt):  # unit quaternions of the free / ball joints
-        a = int(m.jnt_qposadr[j])
-        q = {mujoco.mjtJoint.mjJNT_FREE: a + 3, mujoco.mjtJoint.mjJNT_BALL: a}.get(
-            int(m.jnt_type[j]))
-        if q is not None:
-            d.qpos[q:q + 4] /= np.linalg.norm(d.qpos[q:q + 4])
+    d = random_pose(m, 5)
     mujoco.mj_kinematics(m, d)
     want, bodies = [], []
     for i, rot in enumerate(v.rotors):
