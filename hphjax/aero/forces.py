@@ -14,8 +14,8 @@ MJX facts used here (MJX documentation and source, mjx/_src/support.py):
   the element-frame velocities, spin rate and height from each element body's velocity and
   frame, and the body forces and moments from the element forces (Fx, Fz). The step computes
   those per-body numbers, applies the two maps as matrix products and rotates once per body;
-  it gathers nothing per element (README, Performance: 1.2-1.44x for reading the body frames
-  instead of the site frames, and again for the maps, side by side).
+  no body state is gathered per element (README, Performance: 1.2-1.44x for reading the body
+  frames instead of the site frames, then 1.33-1.36x for the maps, side by side).
 """
 
 from __future__ import annotations
@@ -67,8 +67,7 @@ class ElementMaps:
     """The static linear maps between element bodies and elements (numpy, from the Index).
 
     Attributes:
-      bodies: (nb,) the bodies that carry elements (sorted), ``element_body`` (ne,) the
-        position of each element's body in ``bodies``, ``body_rotor`` (nb,) its rotor.
+      bodies: (nb,) the bodies that carry elements (sorted); body_rotor: (nb,) their rotors.
       kinematics: per body b, (10, 5 * n_b): its state q_b = [u_b, w_b, z_b, m_b] (the
         body-frame velocity of the body origin (3), the body-frame angular velocity (3), the
         world height of the origin (1), the world z row of the body's axes (3)) -> for each of
@@ -83,7 +82,6 @@ class ElementMaps:
     """
 
     bodies: np.ndarray
-    element_body: np.ndarray
     body_rotor: np.ndarray
     kinematics: tuple[np.ndarray, ...]
     order: np.ndarray | None
@@ -114,14 +112,14 @@ def element_maps(index: Index) -> ElementMaps:
     rot[k] = np.asarray(index.el_rotor)
     sel = [np.nonzero(k == b)[0] for b in range(nb)]
     order = np.concatenate(sel)
-    return ElementMaps(bodies=bodies, element_body=k, body_rotor=rot,
+    return ElementMaps(bodies=bodies, body_rotor=rot,
                        kinematics=tuple(K[b][:, :, e].reshape(10, -1) for b, e in enumerate(sel)),
                        order=None if np.array_equal(order, j) else order,
                        loads=G.reshape(2 * ne, nb * 6))
 
 
 def _map(x: jax.Array, A: np.ndarray) -> jax.Array:
-    """x @ A with a static matrix A, exact in float32 too (no TF32 on GPUs)."""
+    """x @ A with a static matrix A, at full precision in float32 too (no TF32 on GPUs)."""
     return jnp.dot(x, jnp.asarray(A, x.dtype), precision=jax.lax.Precision.HIGHEST)
 
 
@@ -141,7 +139,7 @@ def element_kinematics(mx: mjx.Model, index: Index, d: mjx.Data, maps: ElementMa
     w = cv[:, :3]
     u = vec3.tmatvec(M, cv[:, 3:] + vec3.cross(w, x - d.subtree_com[np.asarray(mx.body_rootid)[b]]))
     q = jnp.concatenate([u, vec3.tmatvec(M, w), x[:, 2:3], M[:, 2, :]], -1)  # (nb, 10)
-    e = jnp.concatenate([_map(q[b], K).reshape(5, -1) for b, K in enumerate(maps.kinematics)],
+    e = jnp.concatenate([_map(q[i], K).reshape(5, -1) for i, K in enumerate(maps.kinematics)],
                         -1)  # (5, ne) in block order
     if maps.order is not None:
         e = e[:, np.argsort(maps.order)]
