@@ -19,6 +19,14 @@ from hphjax import sysid
 
 OUTPUT_NAMES = ["u", "v", "w", "x", "y", "z", "p", "q", "r"]
 
+# An output channel whose every sample in the window is below this (m, m/s, rad/s) is
+# round-off, not motion: the lateral channels of an exactly symmetric flight (no upset) sit
+# at 1e-17..1e-16, float64 round-off of a ~10 m vehicle. `identify` sets such a channel to
+# zero, so that N4SID treats it as constant (scale 1, its rows of C and D zero) instead of
+# scaling round-off up to unit variance and fitting it (which gave a NaN A or an arbitrary
+# finite one depending on the last bits of the force code).
+ROUNDOFF_FLOOR = 1e-12
+
 
 def thesis_io(tr):
     """(u (S, nr), y (S, 9)) from a `Trajectory` or its numpy dict (traced or not)."""
@@ -45,19 +53,34 @@ def identify(tr, dt_sample: float, order: int | None = 3, t_start: float = 5.0,
 
     ``inputs``: the rotor indices (static) whose drive torque is an input; default all.
     Undriven rotors (a free bearing: the Da Vinci III main rotor) must be left out, their
-    torque is identically zero.
+    torque is identically zero. Output channels below `ROUNDOFF_FLOOR` throughout the window
+    are set to zero (round-off, not motion). Inputs identical to the last bit (a symmetric
+    vehicle with no upset: every rotor's torque the same) are not separately identifiable:
+    the model is identified from one of each group and its B, D columns shared equally among
+    the group (the minimum-norm split: B u is the same). Eager (the grouping reads the data).
     """
     u, y = thesis_io(tr)
     if inputs is not None:
         u = u[:, np.asarray(inputs)]
     sl = window_slice(u.shape[0], dt_sample, t_start, t_stop)
     u, y = u[sl], y[sl]
+    y = jnp.where(jnp.max(jnp.abs(y), axis=0) < ROUNDOFF_FLOOR, 0.0, y)
+    un = np.asarray(u)
+    first = np.array([next(k for k in range(j + 1) if np.array_equal(un[:, k], un[:, j]))
+                      for j in range(un.shape[1])])  # each input's first identical column
+    keep = np.unique(first)
+    u = u[:, keep]
     if order is None and "max_order" not in kw and "block_rows" not in kw:
         # the largest order search (<= DEFAULT_MAX_ORDER) whose block rows fit the record
         T, m, l = u.shape[0], u.shape[1], y.shape[1]
         i_max = (T + 1) // (2 * (m + l) + 2)
         kw["max_order"] = max(1, min(sysid.DEFAULT_MAX_ORDER, i_max // 2))
-    return sysid.n4sid(u, y, order=order, dt=dt_sample, **kw)
+    ss = sysid.n4sid(u, y, order=order, dt=dt_sample, **kw)
+    if len(keep) < len(first):  # share each kept column among its identical inputs
+        col = np.searchsorted(keep, first)
+        share = 1.0 / np.bincount(col)[col]
+        ss = dataclasses.replace(ss, B=ss.B[:, col] * share, D=ss.D[:, col] * share)
+    return ss
 
 
 # --------------------------------------------------------------------------------------

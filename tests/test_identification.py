@@ -401,3 +401,42 @@ def test_pairs_remove_the_quadratic_mode_of_an_unstable_gamera():
     g = np.polyfit(np.arange(P)[late] * T, np.log(np.max(np.abs(even[..., late, :]),
                                                          axis=(0, 2))), 1)[0]
     assert 1.6 * exact < g < 2.4 * exact, (g, exact)
+
+
+def test_thesis_identify_of_a_symmetric_flight_fits_the_moving_channels_only():
+    """A known 2-state system driven through 4 bit-identical inputs (a symmetric vehicle with
+    no upset: every rotor's torque the same) into the heave channels (w, z), with every other
+    output channel at round-off (1e-17): `identification.identify` returns its eigenvalues,
+    B shared equally among the identical inputs (B u unchanged) and zero rows of C for the
+    round-off channels, where fitting every channel at unit variance gave a NaN model."""
+    rng = np.random.default_rng(3)
+    A0 = np.array([[0.95, 0.1], [-0.1, 0.95]])  # z = 0.95 +- 0.1 i
+    B0, C0 = np.array([[1.0], [0.5]]), np.array([[1.0, 0.0], [0.3, 1.0]])
+    S = 400
+    u = np.sign(rng.normal(size=S))  # PRBS-like
+    x, ys = np.zeros(2), []
+    for k in range(S):
+        ys.append(C0 @ x)
+        x = A0 @ x + B0[:, 0] * u[k]
+    ys = np.array(ys)
+    tiny = 1e-17 * rng.normal(size=(S, 9))
+    tr = {"torque": np.repeat(u[:, None], 4, axis=1),
+          "vel": np.column_stack([tiny[:, 0], tiny[:, 1], ys[:, 0]]),
+          "pos": np.column_stack([tiny[:, 3], tiny[:, 4], ys[:, 1]]),
+          "rates": tiny[:, 6:9]}
+    ss = identification.identify(tr, 0.02, order=2, t_start=0.0)
+    z = np.sort_complex(np.linalg.eigvals(np.asarray(ss.A)))
+    np.testing.assert_allclose(z, np.sort_complex(np.linalg.eigvals(A0)), atol=1e-8)
+    B = np.asarray(ss.B)
+    assert B.shape == (2, 4) and np.all(np.isfinite(B))
+    np.testing.assert_allclose(B, np.repeat(B[:, :1], 4, axis=1), rtol=0, atol=0)
+    C = np.asarray(ss.C)
+    moving = [2, 5]  # w, z
+    assert np.abs(np.delete(C, moving, axis=0)).max() == 0.0
+    # the model reproduces the heave response from the shared input: y = C x + D u
+    x, err = np.zeros(2), 0.0
+    for k in range(S):
+        yk = C @ x + np.asarray(ss.D) @ tr["torque"][k]
+        err = max(err, float(np.abs(yk[moving] - ys[k]).max()))
+        x = np.asarray(ss.A) @ x + B @ tr["torque"][k]
+    assert err < 1e-6 * np.abs(ys).max(), err

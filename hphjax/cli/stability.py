@@ -89,6 +89,9 @@ def cmd_stability(args) -> dict:
         ss = identify.identify(tr, dts, order=args.order, t_start=args.t_start, inputs=inputs)
     except ValueError as err:
         raise ConfigError(f"identification failed: {err}") from None
+    if not np.all(np.isfinite(np.asarray(ss.A))):
+        raise ConfigError(f"identification failed: the order-{ss.order} model is degenerate "
+                          f"(no finite fit of the {args.t_start}..{v.sim.duration} s window)")
     z = np.asarray(stability.eigenvalues(ss.A))
     s_id = np.log(z.astype(complex)) / dts
     radius = float(np.max(np.abs(z)))
