@@ -123,7 +123,8 @@ def _map(x: jax.Array, A: np.ndarray) -> jax.Array:
     return jnp.dot(x, jnp.asarray(A, x.dtype), precision=jax.lax.Precision.HIGHEST)
 
 
-def element_kinematics(mx: mjx.Model, index: Index, d: mjx.Data, maps: ElementMaps | None = None):
+def element_kinematics(mx: mjx.Model, index: Index, d: mjx.Data,
+                       maps: ElementMaps | None = None) -> tuple[jax.Array, ...]:
     """Every element's velocity in its own frame, spin and height (after ``fwd_velocity``).
 
     Returns (v_l (ne, 3) m/s: the element-frame velocity of the element centre (x chord,
