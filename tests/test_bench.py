@@ -148,22 +148,31 @@ def test_c_peer_reproduces_mjx_trajectory(sim):
 
 
 def test_step_profile_attributes_the_step_to_its_functions(sim):
-    """The op profile of a 2-vehicle, 20-step rollout: every counted op ran once per step
-    (the loop body's ops, no control-flow event holding others), the element BEMT is found
-    in the ops it was fused into, and the shares add up."""
+    """The op profile of a 2-vehicle, 20-step rollout, every op listed: every counted op ran
+    once per step, once per recorded sample or once per rollout (no control-flow event
+    holding others), the element
+    BEMT is found in the ops it was fused into, and the shares add up. Nothing here depends
+    on which ops the timings rank first (that is the CPU's and XLA's fusion's business)."""
     steps = 20
-    p = bench.step_profile(sim, batch=2, steps=steps, top=10)
+    p = bench.step_profile(sim, batch=2, steps=steps, top=None)
     assert p["steps"] == steps and p["run_s"] > 0 and p["traced_run_s"] > 0
-    assert len(p["ops"]) == 10
+    samples = steps // sim.sample_every
+    assert samples > 1  # the three counts below are distinct
     for o in p["ops"]:
-        assert o["calls"] in (1, steps), o  # the step's ops, or the once-per-rollout set-up
+        # the step's ops, the record loop's (one per sample) or the once-per-rollout set-up
+        assert o["calls"] in (1, samples, steps), o
         assert not o["name"].startswith(("while", "conditional", "call")), o
     assert sum(o["calls"] == steps for o in p["ops"]) >= 8
     srcs = {s for o in p["ops"] for s in o["sources"]}
     assert "hphjax/aero/bemt.py:section_forces" in srcs, srcs
+    assert "hphjax/aero/forces.py:element_kinematics" in srcs, srcs
     assert "hphjax/aero/forces.py" in p["by_file"]
     assert abs(sum(p["by_file"].values()) - 1.0) < 1e-9
-    assert sum(o["share"] for o in p["ops"]) <= 1.0 + 1e-12
+    assert abs(sum(o["share"] for o in p["ops"]) - 1.0) < 1e-9  # every op: all of the time
+    # the top-k view is a prefix of the full list, by time
+    top = sorted(p["ops"], key=lambda o: -o["us_per_vehicle_step"])
+    assert [o["us_per_vehicle_step"] for o in p["ops"]] == [
+        o["us_per_vehicle_step"] for o in top]
     # ops on at most every core at once: their summed time fits in the traced wall x cores
     n_cores = os.cpu_count() or 1
     assert p["op_us_per_vehicle_step"] * 2 * steps * 1e-6 <= p["traced_run_s"] * n_cores
