@@ -1,6 +1,14 @@
-"""Test configuration: float64, CPU, strict dtype promotion, persistent compile cache."""
+"""Test configuration: float64, CPU, strict dtype promotion, persistent compile cache.
 
+``HPHJAX_COMPILE_REPORT=DIR pytest ...`` writes, per worker, ``DIR/compile_<worker>.json``:
+for every test the seconds JAX spent tracing, lowering and compiling (backend), and the
+names of the programs it compiled, so the tests that pay for compiles can be found.
+"""
+
+import collections
+import json
 import os
+import types
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # multithreaded OpenBLAS thrashes on 2 busy cores (an 18.6 s batched N4SID ran in 0.8 s
@@ -19,6 +27,42 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 
 import pytest  # noqa: E402
+from jax import monitoring  # noqa: E402
+from shapes import TINY  # noqa: E402
+
+import hphjax  # noqa: E402
+
+_COMPILE_EVENTS = {"/jax/core/compile/jaxpr_trace_duration": "trace_s",
+                   "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower_s",
+                   "/jax/core/compile/backend_compile_duration": "compile_s"}
+_compile_log: dict = collections.defaultdict(lambda: collections.defaultdict(float))
+_current = ["(collection)"]
+
+
+def _on_compile_event(event: str, duration: float, **kw) -> None:
+    key = _COMPILE_EVENTS.get(event)
+    if key is None:
+        return
+    rec = _compile_log[_current[0]]
+    rec[key] += duration
+    if key == "compile_s":
+        rec.setdefault("programs", [])
+        rec["programs"].append(str(kw.get("fun_name", "?")))
+
+
+if os.environ.get("HPHJAX_COMPILE_REPORT"):
+    monitoring.register_event_duration_secs_listener(_on_compile_event)
+
+    @pytest.hookimpl(tryfirst=True)
+    def pytest_runtest_protocol(item, nextitem):
+        _current[0] = item.nodeid
+
+    def pytest_sessionfinish(session):
+        out = os.environ["HPHJAX_COMPILE_REPORT"]
+        os.makedirs(out, exist_ok=True)
+        worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+        with open(os.path.join(out, f"compile_{worker}.json"), "w") as f:
+            json.dump(_compile_log, f, indent=1, sort_keys=True)
 
 
 @pytest.fixture(autouse=True)
@@ -50,3 +94,22 @@ def random_pose():
         return d
 
     return f
+
+
+@pytest.fixture(scope="session")
+def tiny():
+    """The ``shapes.TINY`` Gamera shared by every file on a worker: ``sim``, its default
+    ``design`` and ``floquet``, the jit-compiled ``hphjax.floquet(sim, design)`` (one compile
+    for the whole session; other jitted functions of ``sim`` are shared through ``jitted``)."""
+    sim = hphjax.simulator("gamera", set=TINY)
+    cache: dict = {}
+
+    def jitted(key, make):
+        """One jax.jit per ``key`` for the session: ``make()`` builds the function."""
+        if key not in cache:
+            cache[key] = jax.jit(make())
+        return cache[key]
+
+    return types.SimpleNamespace(sets=TINY, sim=sim, design=sim.default_design(),
+                                 floquet=jax.jit(lambda d: hphjax.floquet(sim, d)),
+                                 jitted=jitted)
