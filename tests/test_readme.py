@@ -19,8 +19,10 @@ def _api_block() -> str:
     return blocks[0]
 
 
-@pytest.mark.slow
+@pytest.mark.regression
 def test_python_api_example_runs_and_prints_its_comments():
+    """The full-size Gamera of README's Python API section: every printed line equals the
+    number its comment promises."""
     code = _api_block()
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):

@@ -123,9 +123,9 @@ def test_default_design_reproduces_compiled_model(short_sim):
                                    err_msg=name)
 
 
-@pytest.mark.slow
+@pytest.mark.regression
 def test_timestep_convergence():
-    """Halving dt changes the 50 s baseline's final height by < 1 %."""
+    """Halving dt changes the thesis-size 50 s baseline's final height by < 1 %."""
     heights = []
     for dt in (0.005, 0.0025):
         v = config.load("gamera", overrides=[f"sim.dt={dt}", "sim.sample_dt=0.05"])
