@@ -256,9 +256,13 @@ def _newton(sim, design: Design, x0: jax.Array, steps: int, opt: Options):
 
     def body(c):
         k, x, res, _ = c
-        y = phi(x)[0]
-        J = jax.jacfwd(lambda dl: difference(sim, phi(retract(sim, x, dl))[0], y))(
-            jnp.zeros(n, x.dtype))
+        def tangent_map(dl):
+            # d/d(delta) of P(x (+) delta) (-) P(x): the reference point held constant,
+            # the primal P(x) returned beside the Jacobian (one period map, not two)
+            y = phi(retract(sim, x, dl))[0]
+            return difference(sim, y, jax.lax.stop_gradient(y)), y
+
+        J, y = jax.jacfwd(tangent_map, has_aux=True)(jnp.zeros(n, x.dtype))
         r = difference(sim, y, x)
         A = (J - jnp.eye(n, dtype=J.dtype))[np.ix_(mask, mask)]
         A = jnp.where(jnp.isfinite(A), A, 0.0)
