@@ -1,11 +1,13 @@
-"""Design gradients (issue 6): parameter mapping, Floquet IFT gradients (batched with vmap
-over base designs) vs central differences, repeated-mode handling, identification-path
-gradients (forward vs reverse with checkpointing, vmap), elasticities.
+"""Design gradients: parameter mapping, Floquet IFT gradients at two base designs vs central
+differences of the public API's whole pipeline, repeated-mode handling, identification-path
+gradients (forward vs reverse with checkpointing, vmap over base designs), elasticities.
 
-Cheap settings: Gamera without ground at dt = 10 ms (150 steps per half revolution),
-orbits from the hover trim; the identification path on 3 s rollouts. The Floquet functions
-are called with the signature the tuner uses (theta, base) so that the compiled programs
-are shared through the persistent cache with tests/test_tune.py.
+On the ``shapes.TINY`` Gamera (the session fixture ``tiny``): orbits from the hover trim;
+the identification path on the 6 s TINY records started at 5 deg roll. Design variants are
+``Design.replace`` of the traced design, so one compiled program serves them all; the
+Floquet gradient is the tuner's and the sensitivity report's program
+(``floquet_grad_fn(sim, params, steps)(theta, base)``). The thesis-size baseline
+multipliers are pinned by the ``regression`` tier.
 """
 
 import jax
@@ -16,31 +18,34 @@ import pytest
 from hphjax import config, linearize, rollout
 from hphjax import gradients as G
 
-SETS = ["ground.enabled=false", "sim.dt=0.01", "sim.sample_dt=0.05"]
 VARY = "dihedral_deg,pitch_scale"
 # float64 central differences of a converged Floquet pipeline (h = 1e-4 x reference):
 # truncation ~h^2 |f'''| and the orbit's 1e-12 residual; AD matched to ~1e-7 relative
 FD_RTOL = 1e-5
+# the thesis-size Gamera without ground contact (10 elements per blade, dt 10 ms)
+FULL = ["ground.enabled=false", "sim.dt=0.01", "sim.sample_dt=0.05"]
+
+
+def _floquet_values(fl) -> dict:
+    """The gradient API's output dict of a public-API `FloquetResult`, as numpy."""
+    return jax.tree.map(np.asarray, G.floquet_outputs(fl))
 
 
 @pytest.fixture(scope="module")
-def fq():
-    """The IFT gradient batched (vmap) over two base designs: the baseline and one with the
-    carrier COM 0.5 m below the hub plane; the value function unbatched (for FD)."""
-    v = config.load("gamera", overrides=SETS)
-    sim = rollout.make_simulator(v)
-    base = sim.default_design()
+def fq(tiny):
+    """The IFT gradient at two base designs, the baseline and one with the carrier COM
+    0.5 m below the hub plane (one compiled program: the base design is an argument)."""
+    sim, base = tiny.sim, tiny.design
     low = base.replace(carrier_z=base.carrier_z - 0.5)
-    bases = jax.tree.map(lambda a, b: jnp.stack([a, b]), base, low)
-    params = G.parse_params(VARY, v)
+    params = G.parse_params(VARY, sim.vehicle)
     steps = linearize.period_steps(sim, base)
-    val = jax.jit(G.floquet_fn(sim, params, steps))
-    grad = jax.jit(jax.vmap(G.floquet_grad_fn(sim, params, steps), in_axes=(None, 0)))
+    grad = tiny.jitted(f"gradients.floquet_grad_fn(sim, {VARY}, {steps})",
+                       lambda: G.floquet_grad_fn(sim, params, steps))
     th = G.get_values(base, params)
-    out, jac, x = grad(th, bases)
-    return dict(sim=sim, base=base, designs=(base, low), params=params, steps=steps,
-                val=val, th=th, outs=out, jacs=jac, x=x,
-                out=jax.tree.map(lambda a: a[0], out), jac=jax.tree.map(lambda a: a[0], jac))
+    rows = [jax.tree.map(np.asarray, grad(th, d)[:2]) for d in (base, low)]
+    return dict(sim=sim, designs=(base, low), params=params, th=th,
+                outs=[r[0] for r in rows], jacs=[r[1] for r in rows],
+                out=rows[0][0], jac=rows[0][1])
 
 
 def test_parse_params_and_errors():
@@ -74,32 +79,50 @@ def test_set_values_matches_config_overrides():
     np.testing.assert_allclose(G.get_values(d1, params), theta, rtol=1e-12)
 
 
-@pytest.mark.slow
-def test_orbit_converged_baseline_values(fq):
-    out = fq["out"]
+@pytest.mark.regression
+def test_orbit_converged_baseline_values():
+    """The thesis-size baseline on the tuner's value path: the attitude pair just inside
+    the circle (0.9594 at dt 10 ms, the value of linearize.floquet), then heave 0.944
+    (thesis ch. 4: "just inside"), and the period-mean thrust balancing the weight."""
+    sim = rollout.make_simulator(config.load("gamera", overrides=FULL))
+    base = sim.default_design()
+    params = G.parse_params(VARY, sim.vehicle)
+    val = jax.jit(G.floquet_fn(sim, params, linearize.period_steps(sim, base)))
+    out = jax.tree.map(np.asarray, val(G.get_values(base, params), base)[0])
     assert float(out["residual"]) < 1e-9
-    # the baseline: the attitude pair just inside the circle (0.9594 at dt 10 ms, the
-    # value of linearize.floquet), then heave 0.944 (thesis ch. 4: "just inside")
-    a = np.asarray(out["abs_z"])
+    a = out["abs_z"]
     assert abs(a[0] - 0.95939) < 1e-4 and abs(a[0] - a[1]) < 1e-8 * a[0]
     assert abs(a[2] - 0.94404) < 1e-4
-    # the hover orbit: period-mean thrust balances the weight
     assert abs(float(out["thrust"]) - float(out["weight"])) < 1e-6 * float(out["weight"])
 
 
-@pytest.mark.slow
+def test_orbit_converged_baseline_values_tiny(tiny, fq):
+    """The gradient path's primal outputs at the TINY baseline: a converged orbit whose
+    multipliers are the public API's (hphjax.floquet of the same design), the attitude pair
+    repeated and just inside the circle, the next cluster below it, and the period-mean
+    thrust balancing the weight."""
+    out = fq["out"]
+    ref = _floquet_values(tiny.floquet(tiny.design))
+    assert float(out["residual"]) < 1e-9
+    a, r = out["abs_z"], ref["abs_z"]
+    starts = G.cluster_starts(a)
+    assert starts[:2] == [0, 2]  # a repeated leading pair, then the next mode
+    assert 0.9 < a[0] < 1.0 and abs(a[0] - r[0]) < 1e-4 and abs(a[0] - a[1]) < 1e-8 * a[0]
+    assert a[2] < a[0] and abs(a[2] - r[2]) < 1e-4
+    assert abs(float(out["thrust"]) - float(out["weight"])) < 1e-6 * float(out["weight"])
+
+
 @pytest.mark.parametrize("row", [0, 1])
-def test_ift_gradient_matches_central_differences(fq, row):
-    """IFT gradients (batched over base designs) of the radius (a repeated pair), the
-    heave mode, power and hover height against central differences of the whole
-    pipeline (the orbit from the hover trim + Newton), for each base design."""
+def test_ift_gradient_matches_central_differences(tiny, fq, row):
+    """IFT gradients of the radius (a repeated pair), the second mode cluster, power and
+    hover height against central differences of the public API's whole pipeline
+    (hphjax.floquet: the orbit from the hover trim + Newton), for each base design."""
     ref = np.array([p.ref for p in fq["params"]])
     base = fq["designs"][row]
-    out = jax.tree.map(lambda a: a[row], fq["outs"])
-    jac = jax.tree.map(lambda a: a[row], fq["jacs"])
+    out, jac = fq["outs"][row], fq["jacs"][row]
 
     def f(t):
-        return fq["val"](t, base)[0]
+        return _floquet_values(tiny.floquet(G.set_values(base, fq["params"], t)))
 
     np.testing.assert_allclose(f(fq["th"])["abs_z"], out["abs_z"], rtol=1e-9, atol=1e-12)
     fd = G.central_fd(f, np.asarray(fq["th"]), 1e-4 * ref)
@@ -110,26 +133,29 @@ def test_ift_gradient_matches_central_differences(fq, row):
         num = np.asarray(fd[key]) if idx is None else np.asarray(fd[key])[idx]
         scale = max(np.abs(num).max(), 1e-3)
         np.testing.assert_allclose(ad, num, atol=FD_RTOL * scale, err_msg=key)
+    # the comparison is not of zeros: the radius moves with both parameters, the second
+    # cluster with the collective (the symmetric dihedral leaves it unchanged)
+    assert np.all(np.abs(np.asarray(fd["radius"])) > 1e-3)
+    assert abs(np.asarray(fd["abs_z"])[heave, 1]) > 1e-3
     # physics sanity: more collective lifts the hover and costs power
     assert np.asarray(jac["hover_z"])[1] > 1.0 and np.asarray(jac["power"])[1] > 100.0
 
 
-@pytest.mark.slow
 def test_lower_carrier_changes_the_attitude_modes(fq):
-    """The two rows are different designs (vmap is not collapsing the batch)."""
-    a0, a1 = np.asarray(fq["outs"]["abs_z"])
+    """The two base designs give different multipliers (the base argument is used, not the
+    simulator's default design)."""
+    a0, a1 = (np.asarray(o["abs_z"]) for o in fq["outs"])
     assert abs(a0[0] - a1[0]) > 1e-4
 
 
-@pytest.mark.slow
 def test_repeated_pair_gets_the_cluster_mean(fq):
     """The roll/pitch pair is repeated: eigvals' own rule splits its derivative in a
     basis-dependent way; the cluster mean (what `_radius_outputs` returns) is the FD one."""
     jac = np.asarray(fq["jac"]["abs_z"])
     np.testing.assert_allclose(jac[0], jac[1], rtol=1e-12)
     # the raw rule: derivative of |eig| along the monodromy's own tangent, unaveraged
-    M = fq["out"]["monodromy"]
-    dM = fq["jac"]["monodromy"][..., 0]
+    M = jnp.asarray(fq["out"]["monodromy"])
+    dM = jnp.asarray(fq["jac"]["monodromy"][..., 0])
     _, dz = jax.jvp(lambda A: jnp.sort(jnp.abs(jnp.linalg.eigvals(A)))[::-1], (M,), (dM,))
     dz = np.asarray(dz)
     assert abs(dz[0] + dz[1] - 2 * jac[0, 0]) < 1e-8 * abs(jac[0, 0])  # the trace is exact
@@ -139,23 +165,25 @@ def test_repeated_pair_gets_the_cluster_mean(fq):
 
 
 @pytest.fixture(scope="module")
-def sy():
-    v = config.load("gamera", overrides=[*SETS, "sim.duration=3.0", "initial.roll_deg=5.0"])
-    sim = rollout.make_simulator(v)
-    base = sim.default_design()
-    params = G.parse_params("pitch_scale,carrier_z_m", v)
-    kw = dict(spinup_s=0.5, sample_every=2, block_rows=4)
-    tr = jax.jit(lambda d: sim.rollout(d, sample_every=2))(base)
+def sy(tiny):
+    """The identification path from 5 deg initial roll: channels that carry signal, and
+    the forward-mode value and Jacobian (one compiled program for every base design)."""
+    sim = tiny.sim
+    base = tiny.design.replace(attitude=tiny.design.attitude.at[0].set(np.deg2rad(5.0)))
+    params = G.parse_params("pitch_scale,carrier_z_m", sim.vehicle)
+    kw = dict(spinup_s=0.5, block_rows=4)
+    tr = tiny.jitted("sim.rollout(d)", lambda: sim.rollout)(base)
     u, y = G.io_data(tr)
-    ins, outs = G.active_channels(u, y, G.sysid_window(sim, sim.n_steps, 2, 0.5))
+    ins, outs = G.active_channels(u, y, G.sysid_window(sim, sim.n_steps, sim.sample_every,
+                                                       0.5))
     kw.update(inputs=ins, outputs=outs)
     f = G.sysid_fn(sim, params, **kw)
     one = jax.jit(lambda t, b: G.value_and_jacfwd(lambda s: f(s, b), t))
-    return dict(sim=sim, base=base, params=params, kw=kw, th=G.get_values(base, params),
-                ins=ins, outs=outs, one=one)
+    th = G.get_values(base, params)
+    return dict(sim=sim, base=base, params=params, kw=kw, th=th, ins=ins, outs=outs,
+                one=one, at_base=one(th, base))
 
 
-@pytest.mark.slow
 def test_active_channels_drop_roundoff_and_duplicates(sy):
     # roll 5 deg about x: the y-z plane motion is excited, x/pitch/yaw are round-off;
     # the torques come in equal pairs
@@ -163,23 +191,23 @@ def test_active_channels_drop_roundoff_and_duplicates(sy):
     assert len(sy["ins"]) == 2
 
 
-@pytest.mark.slow
 def test_sysid_reverse_with_checkpoint_equals_forward_and_fd(sy):
     """jax.grad (reverse, checkpointed sample blocks) == jacfwd; power matches FD."""
     sim, base, params, kw = sy["sim"], sy["base"], sy["params"], sy["kw"]
     f = G.sysid_fn(sim, params, **kw)
     g_ck = jax.jit(jax.grad(lambda t: f(t, base)["smooth_radius"]))(sy["th"])
     one = sy["one"]
-    out, jac = one(sy["th"], base)
+    out, jac = sy["at_base"]
     np.testing.assert_allclose(g_ck, jac["smooth_radius"], rtol=1e-7)
+    assert np.all(np.abs(np.asarray(jac["smooth_radius"])) > 1e-6)  # not a flat direction
     assert np.all(np.isfinite(np.asarray(jac["abs_z"])))
     assert 0.5 < float(out["radius"]) < 1.2
     # power on the identification path is the tail mean of a smooth rollout: matches FD
     fd = G.central_fd(lambda t: one(t, base)[0], np.asarray(sy["th"]), 1e-5)
     np.testing.assert_allclose(jac["power"], fd["power"], rtol=1e-5)
+    assert np.all(np.abs(np.asarray(fd["power"])) > 1e-3)  # both parameters move the power
 
 
-@pytest.mark.slow
 def test_sysid_vmap_over_base_designs(sy):
     sim, base, params, kw = sy["sim"], sy["base"], sy["params"], sy["kw"]
     f = G.sysid_fn(sim, params, **kw)
