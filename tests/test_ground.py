@@ -1,5 +1,7 @@
 """Smooth penalty ground (hphjax.ground_contact): force law, rest penetration, friction,
-gradients through contact against finite differences, and the thesis flights untouched."""
+gradients through contact against finite differences, and flights that stay above the
+ground untouched by it (the ``shapes.TINY`` start from rest; the full-size thesis baseline
+in the ``regression`` tier)."""
 
 from __future__ import annotations
 
@@ -48,7 +50,6 @@ def weight(sim) -> float:
     return float(sim.built.mj_model.body_mass.sum() * sim.vehicle.env.g)
 
 
-@pytest.mark.slow
 def test_contact_points_and_force_law():
     """Points: COM + 4 hubs; the force law term by term; nothing far above the ground."""
     sim, _ = drop_sim(3.0)
@@ -145,20 +146,23 @@ def test_sliding_vehicle_stops_after_coulomb_distance():
     assert abs(x[-1] / ref - 1) < SLIDE_TOL
 
 
-@pytest.mark.slow
 def test_grad_through_contact_matches_finite_differences():
-    """d z(1 s) / d (initial height, rotor mass scale) through the impact and settling."""
-    sim, _ = drop_sim(1.0)
+    """d z(1 s) / d (initial height, rotor mass scale) through the impact and settling. z(1 s)
+    is read from the 3 s drop (its sample at t = 1 s), so the central differences run on the
+    drop tests' compiled rollout."""
+    sim, f = drop_sim(3.0)
     d0 = sim.default_design()
+    k1 = int(round(1.0 / sim.vehicle.sim.sample_dt))
 
-    def final_z(p):
-        d = d0.replace(height=p[0], mass_scale=d0.mass_scale * p[1])
-        return sim.rollout(d).pos[-1, 2]
+    def design(p):
+        return d0.replace(height=p[0], mass_scale=d0.mass_scale * p[1])
 
     p0 = jnp.array([0.1, 1.0])
-    g = np.asarray(jax.jit(jax.grad(final_z))(p0))
-    f = jax.jit(final_z)
-    fd = np.array([(f(p0.at[i].add(FD_STEP)) - f(p0.at[i].add(-FD_STEP))) / (2 * FD_STEP)
+    tr0 = f(design(p0))
+    assert float(tr0.time[k1]) == pytest.approx(1.0, abs=1e-12)
+    g = np.asarray(jax.jit(jax.grad(lambda p: sim.rollout(design(p)).pos[k1, 2]))(p0))
+    fd = np.array([(float(f(design(p0.at[i].add(FD_STEP))).pos[k1, 2])
+                    - float(f(design(p0.at[i].add(-FD_STEP))).pos[k1, 2])) / (2 * FD_STEP)
                    for i in range(2)])
     rel = np.abs(g - fd) / np.abs(fd)
     print(f"grad {g}, FD(h={FD_STEP:g}) {fd}, rel {rel}")
@@ -166,7 +170,20 @@ def test_grad_through_contact_matches_finite_differences():
     assert np.all(rel < GRAD_TOL), rel
 
 
-@pytest.mark.slow
+def test_start_from_rest_does_not_touch_the_ground(tiny):
+    """``shapes.TINY`` from rest at 0.65 m (it sinks during the spin-up, staying above 0.3 m):
+    ground on == ground off, the contact force far above the ground being nothing."""
+    off = tiny.jitted("sim.rollout(d)", lambda: tiny.sim.rollout)(tiny.design)
+    sim = rollout.make_simulator(config.load("gamera", overrides=[*tiny.sets,
+                                                                  "ground.enabled=true"]))
+    assert sim.ground.enabled
+    on = jax.jit(sim.rollout)(sim.default_design())
+    print(f"lowest height {float(off.pos[:, 2].min()):.4f} m")
+    assert float(off.pos[:, 2].min()) > 0.3
+    np.testing.assert_allclose(np.asarray(on.qpos), np.asarray(off.qpos), rtol=0, atol=1e-12)
+
+
+@pytest.mark.regression
 def test_thesis_baseline_does_not_touch_the_ground():
     """Gamera 5 s from 0.65 m (sinks to about 0.4 m): ground on == ground off."""
     trs = []

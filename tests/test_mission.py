@@ -1,4 +1,9 @@
-"""Rider, pilot and mission check (issue 16): each against an independent calculation."""
+"""Rider, pilot and mission check: each against an independent calculation.
+
+The coupled flights use the Gamera with ``shapes.TINY``'s blades (3 elements per blade, the
+same blade mass) on the ground at the preset's dt = 5 ms: the explicit contact damper needs
+c dt / m_point < 2 (`hphjax.config.Ground`), i.e. dt < 7.5 ms here, so TINY's 20 ms would
+bounce off the ground. The PID path is checked on ``shapes.TINY`` itself."""
 
 from __future__ import annotations
 
@@ -10,15 +15,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from shapes import TINY, cli_sets
 
-from hphjax import config, mission, pilot, rider, rollout
+from hphjax import cli, config, mission, pilot, rider, rollout
 
 DUR = 4.0  # s: spin-up, settling onto the ground, liftoff, climb
+BLADES = [s for s in TINY if s.startswith("rotors.")]  # TINY's 3 elements per blade
 
 
 @pytest.fixture(scope="module")
 def rider_run():
-    v = config.load(preset="gamera", overrides=[f"sim.duration={DUR}",
+    v = config.load(preset="gamera", overrides=[*BLADES, f"sim.duration={DUR}",
                                                 'powerplant.mode="rider"'])
     sim = rollout.make_simulator(v)
     d = sim.default_design()
@@ -160,7 +167,6 @@ def test_hold_pilot_pi_law_and_anti_windup():
 # --------------------------------------------------------------------------- the coupled flight
 
 
-@pytest.mark.slow
 def test_rotors_turn_at_gear_times_crank_speed(rider_run):
     v, sim, d, run, tr = rider_run
     g = np.asarray(d.rider.gear)
@@ -171,7 +177,6 @@ def test_rotors_turn_at_gear_times_crank_speed(rider_run):
     assert np.all(np.asarray(tr.rider["power"]) <= np.asarray(tr.rider["power_env"]) * 1.01)
 
 
-@pytest.mark.slow
 def test_energy_bookkeeping(rider_run):
     """Rider energy = drivetrain losses + work on the air + ground dissipation + change of
     kinetic and potential energy (+ crank KE), each term computed on its own. The crank side
@@ -190,7 +195,7 @@ def test_energy_bookkeeping(rider_run):
     np.testing.assert_allclose(eb["e_loss"], (1 - float(d.rider.efficiency)) * eb["e_rider"],
                                rtol=1e-12)
     # dt / 2 over the first 2 s
-    v2 = config.load(preset="gamera", overrides=["sim.duration=2", "sim.dt=0.0025",
+    v2 = config.load(preset="gamera", overrides=[*BLADES, "sim.duration=2", "sim.dt=0.0025",
                                                  'powerplant.mode="rider"'])
     sim2 = rollout.make_simulator(v2)
     tr2 = jax.jit(sim2.rollout)(d)
@@ -201,22 +206,20 @@ def test_energy_bookkeeping(rider_run):
     assert r2 == pytest.approx(r1 / 2, rel=0.1)
 
 
-def test_pid_mode_has_no_rider_state_and_is_unchanged():
+def test_pid_mode_has_no_rider_state_and_is_unchanged(tiny):
     """PID (the default) carries no rider state and gives the thesis's first-step torque
     (Kp + Ki dt) Omega_cmd; the rider/pilot sections do not enter the PID path (bit-identical)."""
-    v = config.load(preset="gamera", overrides=["sim.duration=0.5", "ground.enabled=false"])
-    assert v.powerplant.mode == "pid"
-    sim = rollout.make_simulator(v)
-    d = sim.default_design()
+    v = tiny.sim.vehicle
+    assert v.powerplant.mode == "pid" and v.sim.dt == 0.02
+    sim, d = tiny.sim, tiny.design
     assert d.rider is None and sim.pilot is None
     assert sim.init_state(*[sim.model(d)[0], d]).rider is None
-    run = jax.jit(sim.rollout)
-    tr = run(d)
+    tr = tiny.jitted("sim.rollout(d)", lambda: sim.rollout)(d)
     assert tr.rider is None and not any(k.startswith("rider") for k in tr.to_numpy())
     om = 20 * 2 * math.pi / 60
-    assert float(tr.torque_peak[1, 0]) == pytest.approx((600.0 + 300.0 * 0.005) * om, rel=1e-12)
-    v2 = config.load(preset="gamera", overrides=["sim.duration=0.5", "ground.enabled=false",
-                                                 "rider.power_60s=900", 'pilot.law="profile"'])
+    assert float(tr.torque_peak[1, 0]) == pytest.approx((600.0 + 300.0 * 0.02) * om, rel=1e-12)
+    v2 = config.load(preset="gamera", overrides=[*tiny.sets, "rider.power_60s=900",
+                                                 'pilot.law="profile"'])
     sim2 = rollout.make_simulator(v2)
     tr2 = jax.jit(sim2.rollout)(sim2.default_design())
     for a, b in zip(jax.tree.leaves(tr), jax.tree.leaves(tr2)):
@@ -285,6 +288,8 @@ def test_cockpit_point_and_energy_criterion():
 
 
 def test_mission_vmaps_and_differentiates():
+    """The mission figures of merit under jit(vmap) (two flights, one compiled program) and
+    jit(grad) of the smooth margin."""
     t = np.arange(0, 70.5, 0.5)
     hs = jnp.stack([jnp.full(len(t), 2.5), jnp.full(len(t), 3.5)])
 
@@ -294,9 +299,9 @@ def test_mission_vmaps_and_differentiates():
             [jnp.zeros(s), jnp.zeros(s), h], 1), euler=jnp.zeros((s, 3)),
             finite=jnp.ones(s, bool), power=jnp.zeros((s, 1)), rider=None)
         return mission.evaluate(tr)
-    m = jax.vmap(f)(hs)
+    m = jax.jit(jax.vmap(f))(hs)
     assert list(np.asarray(m["passed"])) == [False, True]
-    g = jax.grad(lambda h: f(h)["smooth_margin"])(hs[0])
+    g = jax.jit(jax.grad(lambda h: f(h)["smooth_margin"]))(hs[0])
     assert np.all(np.isfinite(np.asarray(g))) and float(jnp.sum(g)) > 0
 
 
@@ -317,12 +322,11 @@ def test_config_errors_name_the_field(sets, field):
     assert str(err.value).startswith(field) and "\n" not in str(err.value)
 
 
-@pytest.mark.slow
 def test_cli_mission(tmp_path, capsys, rider_run):
-    from hphjax import cli
-
-    rc = cli.main(["mission", "--preset", "gamera", "--duration", str(DUR), "--json",
-                   "--out", str(tmp_path)])
+    """``hphjax mission`` of the fixture's vehicle (the same compiled rollout): its JSON
+    verdict is `mission.evaluate` of the fixture's flight."""
+    rc = cli.main(["mission", "--preset", "gamera", "--duration", str(DUR), *cli_sets(BLADES),
+                   "--json", "--out", str(tmp_path)])
     assert rc == 0
     res = json.loads(capsys.readouterr().out)
     v, sim, d, run, tr = rider_run
@@ -348,7 +352,6 @@ def test_rider_mode_refuses_joint_damping():
         sim.init_state(sim.model(d)[0], d)
 
 
-@pytest.mark.slow
 def test_gradient_through_the_rider_matches_finite_differences(rider_run):
     """d/d(P60, pitch_scale) of (final height + 1e-4 rider energy) through the coupled flight
     (rider envelope, constraint torques, ground) against central differences."""
