@@ -1,34 +1,35 @@
-"""Exact linearisation: monodromy by jacfwd against finite differences and nonlinear growth."""
+"""Exact linearisation: monodromy by jacfwd against finite differences and nonlinear growth,
+and the verdict thresholds.
+
+On the ``shapes.TINY`` Gamera (the session fixture ``tiny`` shares its compiled programs);
+the thesis-size baseline verdict is checked by the ``regression`` tier.
+"""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hphjax import config, linearize, rollout
+from hphjax import config, linearize, orbit, rollout
 
-# float64 central differences of a smooth 150-step map: truncation + round-off ~1e-7
+# float64 central differences of a smooth 75-step map: truncation + round-off ~1e-7
 FD_TOL = 1e-5
 # a perturbation of 1e-6 along an eigenvector grows like mu^k to second order in its size
 GROWTH_TOL = 1e-3
 
 
 @pytest.fixture(scope="module")
-def fl_case():
-    # the Gamera baseline with dt = 10 ms (150 steps per half revolution) to keep it cheap
-    v = config.load("gamera", overrides=["sim.dt=0.01", "ground.enabled=false",
-                                         "sim.sample_dt=0.01"])
-    sim = rollout.make_simulator(v)
-    design = sim.default_design()
+def fl_case(tiny):
+    sim, design = tiny.sim, tiny.design
     fl = linearize.floquet(sim, design)  # the orbit from the hover trim
-    pm, _, _ = linearize.make_maps(sim, design, fl.steps)
-    return sim, design, fl, jax.jit(pm)
+    pm = tiny.jitted(f"linearize.make_maps(sim, design, {fl.steps}) period map",
+                     lambda: linearize.make_maps(sim, design, fl.steps)[0])
+    return sim, design, fl, pm
 
 
-@pytest.mark.slow
 def test_orbit_is_periodic(fl_case):
     sim, _, fl, pm = fl_case
-    assert fl.steps == 150 and abs(fl.period - 1.5) < 1e-12  # 2 pi / (2 x 20 RPM)
+    assert fl.steps == 75 and abs(fl.period - 1.5) < 1e-12  # 2 pi / (2 x 20 RPM)
     assert fl.residual < 1e-9
     x = jnp.asarray(fl.orbit_state)
     r = np.asarray(linearize._difference(sim, pm(x), x))
@@ -39,7 +40,6 @@ def test_orbit_is_periodic(fl_case):
                                 "pid1_prev_error", "pid2_prev_error", "pid3_prev_error"]
 
 
-@pytest.mark.slow
 def test_monodromy_matches_central_differences(fl_case):
     sim, _, fl, pm = fl_case
     x = jnp.asarray(fl.orbit_state)
@@ -58,7 +58,6 @@ def test_monodromy_matches_central_differences(fl_case):
         assert err < FD_TOL * scale, (name, err, scale)
 
 
-@pytest.mark.slow
 def test_multipliers_predict_nonlinear_growth(fl_case):
     """A small perturbation along the slowest decaying real mode shrinks like mu^k."""
     sim, _, fl, pm = fl_case
@@ -81,10 +80,33 @@ def test_multipliers_predict_nonlinear_growth(fl_case):
     assert abs(ratio - w[i].real ** k) < GROWTH_TOL * abs(w[i].real ** k)
 
 
-@pytest.mark.slow
-def test_baseline_verdict_matches_thesis(fl_case):
+def test_verdict_thresholds(tiny, fl_case):
+    """The verdict is relative to the unit circle with a neutral band of NEUTRAL_TOL on
+    either side, the same in the report (linearize.verdict) and in the orbit solver: the
+    baseline is stable just inside the circle, -2 deg dihedral is unstable."""
+    tol = orbit.NEUTRAL_TOL
+    assert linearize.verdict(np.array([0.5, 1.01])) == "unstable"
+    assert linearize.verdict(np.array([0.5, 1.0])) == "neutral"
+    assert linearize.verdict(np.array([0.5, 1.0 + 0.5 * tol])) == "neutral"
+    assert linearize.verdict(np.array([0.5, 1.0 - 0.5 * tol])) == "neutral"
+    assert linearize.verdict(np.array([0.5, 1.0 + 2 * tol])) == "unstable"
+    assert linearize.verdict(np.array([0.5, 1.0 - 2 * tol])) == "stable"
+    _, design, fl, _ = fl_case
+    a = np.sort(np.abs(fl.multipliers))[::-1]
+    assert fl.verdict == "stable" and 0.9 < a[0] < 1.0
+    assert linearize.verdict(fl.multipliers) == fl.verdict
+    r = tiny.floquet(design.replace(dihedral=design.dihedral - np.deg2rad(2.0)))
+    assert float(r.radius) > 1.0 + tol and float(r.residual) < 1e-9
+    assert orbit.VERDICTS[int(r.verdict)] == "unstable"
+    assert linearize.verdict(np.asarray(r.multipliers)) == "unstable"
+
+
+@pytest.mark.regression
+def test_baseline_verdict_matches_thesis():
     """Thesis ch. 4: the Gamera baseline is stable with eigenvalues just inside the circle."""
-    _, _, fl, _ = fl_case
+    v = config.load("gamera", overrides=["sim.dt=0.01", "ground.enabled=false",
+                                         "sim.sample_dt=0.01"])
+    fl = linearize.floquet(rollout.make_simulator(v))
     a = np.sort(np.abs(fl.multipliers))[::-1]
     assert fl.verdict == "stable" and 0.9 < a[0] < 1.0
     assert linearize.verdict(np.array([0.5, 1.01])) == "unstable"
