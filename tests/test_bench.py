@@ -1,7 +1,9 @@
 """The benchmark suite's peers and CLI: the numpy BEMT equals the JAX force function, the
 MuJoCo C peer reproduces the MJX trajectory, ``hphjax bench`` writes valid JSON.
 
-No timing assertions: speed is measured by ``hphjax bench``, never by tests.
+No timing assertions: speed is measured by ``hphjax bench``, never by tests. The vehicle is
+``shapes.TINY`` with the ground on (`BENCH`), the same in the tests and the CLI run, so that
+the C-peer check's compiled rollout serves both.
 """
 
 import dataclasses
@@ -13,9 +15,11 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from shapes import TINY, cli_sets
 
-from hphjax import aero, bench, config, rollout
+from hphjax import aero, bench, cli, config, rollout
 from hphjax import bench_peers as bp
+from hphjax._mjx import mjx
 from hphjax.aero import bemt
 
 # numpy vs XLA on the same float64 formulas: operation order and libm (arctan2, exp, sqrt,
@@ -23,12 +27,13 @@ from hphjax.aero import bemt
 # largest force leaves three decades of margin and would catch any modelling difference
 # (a wrong sign, a missing kG, one iteration less of a fixed point: >= 1e-4)
 FORCE_RTOL = 1e-12
+BENCH = [*TINY, "ground.enabled=true"]  # the loads with the ground, as the preset has them
+PEER_STEPS = 50  # 1 s of TINY's 20 ms steps: spin-up and drop
 
 
 @pytest.fixture(scope="module")
 def sim():
-    v = config.load("gamera", overrides=["sim.duration=2.0"])
-    return rollout.make_simulator(v)
+    return rollout.make_simulator(config.load("gamera", overrides=BENCH))
 
 
 def _kinematics(ne, seed=0):
@@ -96,8 +101,7 @@ def test_numpy_bemt_matches_jax_for_the_ground_effect_family_and_camber(sim, gro
 @pytest.fixture(scope="module")
 def sim_cb():
     """Gamera with the Cheeseman-Bennett curve (floor 0.2) and a cambered E387-like section."""
-    v = config.load("gamera", overrides=["sim.duration=2.0",
-                                         'aero.ground_effect="cheeseman_bennett"',
+    v = config.load("gamera", overrides=[*BENCH, 'aero.ground_effect="cheeseman_bennett"',
                                          "aero.ge_cb_floor=0.2",
                                          "rotors.all.airfoil.alpha0_deg=-3.6"])
     return rollout.make_simulator(v)
@@ -108,8 +112,6 @@ def test_numpy_loads_match_jax_loads_with_ground(request, which):
     """xfrc_applied (aero + ground) and ctrl of the numpy loads == Simulator.loads at a
     spinning, tilted, moving state pressed 2 mm into the ground (Atlas kG, and
     Cheeseman-Bennett at its floor with a cambered section)."""
-    from hphjax._mjx import mjx
-
     sim = request.getfixturevalue(which)
 
     design = sim.default_design()
@@ -137,9 +139,9 @@ def test_numpy_loads_match_jax_loads_with_ground(request, which):
 
 
 def test_c_peer_reproduces_mjx_trajectory(sim):
-    """200 steps (1 s of spin-up and drop) of the naive and lockstep C peers == the MJX
-    rollout within `bench.PEER_TOL` (reasoned there), every step, two designs."""
-    c = bench.check_c_peer(sim, steps=200, batch=2)
+    """`PEER_STEPS` steps (1 s of spin-up and drop) of the naive and lockstep C peers == the
+    MJX rollout within `bench.PEER_TOL` (reasoned there), every step, two designs."""
+    c = bench.check_c_peer(sim, steps=PEER_STEPS, batch=2)
     print(c)
     assert c["moved"] > 0.01  # the vehicle moved: the comparison means something
     assert c["max_abs_qpos_diff"] < bench.PEER_TOL, c
@@ -218,15 +220,13 @@ def _strict_json(path):
     return json.loads(path.read_text(), parse_constant=bad)
 
 
-@pytest.mark.slow
 def test_cli_suite_tiny_writes_valid_json(tmp_path, capsys):
-    from hphjax import cli
-
+    """A small ``hphjax bench`` (the C-peer check's rollout: the one compiled above)."""
     out = tmp_path / "b"
-    rc = cli.main(["bench", "--preset", "gamera", "--set", "sim.duration=2.0",
+    rc = cli.main(["bench", "--preset", "gamera", *cli_sets(BENCH),
                    "--suite", "rollout,peers,scaling", "--batch", "2", "--steps", "20",
-                   "--repeat", "1", "--peer-batch", "2", "--check-steps", "20", "--json",
-                   "--out", str(out)])
+                   "--repeat", "1", "--peer-batch", "2", "--check-steps", str(PEER_STEPS),
+                   "--json", "--out", str(out)])
     assert rc == 0
     printed = json.loads(capsys.readouterr().out)
     res = _strict_json(out / "bench.json")
@@ -246,8 +246,6 @@ def test_cli_suite_tiny_writes_valid_json(tmp_path, capsys):
 
 
 def test_cli_bad_suite_one_line(capsys):
-    from hphjax import cli
-
     rc = cli.main(["bench", "--suite", "rollout,fast"])
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert rc == 2 and len(err) == 1 and "--suite='rollout,fast' is invalid" in err[0], err

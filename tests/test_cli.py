@@ -1,4 +1,5 @@
-"""CLI: one-line errors with exit code 2; JSON outputs; MJCF export; simulate end to end."""
+"""CLI: one-line errors with exit code 2; JSON outputs; MJCF export; simulate and stability
+end to end on ``shapes.TINY`` (the ``--set`` list of the tests' shared programs)."""
 
 import json
 import os
@@ -7,6 +8,7 @@ import sys
 
 import mujoco
 import pytest
+from shapes import cli_sets
 
 from hphjax import cli
 
@@ -91,10 +93,10 @@ def test_export_mjcf_loads_in_mujoco(tmp_path):
     assert m.nbody == 6 and m.nsite == 80 and m.nu == 4
 
 
-@pytest.mark.slow
 def test_simulate_end_to_end(tmp_path):
-    r = run("simulate", "--preset", "gamera", "--duration", "2", "--out", str(tmp_path),
-            "--json")
+    """The real process: TINY's rollout (6 s, the first step's torque peak above 1000 N m),
+    the trajectory files and both figures written, progress on stderr."""
+    r = run("simulate", "--preset", "gamera", *cli_sets(), "--out", str(tmp_path), "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["finite"] and out["peak_torque_Nm"] > 1000
@@ -103,12 +105,12 @@ def test_simulate_end_to_end(tmp_path):
     assert "simulated" in r.stderr  # progress on stderr
 
 
-@pytest.mark.slow
 def test_stability_command(tmp_path, capsys):
-    """simulate -> identify -> eigenvalues beside the Floquet multipliers; z-plane written."""
-    rc = cli.main(["stability", "--preset", "gamera", "--set", "ground.enabled=false",
-                   "--set", "sim.dt=0.01", "--set", "sim.duration=30", "--order", "3",
-                   "--settle", "45", "--out", str(tmp_path), "--json"])
+    """simulate -> identify -> eigenvalues beside the Floquet multipliers; z-plane written.
+    TINY flown 12 s: the default window from 5 s holds the 176 samples that N4SID's block
+    rows need at order 3; the Floquet multipliers from the hover trim (TINY's program)."""
+    rc = cli.main(["stability", "--preset", "gamera", *cli_sets(), "--set", "sim.duration=12",
+                   "--order", "3", "--out", str(tmp_path), "--json"])
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
     ident, fl = out["identified"], out["floquet"]
@@ -120,9 +122,11 @@ def test_stability_command(tmp_path, capsys):
     assert (tmp_path / "zplane.png").stat().st_size > 10_000
 
 
-def test_stability_bad_order(capsys):
+def test_stability_bad_order_and_settle(capsys):
     assert cli.main(["stability", "--order", "0"]) == 2
     assert "--order" in capsys.readouterr().err
+    assert cli.main(["stability", "--settle", "-1"]) == 2
+    assert "--settle" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("command", ["stability", "sweep"])

@@ -4,11 +4,17 @@ Running every --smoke end to end costs several minutes of JAX compiles each on 2
 more than the suite's budget; this catches the common rot (an import or API that moved).
 """
 
+import importlib
+import importlib.util
+import json
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from hphjax import sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = sorted((ROOT / "experiments").glob("*.py"))
@@ -21,8 +27,6 @@ def test_experiment_has_a_smoke_mode_and_imports(script):
     assert r.returncode == 0, r.stderr[-2000:]
     assert "--smoke" in r.stdout
     # the library names the script imports lazily (inside functions) resolve too
-    import importlib
-
     for line in script.read_text().splitlines():
         line = line.strip()
         if not (line.startswith("from hphjax") and " import " in line):
@@ -49,49 +53,86 @@ def test_fast_experiments_run_their_smoke_mode(script, tmp_path):
     r = subprocess.run(args, capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-2000:]
     if FAST_SMOKE[script]:
-        import json
-
         d = json.loads((tmp_path / FAST_SMOKE[script]).read_text())
         assert d["smoke"] is True and d["cases"]
 
 
-@pytest.mark.slow  # a sweep compile (thesis rollout + designed experiment), ~2 min cold
+IDENTIFICATION_STUDY = ROOT / "experiments" / "identification_study.py"
+BAD_EXC = (("foo=1", "'foo=1'"), ("exc_records=x", "exc_records='x'"),
+           ("exc_records=1", "exc_records=1"))
+
+
+def _bad_exc_refused_in_one_line(tmp_path):
+    """A bad --exc: exit code 2 and one stderr line naming it, before any compute."""
+    for bad, field in BAD_EXC:
+        r = subprocess.run([sys.executable, str(IDENTIFICATION_STUDY), "--exc", bad, "--out",
+                            str(tmp_path)], capture_output=True, text=True, timeout=300,
+                           cwd=ROOT)
+        lines = [ln for ln in r.stderr.splitlines() if "--exc" in ln]
+        assert r.returncode == 2 and len(lines) == 1 and field in lines[0], r.stderr[-2000:]
+
+
+def test_identification_study_smoke_pieces_without_the_sweep(tmp_path, monkeypatch):
+    """What experiments/identification_study.py --smoke checks, short of its sweep (run end
+    to end in the regression tier): main() merges an --exc override into the studies'
+    designed experiment (the Analysis the sweep stores) on the smoke's 2-cell grid and writes
+    the report; the figure draws 2 cells with no exact values (the smoke has none: the figure
+    once failed on them); a bad --exc is refused in one line with exit code 2."""
+    spec = importlib.util.spec_from_file_location("identification_study", IDENTIFICATION_STUDY)
+    ids = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ids)  # a fresh copy: main() edits its STUDIES table
+    grids = {}
+
+    def run_study(name, args, out):  # the sweep's place: run_study's grid and Analysis
+        st = ids.STUDIES[name]
+        grids[name] = sweep.make_grid([f"{p}={lo}:{hi}:{args.n}" for p, lo, hi in st["axes"]])
+        return {"n_cells": grids[name].n_cells,
+                "analysis": ids.analysis(st, args.smoke).to_dict(),
+                "metrics": {}, "noise": {"metrics": {}}}
+
+    monkeypatch.setattr(ids, "run_study", run_study)
+    assert ids.main(["--smoke", "--exc", "exc_seed=3", "--host-devices", "1", "--out",
+                     str(tmp_path)]) == 0
+    st = json.loads((tmp_path / "identification.json").read_text())["studies"]
+    row = st["gamera_dihedral"]
+    assert list(st) == ["gamera_dihedral"]
+    assert row["analysis"]["exc_seed"] == 3 and row["n_cells"] == 2
+    x = np.asarray(grids["gamera_dihedral"].cell_values())[:, 0]
+    sigma = np.array([-0.02, 0.01])
+    a = {"coord:dihedral_deg": x, "sigma_fl": np.full(2, np.nan), "sigma_xid": sigma,
+         "sigma_lo_xid": sigma - 0.005, "sigma_hi_xid": sigma + 0.005,
+         "sigma_id": sigma + 0.002}
+    path = ids.figure("gamera_dihedral", ids.STUDIES["gamera_dihedral"], a,
+                      {"sigma_xid": sigma + 0.001}, tmp_path / "gamera_dihedral.png")
+    assert len(a["sigma_xid"]) == 2 and path.stat().st_size > 10_000
+    _bad_exc_refused_in_one_line(tmp_path)
+
+
+@pytest.mark.regression
 def test_identification_study_smoke_and_its_exc_overrides(tmp_path):
     """experiments/identification_study.py --smoke end to end (its figure once failed on the
     smoke's missing exact values), an --exc override reaching the stored Analysis, and a bad
     --exc refused in one line with exit code 2 before any compute."""
-    import json
-
-    script = str(ROOT / "experiments" / "identification_study.py")
-    r = subprocess.run([sys.executable, script, "--smoke", "--exc", "exc_seed=3", "--out",
-                        str(tmp_path)], capture_output=True, text=True, timeout=900, cwd=ROOT)
+    r = subprocess.run([sys.executable, str(IDENTIFICATION_STUDY), "--smoke", "--exc",
+                        "exc_seed=3", "--out", str(tmp_path)], capture_output=True, text=True,
+                       timeout=900, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-2000:]
     st = json.loads((tmp_path / "identification.json").read_text())["studies"]
     row = st["gamera_dihedral"]
     assert row["analysis"]["exc_seed"] == 3 and row["n_cells"] == 2
     assert len(row["values"]["sigma_xid"]) == 2 and (tmp_path / "gamera_dihedral.png").exists()
-    for bad, field in (("foo=1", "'foo=1'"), ("exc_records=x", "exc_records='x'"),
-                       ("exc_records=1", "exc_records=1")):
-        r = subprocess.run([sys.executable, script, "--exc", bad, "--out", str(tmp_path)],
-                           capture_output=True, text=True, timeout=300, cwd=ROOT)
-        lines = [ln for ln in r.stderr.splitlines() if "--exc" in ln]
-        assert r.returncode == 2 and len(lines) == 1 and field in lines[0], r.stderr[-2000:]
+    _bad_exc_refused_in_one_line(tmp_path)
 
 
-@pytest.mark.slow  # one compile of the designed experiment and the identification, ~1.5 min
+@pytest.mark.regression
 def test_identification_study_direct_map_against_the_committed_exact_values(tmp_path):
     """The direct (sweep-free) path on a 2-D study: every 8th point of each axis of the
     committed map2d (exact exponents from its Floquet sweep) is flown with the designed
     experiment and identified; the identified exponents must match those exact ones
     (an independent computation: the monodromy of the hover orbit) and keep the grid."""
-    import json
-
-    import numpy as np
-
     exact = ROOT / "experiments" / "results" / "identification" / "identification.json"
-    script = str(ROOT / "experiments" / "identification_study.py")
-    r = subprocess.run([sys.executable, script, "--direct", "--studies", "map2d", "--every",
-                        "8", "--exact", str(exact), "--out", str(tmp_path)],
+    r = subprocess.run([sys.executable, str(IDENTIFICATION_STUDY), "--direct", "--studies",
+                        "map2d", "--every", "8", "--exact", str(exact), "--out", str(tmp_path)],
                        capture_output=True, text=True, timeout=900, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-2000:]
     row = json.loads((tmp_path / "identification.json").read_text())["studies"]["map2d"]

@@ -1,14 +1,18 @@
 """Figures show the numbers the summaries report: plotted extrema (read back from the drawn
 artists, `PlotPath.plotted`, and from the PNG's text chunk) equal the summary's peak torque,
 heights and spectral radii; round-off is never autoscaled into motion; z-plane floors and
-zoom; colour bars labelled over their range. Synthetic numpy inputs, plus one 0.5 s run."""
+zoom; colour bars labelled over their range. Synthetic numpy inputs, plus one
+``shapes.TINY`` run through the CLI."""
 
 import json
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+from shapes import cli_sets
 
-from hphjax import plots, plots_sweep, summary
+from hphjax import cli, config, performance, plots, plots_sweep, report_text, summary
+from hphjax.cli import free_folder
 
 
 def _trajectory(n=101, nr=4, roll_noise=1e-15):
@@ -48,8 +52,6 @@ def test_time_response_extrema_and_round_off_floor(tmp_path):
 
 
 def test_floor_span_keeps_round_off_flat():
-    import matplotlib.pyplot as plt
-
     fig, ax = plt.subplots()
     ax.plot([0, 1, 2], [1e-13, -2e-13, 3e-13], label="roll")
     assert plots.floor_span(ax, "deg")
@@ -116,8 +118,6 @@ def test_eigen_curves_range_is_the_sweep_summary_range(tmp_path):
 
 
 def test_thumbnails_time_label_note_and_floor(tmp_path):
-    import matplotlib.pyplot as plt
-
     t = np.linspace(0, 50, 40)
     pos = np.zeros((3, 40, 3))
     pos[..., 2] = 1e-13 * np.sin(t)
@@ -159,14 +159,11 @@ def test_tornado_names_multipliers(tmp_path):
     assert p.plotted["max_abs_elasticity"] == {"|mu| roll per period T = 1.5 s = 0.959": 0.3}
 
 
-@pytest.mark.slow
 def test_simulate_figures_match_summary(tmp_path, capsys):
-    """One short run through the CLI: rotors.png's peak and time_response.png's heights are
-    the JSON summary's numbers."""
-    from hphjax import cli
-
-    rc = cli.main(["simulate", "--preset", "gamera", "--set", "ground.enabled=false",
-                   "--duration", "0.5", "--out", str(tmp_path), "--json"])
+    """One TINY run through the CLI (its shared rollout): rotors.png's peak and
+    time_response.png's heights are the JSON summary's numbers."""
+    rc = cli.main(["simulate", "--preset", "gamera", *cli_sets(), "--out", str(tmp_path),
+                   "--json"])
     assert rc == 0
     out = capsys.readouterr().out
     s = json.loads(out[out.index("{"):])  # (tolerates a stray line before the JSON)
@@ -203,8 +200,6 @@ def _stability_result():
 
 
 def test_stability_text_is_a_table():
-    from hphjax import report_text
-
     txt = report_text.render("stability", _stability_result())
     assert "UNSTABLE, max |z| = 1.00080 per 0.05 s" in txt
     assert "STABLE, max |mu| = 0.95940 per period" in txt and "T = 1.5 s" in txt
@@ -214,8 +209,6 @@ def test_stability_text_is_a_table():
 
 
 def test_text_of_every_command_renders():
-    from hphjax import report_text
-
     for cmd, res in [("simulate", {"peak_torque_Nm": 1260.0, "files": ["x"]}),
                      ("performance", {"thrust_N": 79.1, "CT": 0.0032}),
                      ("sweep", {"dims": ["a"], "shape": [3], "n_cells": 3,
@@ -229,8 +222,6 @@ def test_text_of_every_command_renders():
 def test_every_performance_key_has_a_label_and_unit():
     """`hphjax performance` text: each key of `hover_performance` is labelled (none printed as
     its raw key), the OGE/IGE quantities say which, and dimensional ones carry their unit."""
-    from hphjax import config, performance, report_text
-
     res = performance.hover_performance(config.load("gamera"), height_ratio=0.1)
     missing = [k for k in res if k not in report_text._LABELS]
     assert not missing, missing
@@ -246,8 +237,6 @@ def test_every_performance_key_has_a_label_and_unit():
 
 
 def test_presets_listed_with_descriptions(capsys):
-    from hphjax import cli, config
-
     assert cli.main(["presets"]) == 0
     lines = {ln.split(None, 1)[0]: ln for ln in capsys.readouterr().out.splitlines() if ln}
     for name in config.presets():
@@ -255,8 +244,6 @@ def test_presets_listed_with_descriptions(capsys):
 
 
 def test_base_with_fewer_rotors_warns(tmp_path, capsys):
-    from hphjax import config
-
     f = tmp_path / "one.toml"
     f.write_text('base = "gamera"\nname = "one"\n[[rotors]]\nname = "solo"\n'
                  'position = [0.0, 0.0, 0.0]\n')
@@ -269,8 +256,6 @@ def test_base_with_fewer_rotors_warns(tmp_path, capsys):
 
 
 def test_export_mjcf_default_under_runs(tmp_path, monkeypatch, capsys):
-    from hphjax import cli
-
     monkeypatch.chdir(tmp_path)
     assert cli.main(["export-mjcf", "--preset", "gamera"]) == 0
     assert (tmp_path / "runs" / "mjcf" / "gamera.xml").stat().st_size > 1000
@@ -278,8 +263,6 @@ def test_export_mjcf_default_under_runs(tmp_path, monkeypatch, capsys):
 
 
 def test_simulate_default_folder_is_never_overwritten(tmp_path):
-    from hphjax.cli import free_folder
-
     base = tmp_path / "runs" / "simulate"
     assert free_folder(base) == base
     base.mkdir(parents=True)
@@ -291,8 +274,6 @@ def test_simulate_default_folder_is_never_overwritten(tmp_path):
 
 
 def test_performance_writes_json_and_figure(tmp_path, capsys):
-    from hphjax import cli
-
     assert cli.main(["performance", "--preset", "gamera", "--rpm", "18", "--out",
                      str(tmp_path), "--json"]) == 0
     out = capsys.readouterr().out
@@ -304,8 +285,6 @@ def test_performance_writes_json_and_figure(tmp_path, capsys):
 
 
 def test_help_has_no_rst_backticks(capsys):
-    from hphjax import cli
-
     p = cli.build_parser()
     texts = [p.format_help()]
     for action in p._subparsers._group_actions:
