@@ -98,13 +98,14 @@ def test_identification_study_smoke_pieces_without_the_sweep(tmp_path, monkeypat
     assert list(st) == ["gamera_dihedral"]
     assert row["analysis"]["exc_seed"] == 3 and row["n_cells"] == 2
     x = np.asarray(grids["gamera_dihedral"].cell_values())[:, 0]
+    assert x.shape == (2,) and x[0] < x[1]  # the smoke's dihedral -5 and 5 deg
     sigma = np.array([-0.02, 0.01])
     a = {"coord:dihedral_deg": x, "sigma_fl": np.full(2, np.nan), "sigma_xid": sigma,
          "sigma_lo_xid": sigma - 0.005, "sigma_hi_xid": sigma + 0.005,
          "sigma_id": sigma + 0.002}
     path = ids.figure("gamera_dihedral", ids.STUDIES["gamera_dihedral"], a,
                       {"sigma_xid": sigma + 0.001}, tmp_path / "gamera_dihedral.png")
-    assert len(a["sigma_xid"]) == 2 and path.stat().st_size > 10_000
+    assert path.stat().st_size > 10_000
     _bad_exc_refused_in_one_line(tmp_path)
 
 
