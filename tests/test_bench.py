@@ -221,7 +221,8 @@ def _strict_json(path):
 
 
 def test_cli_suite_tiny_writes_valid_json(tmp_path, capsys):
-    """A small ``hphjax bench`` (the C-peer check's rollout: the one compiled above)."""
+    """A small ``hphjax bench`` of `BENCH` (its C-peer check over `PEER_STEPS` steps is the
+    program of `test_c_peer_reproduces_mjx_trajectory`)."""
     out = tmp_path / "b"
     rc = cli.main(["bench", "--preset", "gamera", *cli_sets(BENCH),
                    "--suite", "rollout,peers,scaling", "--batch", "2", "--steps", "20",
