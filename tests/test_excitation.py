@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hphjax import config, excitation, rollout
+from hphjax import config, excitation, orbit
 
 
 def test_prbs_is_plus_minus_one_held_and_seeded_per_record():
@@ -44,18 +44,12 @@ def test_excitation_checks_are_one_line_errors():
         excitation.Excitation(amplitude=0.5).check()
 
 
-@pytest.fixture(scope="module")
-def gamera():
-    v = config.load(preset="gamera", overrides=["ground.enabled=false", "sim.dt=0.01"])
-    return rollout.make_simulator(v)
-
-
-def test_carrier_force_pulse_obeys_newton(gamera):
+def test_carrier_force_pulse_obeys_newton(tiny):
     """A vertical force F on the carrier from the trim: after one step the vertical velocity
     differs by F dt / m_total (the loads at the common start state are identical; the
     force acts on the vertical through the system's centre of mass), and it is applied on
     every step of its sample block."""
-    sim = gamera
+    sim = tiny.sim
     d = excitation.start_design(sim, sim.default_design())
     F = 5.0
     nr = sim.index.n_rotors
@@ -73,33 +67,34 @@ def test_carrier_force_pulse_obeys_newton(gamera):
     assert np.all(finite)
 
 
-@pytest.mark.slow
-def test_response_scales_linearly_with_amplitude(gamera):
+def test_response_scales_linearly_with_amplitude(tiny):
     """Half and double amplitude: y(s a) / s = y(a) within 1e-2 (the stated tolerance)."""
-    sim = gamera
-    from hphjax import orbit
-
-    N = orbit.period_steps(sim, sim.default_design())
+    sim = tiny.sim
+    N = orbit.period_steps(sim, tiny.design)
     exc = excitation.Excitation(periods=6, records=1)
-    lin = jax.jit(lambda d: excitation.linearity(sim, d, exc, N))(sim.default_design())
+    lin = jax.jit(lambda d: excitation.linearity(sim, d, exc, N))(tiny.design)
     assert float(lin["half"]) < 1e-2 and float(lin["double"]) < 1e-2
 
 
-@pytest.mark.slow  # three compiles of a short experiment (~95 s on 2 cores)
-def test_paired_records_are_the_odd_part_and_the_reference_the_difference(gamera):
+def test_paired_records_are_the_odd_part_and_the_reference_the_difference(tiny):
     """``paired`` data = (y(+u) - y(-u)) / 2 and the reference data = y(u) - y(0), both
-    against the raw outputs of the same experiment at amplitude scale +1, -1 and 0."""
-    sim = gamera
-    d = sim.default_design()
+    against the raw outputs of the same experiment at amplitude scale +1, -1 and 0 (the
+    three experiments in one compiled program)."""
+    sim, d = tiny.sim, tiny.design
     raw = excitation.Excitation(periods=4, records=2, paired=False, reference=False)
     paired = dataclasses.replace(raw, paired=True)
     ref = dataclasses.replace(raw, reference=True)
     assert (raw.n_rollouts, paired.n_rollouts, ref.n_rollouts) == (2, 4, 3)
     N = 12
-    f = jax.jit(lambda e, s: excitation.experiment(sim, d, e, N, s), static_argnums=0)
-    ys = {s: np.asarray(f(raw, s)[1]) for s in (1.0, -1.0, 0.0)}
-    u, yp = (np.asarray(a) for a in f(paired, 1.0))
-    yr = np.asarray(f(ref, 1.0)[1])
+
+    def run():
+        ys = jax.vmap(lambda s: excitation.experiment(sim, d, raw, N, s)[1])(
+            jnp.array([1.0, -1.0, 0.0]))
+        u, yp = excitation.experiment(sim, d, paired, N, 1.0)
+        return ys, u, yp, excitation.experiment(sim, d, ref, N, 1.0)[1]
+
+    y3, u, yp, yr = (np.asarray(a) for a in jax.jit(run)())
+    ys = dict(zip((1.0, -1.0, 0.0), y3))
     assert yp.shape == ys[1.0].shape == yr.shape == (2, 4, 6)
     np.testing.assert_array_equal(u, np.asarray(excitation.signals(raw, 4)))
     np.testing.assert_allclose(yp, 0.5 * (ys[1.0] - ys[-1.0]), rtol=0, atol=1e-15)
