@@ -4,8 +4,8 @@ through a planted link, one-line errors for bad flags and broken result folders,
 runs on one --out sharing the work, and kill -9 + corruption + resume = an uninterrupted
 run.
 
-The same cheap set-up as tests/test_sweep.py (a 6 s Gamera run at dt = 0.01 s, 6 cells,
-2 per chunk), so the compiled programs come from the same persistent compile cache.
+The same cheap set-up as tests/test_sweep.py (the TINY Gamera, 6 cells, 2 per chunk), so
+the compiled programs come from the same persistent compile cache.
 """
 
 from __future__ import annotations
@@ -21,12 +21,14 @@ import subprocess
 import sys
 import threading
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 from test_sweep import ANALYSIS, CLI_ARGS, ENV, GRID, ROOT, SETS, _assert_same
 
+from hphjax import cli as cli_mod
 from hphjax import config, sweep
 from hphjax.config import ConfigError
 from hphjax.sweep import store
@@ -52,8 +54,6 @@ def _run(v, out, grid=GRID, resume=False, on_event=None, **kw):
 
 def _main(argv, capsys, monkeypatch):
     """The CLI in-process with the sweep itself forbidden: (exit code, stderr lines)."""
-    from hphjax import cli as cli_mod
-
     def boom(*a, **k):
         raise AssertionError("the sweep started")
 
@@ -128,7 +128,7 @@ def test_n_cells_is_exact():
     (["--batch", "1"], "--batch=1 is invalid: allowed >= 2"),
     (["--order", "0"], "--order: order=0 is invalid: allowed an integer 1..20"),
     (["--t-start", "nan"], "--t-start: t_start=nan is invalid: allowed a finite time"),
-    (["--t-start", "100"], "--t-start: t_start=100.0 is invalid: allowed < sim.duration=6 s"),
+    (["--t-start", "100"], "--t-start: t_start=100.0 is invalid: allowed < sim.duration=8 s"),
     (["--thumbs", "-1"], "--thumbs: thumb_samples=-1 is invalid: allowed an integer 0..10000"),
     (["--host-devices", "0"], "--host-devices=0 is invalid: allowed 1..1024"),
     (["--floquet", "--floquet-newton", "-1"], "floquet_newton=-1 is invalid"),
@@ -199,8 +199,6 @@ def test_grid_too_large_for_the_disk_refused_before_writing(tmp_path, capsys):
     """Item 4: a 1000^3 grid (1e9 cells, about 1.2 kB per cell twice = 2.4 TB) is refused
     with the numbers, before the manifest or any folder is written (it used to write
     the manifest, then die allocating the cell values)."""
-    from hphjax import cli as cli_mod
-
     out = tmp_path / "big"
     t0 = time.perf_counter()
     rc = cli_mod.main(["sweep", "--preset", "gamera", *sum((["--set", s] for s in SETS), []),
@@ -254,8 +252,6 @@ def test_capacity_numbers():
 ])
 def test_plot_broken_results_one_line(damage, needle, reference, tmp_path, capsys):
     """Item 9: `hphjax plot DIR` with a broken results folder: one line, exit 2."""
-    from hphjax import cli as cli_mod
-
     src = reference[1]
     d = tmp_path / "r"
     d.mkdir()
@@ -313,8 +309,6 @@ def test_orphan_chunks_are_not_reused(other, reference):
 
 def _flip_byte(p: Path, rng=None) -> None:
     """Flip one byte inside the stored data of one array (its CRC no longer matches)."""
-    import zipfile
-
     with zipfile.ZipFile(p) as z:
         infos = sorted(z.infolist(), key=lambda i: -i.compress_size)
     info = infos[0 if rng is None else rng.integers(len(infos))]
@@ -472,7 +466,6 @@ def _popen(args, env):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-@pytest.mark.slow
 def test_two_identical_sweeps_share_the_work(reference, tmp_path):
     """Item 11: two identical CLI sweeps started together on one --out: every chunk is
     computed once in all (the claims), both finish with the reference's arrays."""
@@ -496,7 +489,6 @@ def test_two_identical_sweeps_share_the_work(reference, tmp_path):
 # --------------------------------------------------------------------------- faults
 
 
-@pytest.mark.slow
 def test_kill9_at_random_points_corrupt_resume(reference, tmp_path):
     """The fault test: SIGKILL a CLI sweep at random points (during start-up and compile,
     after the manifest, between and during chunk writes), corrupt a random chunk in a

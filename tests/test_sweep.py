@@ -1,9 +1,12 @@
 """Sweeps: grid parsing and validation, the parameter map, chunked evaluation, status,
 the on-disk store (kill + resume), sharded and multi-process runs against an unsharded one.
 
-Cheap on purpose: a 6 s Gamera run at dt = 0.01 s (the thesis's roll-5 deg case without
-ground), 6 cells. Forced host devices and jax.distributed need their own processes
-(`subprocess` + the CLI), since the device count is fixed when the backend starts.
+Cheap on purpose: the TINY Gamera (``shapes.TINY``: 3 elements per blade, dt = 20 ms,
+samples every 40 ms, no ground) in the thesis's roll-5 deg case, over 8 s (the order-3
+identification window from 1 s needs 167 samples), 6 cells. Forced host devices and
+jax.distributed need their own processes (`subprocess` + the CLI), since the device count
+is fixed when the backend starts; a 1-device CLI run loads the in-process reference's
+programs from the persistent compile cache.
 
 Equality is exact (``assert_array_equal``) wherever the per-device batch is the same: a
 cell's vmap lane then computes bit for bit the same trajectory whatever the device count,
@@ -21,23 +24,25 @@ import sys
 import time
 from pathlib import Path
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
+from shapes import TINY, cli_sets
 
-from hphjax import config, sweep
+from hphjax import cli as cli_mod
+from hphjax import config, plots_sweep, rollout, sweep
 from hphjax.config import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT)}
 ENV.pop("XLA_FLAGS", None)
 
-SETS = ["ground.enabled=false", "initial.roll_deg=5", "sim.duration=6", "sim.dt=0.01",
-        "sim.sample_dt=0.02"]
+FLOQUET_SETS = [*TINY, "sim.duration=8"]  # level start
+SETS = [*FLOQUET_SETS, "initial.roll_deg=5"]
 GRID = ["dihedral_deg=-4:4:3", "carrier_z_m=-0.5,0.5"]
 ANALYSIS = sweep.Analysis(t_start=1.0, thumb_samples=20)
-CLI_ARGS = ["--preset", "gamera", *sum((["--set", s] for s in SETS), []),
-            *sum((["--grid", g] for g in GRID), []), "--t-start", "1", "--thumbs", "20",
-            "--no-plot", "--json"]
+CLI_ARGS = ["--preset", "gamera", *cli_sets(SETS), *sum((["--grid", g] for g in GRID), []),
+            "--t-start", "1", "--thumbs", "20", "--no-plot", "--json"]
 
 
 def cli(*args, env=None, timeout=400, **kw):
@@ -132,8 +137,6 @@ def test_validate_vehicle_specific():
 
 def test_cli_out_of_range_fails_before_compute(tmp_path, capsys):
     """One stderr line, exit code 2, nothing written, within seconds."""
-    from hphjax import cli as cli_mod
-
     t0 = time.perf_counter()
     rc = cli_mod.main(["sweep", "--preset", "gamera", "--grid", "dihedral_deg=-5:45:11",
                        "--out", str(tmp_path / "s")])
@@ -148,10 +151,6 @@ def test_cli_out_of_range_fails_before_compute(tmp_path, capsys):
 
 def test_parameter_map_writes_the_design():
     """Each named parameter lands in its Design leaf, in SI units (eager, no jit)."""
-    import jax.numpy as jnp
-
-    from hphjax import rollout
-
     v = config.load(preset="gamera",
                     overrides=["sim.duration=1", "initial.rotor_speed_fraction=0.5"])
     sim = rollout.make_simulator(v)
@@ -182,8 +181,6 @@ def test_parameter_map_writes_the_design():
 
 def test_plots_on_synthetic_results(tmp_path):
     """1-D curves with Floquet panels, a 2-D map and thumbnails, from numpy arrays alone."""
-    from hphjax import plots_sweep
-
     x = np.linspace(-5, 5, 11)
     eig = (1 + 0.001 * x[:, None] * np.array([1, 0.5, -0.2])) * np.exp(1j * 0.1)
     mu = np.stack([0.95 + 0.01 * x, 0.8 + 0 * x], axis=1).astype(complex)
@@ -215,6 +212,18 @@ def test_plots_do_not_import_jax():
 @pytest.fixture(scope="module")
 def vehicle():
     return config.load(preset="gamera", overrides=SETS)
+
+
+@pytest.fixture(scope="module")
+def sim(vehicle):
+    return rollout.make_simulator(vehicle)
+
+
+@pytest.fixture(scope="module")
+def evaluator(sim):
+    """The reference's compiled stages (2 cells per device), built once for the tests that
+    evaluate cells directly: one trace, the programs from the reference's compile."""
+    return sweep.make_evaluator(sim, sweep.make_grid(GRID), ANALYSIS, batch=2)
 
 
 @pytest.fixture(scope="module")
@@ -256,8 +265,6 @@ def test_reference_store_layout(reference, vehicle):
 
 def test_plot_command(reference, tmp_path, capsys):
     """`hphjax plot DIR`: the 2-D map and the thumbnails of chosen cells, from the store."""
-    from hphjax import cli as cli_mod
-
     _, out, _ = reference
     rc = cli_mod.main(["plot", str(out), "--cells", "0,3,5", "--out", str(tmp_path), "--json"])
     info = json.loads(capsys.readouterr().out)
@@ -268,16 +275,12 @@ def test_plot_command(reference, tmp_path, capsys):
     assert cli_mod.main(["plot", str(out), "--cells", "6"]) == 2
 
 
-def test_compiles_once_and_matches_a_different_chunking(reference, vehicle, tmp_path):
+def test_compiles_once_and_matches_a_different_chunking(reference, evaluator):
     """Another chunking (4 + 2 cells, lanes as in the reference): one compile per stage,
     identical numbers."""
-    from hphjax import rollout
-
     res, _, _ = reference
-    sim = rollout.make_simulator(vehicle)
-    grid = sweep.make_grid(GRID)
-    ev = sweep.make_evaluator(sim, grid, ANALYSIS, batch=2)
-    vals = grid.cell_values()
+    ev = evaluator
+    vals = sweep.make_grid(GRID).cell_values()
     parts = [ev.evaluate(vals[0:4]), ev.evaluate(vals[4:6])]
     assert ev.stage1()._cache_size() == 1 and ev.stage2()._cache_size() == 1
     flat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
@@ -286,16 +289,12 @@ def test_compiles_once_and_matches_a_different_chunking(reference, vehicle, tmp_
     _assert_same(flat, ref)
 
 
-def test_bad_cell_does_not_contaminate(vehicle):
+def test_bad_cell_does_not_contaminate(evaluator):
     """A NaN design in one lane: that cell is 'diverged' with NaN results; the other lane's
     numbers are bit for bit those of a batch without the bad cell."""
-    from hphjax import rollout
-
-    sim = rollout.make_simulator(vehicle)
-    grid = sweep.make_grid(["dihedral_deg=0,2"])
-    ev = sweep.make_evaluator(sim, grid, ANALYSIS, batch=2)
-    good = ev.evaluate(np.array([[0.0], [2.0]]))
-    bad = ev.evaluate(np.array([[0.0], [np.nan]]))
+    ev = evaluator  # cells (dihedral_deg, carrier_z_m)
+    good = ev.evaluate(np.array([[0.0, 0.5], [2.0, 0.5]]))
+    bad = ev.evaluate(np.array([[0.0, 0.5], [np.nan, 0.5]]))
     assert bad["status"][1] == sweep.DIVERGED and not bad["finite"][1]
     assert np.isnan(bad["rho_id"][1]) and not bad["identified"][1]
     assert np.all(np.isnan(bad["thumb_pos"][1])) and np.isnan(bad["steady_height_m"][1])
@@ -304,15 +303,12 @@ def test_bad_cell_does_not_contaminate(vehicle):
     assert good["status"][0] in (sweep.OK, sweep.LEFT_BOX)
 
 
-def test_below_ground_counts_as_leaving_the_box(reference, vehicle):
+def test_below_ground_counts_as_leaving_the_box(reference, sim):
     """Ground contact off (the thesis set-up): a rotor speed too low to hover lets the
     carrier fall through the ground plane; that cell is flagged, the hovering one (level
     start: its spin-up drop bottoms out at about 0.4 m) is not."""
-    from hphjax import rollout
-
     a = reference[0].arrays
     np.testing.assert_array_equal(a["below_ground"], a["min_height_m"] < 0.0)
-    sim = rollout.make_simulator(vehicle)
     ev = sweep.make_evaluator(sim, sweep.make_grid(["rpm=10,20", "roll_deg=0"]), ANALYSIS,
                               batch=2)
     res = ev.evaluate(np.array([[10.0, 0.0], [20.0, 0.0]]))
@@ -341,7 +337,6 @@ _CLI_WITH_SIGINT = ("import runpy, signal, sys; "
                     "sys.argv[0] = 'hphjax'; runpy.run_module('hphjax.cli', run_name='__main__')")
 
 
-@pytest.mark.slow
 def test_kill_and_resume_identical(reference, tmp_path):
     """SIGINT, then SIGKILL, part-way through a CLI sweep; resume; compare with the
     uninterrupted run: identical arrays, every cell present once, no chunk recomputed."""
@@ -399,7 +394,6 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.mark.slow
 def test_two_processes_jax_distributed(reference, tmp_path):
     """Two local processes joined by jax.distributed.initialize on 127.0.0.1 run one sweep
     together (each its own chunks); process 0 assembles the same numbers."""
@@ -422,11 +416,10 @@ def test_two_processes_jax_distributed(reference, tmp_path):
     _assert_same(multi.arrays, res.arrays)
 
 
-@pytest.mark.slow
 def test_floquet_cells(tmp_path):
     """--floquet: multipliers per cell; the exact spectrum belongs to the hover orbit, so it
     does not change along the initial-roll axis, while the identified one does."""
-    v = config.load(preset="gamera", overrides=[*SETS[:1], *SETS[2:]])
+    v = config.load(preset="gamera", overrides=FLOQUET_SETS)
     grid = sweep.make_grid(["roll_deg=0,5"])
     an = sweep.Analysis(t_start=1.0, thumb_samples=0, floquet=True)  # orbits from trim
     res = sweep.run(v, grid, tmp_path / "fl", an, batch=2)
@@ -435,6 +428,8 @@ def test_floquet_cells(tmp_path):
     np.testing.assert_array_equal(a["floquet_mu"][0], a["floquet_mu"][1])
     assert a["rho_id"][0] != a["rho_id"][1]
     assert np.all(np.isfinite(a["rho_fl"]))
+    dt, dt_sample = v.sim.dt, v.sim.sample_dt
+    assert (dt, dt_sample) == (0.02, 0.04)
     np.testing.assert_allclose(a["rho_fl_per_sample"],
-                               a["rho_fl"] ** (0.02 / (res.meta["floquet_steps"] * 0.01)))
-    assert res.meta["floquet_steps"] == 150  # 2 pi / (2 x 20 rpm) = 1.5 s at dt = 0.01 s
+                               a["rho_fl"] ** (dt_sample / (res.meta["floquet_steps"] * dt)))
+    assert res.meta["floquet_steps"] == 75  # 2 pi / (2 x 20 rpm) = 1.5 s at dt = 0.02 s
