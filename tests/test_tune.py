@@ -1,44 +1,71 @@
-"""Design tuning (issue 6): optax loop with constraints, the CLI (tune, sensitivity), the
-vehicle TOML it writes, and the grid helper. Same cheap Gamera setting as
-tests/test_gradients.py (dt 10 ms, orbits from the hover trim, parameters dihedral_deg and
-pitch_scale), so the compiled Floquet programs come from the persistent cache.
+"""Design tuning: the optax loop with constraints through the CLI (tune, sensitivity), the
+vehicle TOML it writes, and the grid helper, on the ``shapes.TINY`` Gamera (orbits from the
+hover trim, parameters dihedral_deg and pitch_scale).
+
+The unstable start is TINY with every rotor at -2 deg dihedral (max |mu| 1.153), given to
+``hphjax tune`` as one more ``--set``. One CLI run checks both the tuner (the radius falls,
+every iterate converged and feasible) and what the CLI writes: the CLI builds its own
+simulator and jit-compiled functions, so a separate in-process tune would compile the same
+three programs (gradient from the trim, gradient from the previous orbit, values) again.
+
+Constraints at TINY's own hover: TINY trims at 3.406 m (the thesis size at 3.686 m), so the
+required hover height is 2.8 m, 18 % below the trim as the 3 m prize height is at the thesis
+size: feasible at the start and along the first iterates while the collective falls (3 m
+binds at TINY from the fourth iterate on). TINY's trim power is 480 W (the thesis size about
+500 W): the 700 W budget keeps about the same 30 % margin and stays as it is.
 """
 
 import json
 
 import numpy as np
 import pytest
+from shapes import TINY, cli_sets
 
-from hphjax import cli, config, rollout
+from hphjax import cli, config
 from hphjax import gradients as G
 from hphjax import tuning as tune
 
-SETS = ["ground.enabled=false", "sim.dt=0.01", "sim.sample_dt=0.05"]
+UNSTABLE = [*TINY, "rotors.all.dihedral_deg=-2"]
 VARY = "dihedral_deg,pitch_scale"
 SETTLE = 0  # the orbit from the hover trim: no settle
+MIN_HOVER_M = 2.8  # 18 % below TINY's 3.406 m trim (module docstring)
+MAX_POWER_W = 700.0  # TINY trims at 480 W
 
 
-@pytest.fixture(scope="module")
-def unstable():
-    """All four rotors at dihedral -2 deg: the roll/pitch divergence, |mu| ~ 1.16."""
-    v = config.load("gamera", overrides=[*SETS, "rotors.all.dihedral_deg=-2"])
-    sim = rollout.make_simulator(v)
-    return sim, sim.default_design(), G.parse_params(VARY, v.n_rotors)
-
-
-@pytest.mark.slow
-def test_tune_reduces_the_spectral_radius(unstable):
-    sim, base, params = unstable
-    res = tune.tune(sim, base, params, iters=4, lr=1.0, settle_periods=SETTLE,
-                    constraints=tune.Constraints(min_hover_height=3.0, max_power=700.0))
-    h = res.history
+def test_cli_tune_reduces_the_spectral_radius_and_writes_a_loadable_design(tmp_path, capsys):
+    """hphjax tune from the unstable start, 4 iterations: the spectral radius falls, the
+    dihedral rises, every iterate's orbit converges and meets the constraints; the run's
+    files, and a design TOML that loads with the start's --set lines and the tuned values."""
+    out = tmp_path / "tune"
+    iters = 4
+    argv = ["tune", "--preset", "gamera", *cli_sets(UNSTABLE), "--vary", VARY,
+            "--iters", str(iters), "--lr", "1.0", "--settle-periods", str(SETTLE),
+            "--min-height", str(MIN_HOVER_M), "--power-budget", str(MAX_POWER_W),
+            "--bounds", "dihedral_deg=-6:6", "--out", str(out), "--json"]
+    assert cli.main(argv) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["gradient_evaluations"] == iters and res["start_radius"] > 1.1
+    assert res["final_radius"] < res["start_radius"]
+    assert res["constraints"] == {"min_hover_height_m": MIN_HOVER_M, "max_power_W": MAX_POWER_W}
+    for f in ("path.json", "path.csv", "design.toml", "convergence.png"):
+        assert (out / f).is_file(), f
+    path = json.loads((out / "path.json").read_text())
+    h = path["history"]
+    assert len(h) == iters
     assert h[0]["radius"] > 1.1  # unstable start
     assert h[-1]["radius"] < h[0]["radius"] - 0.05
     assert h[-1]["theta"][0] > h[0]["theta"][0]  # dihedral goes up (towards stability)
     assert all(r["orbit_ok"] for r in h) and all(r["feasible"] for r in h)
-    assert res.n_gradient_evals == len(h) and h[0]["residual"] < 1e-9
-    # warm starts: later iterates cost no cold settle (the orbit of the previous one seeds)
-    assert res.best_iter == int(np.argmin([r["loss"] for r in h]))
+    assert path["summary"]["gradient_evaluations"] == len(h) and h[0]["residual"] < 1e-9
+    # the result is the best iterate (all feasible: the lowest loss)
+    assert res["best_iter"] == int(np.argmin([r["loss"] for r in h]))
+    # the TOML: base preset + the start's --set lines + the tuned values, for --config
+    v = config.load(path=out / "design.toml")
+    assert v.name == "gamera_tuned" and v.ground.enabled is False and v.sim.dt == 0.02
+    assert v.rotors[0].n_elements == 3
+    np.testing.assert_allclose([r.dihedral_deg for r in v.rotors], res["final_theta"][0],
+                               rtol=1e-8)
+    np.testing.assert_allclose(v.rotors[0].pitch_scale, res["final_theta"][1], rtol=1e-8)
 
 
 def test_loss_penalty_and_margin():
@@ -65,46 +92,22 @@ def test_bounds_resolution():
         tune.resolve_bounds(ps, {"pitch_scale": (2.0, 1.0)})
 
 
-@pytest.mark.slow
-def test_grid_floquet_with_continuation(unstable):
-    sim, base, params = unstable
+def test_grid_floquet_with_continuation(tiny):
+    """A two-cell grid on the TINY simulator: -2 deg dihedral diverges, 0 deg is stable,
+    both orbits converged; the optimum is the stable cell."""
+    params = G.parse_params(VARY, tiny.sim.vehicle)
     grid = np.array([[-2.0, 1.0], [0.0, 1.0]])
-    out = tune.grid_floquet(sim, base, params, grid, settle_periods=SETTLE)
+    out = tune.grid_floquet(tiny.sim, tiny.design, params, grid, settle_periods=SETTLE)
     assert out["radius"].shape == (2,) and np.all(out["residual"] < 1e-9)
     assert out["radius"][0] > 1.0 > out["radius"][1]
     cons = tune.Constraints()
     assert tune.grid_optimum(grid, out, "radius", cons) == 1
 
 
-@pytest.mark.slow
-def test_cli_tune_writes_a_loadable_design(tmp_path, capsys):
-    out = tmp_path / "tune"
-    argv = ["tune", "--preset", "gamera", *sum((["--set", s] for s in SETS), []),
-            "--set", "rotors.all.dihedral_deg=-2", "--vary", VARY, "--iters", "2",
-            "--settle-periods", str(SETTLE), "--bounds", "dihedral_deg=-6:6", "--out",
-            str(out), "--json"]
-    assert cli.main(argv) == 0
-    res = json.loads(capsys.readouterr().out)
-    assert res["gradient_evaluations"] == 2 and res["start_radius"] > 1.1
-    assert res["final_radius"] < res["start_radius"]
-    for f in ("path.json", "path.csv", "design.toml", "convergence.png"):
-        assert (out / f).is_file(), f
-    hist = json.loads((out / "path.json").read_text())["history"]
-    assert len(hist) == 2
-    # the TOML: base preset + the start's --set lines + the tuned values, for --config
-    v = config.load(path=out / "design.toml")
-    assert v.name == "gamera_tuned" and v.ground.enabled is False and v.sim.dt == 0.01
-    np.testing.assert_allclose([r.dihedral_deg for r in v.rotors], res["final_theta"][0],
-                               rtol=1e-8)
-    np.testing.assert_allclose(v.rotors[0].pitch_scale, res["final_theta"][1], rtol=1e-8)
-
-
-@pytest.mark.slow
 def test_cli_sensitivity_report(tmp_path, capsys):
     out = tmp_path / "sens"
-    argv = ["sensitivity", "--preset", "gamera", *sum((["--set", s] for s in SETS), []),
-            "--vary", VARY, "--settle-periods", str(SETTLE), "--modes", "3", "--out",
-            str(out), "--json"]
+    argv = ["sensitivity", "--preset", "gamera", *cli_sets(TINY), "--vary", VARY,
+            "--settle-periods", str(SETTLE), "--modes", "3", "--out", str(out), "--json"]
     assert cli.main(argv) == 0
     res = json.loads(capsys.readouterr().out)
     for f in ("sensitivity.json", "sensitivity.md", "sensitivity.csv", "tornado.png"):
