@@ -80,10 +80,9 @@ def test_multipliers_predict_nonlinear_growth(fl_case):
     assert abs(ratio - w[i].real ** k) < GROWTH_TOL * abs(w[i].real ** k)
 
 
-def test_verdict_thresholds(tiny, fl_case):
-    """The verdict is relative to the unit circle with a neutral band of NEUTRAL_TOL on
-    either side, the same in the report (linearize.verdict) and in the orbit solver: the
-    baseline is stable just inside the circle, -2 deg dihedral is unstable."""
+def test_verdict_thresholds():
+    """linearize.verdict is relative to the unit circle with a neutral band of NEUTRAL_TOL
+    on either side: above it unstable, below it stable, inside it neutral."""
     tol = orbit.NEUTRAL_TOL
     assert linearize.verdict(np.array([0.5, 1.01])) == "unstable"
     assert linearize.verdict(np.array([0.5, 1.0])) == "neutral"
@@ -91,9 +90,15 @@ def test_verdict_thresholds(tiny, fl_case):
     assert linearize.verdict(np.array([0.5, 1.0 - 0.5 * tol])) == "neutral"
     assert linearize.verdict(np.array([0.5, 1.0 + 2 * tol])) == "unstable"
     assert linearize.verdict(np.array([0.5, 1.0 - 2 * tol])) == "stable"
+
+
+def test_orbit_verdict_is_relative_to_the_unit_circle(tiny, fl_case):
+    """The orbit solver's verdict agrees with linearize.verdict of its multipliers: the
+    baseline is stable just inside the circle, -2 deg dihedral is unstable."""
+    tol = orbit.NEUTRAL_TOL
     _, design, fl, _ = fl_case
     a = np.sort(np.abs(fl.multipliers))[::-1]
-    assert fl.verdict == "stable" and 0.9 < a[0] < 1.0
+    assert fl.verdict == "stable" and 0.9 < a[0] < 1.0 - tol
     assert linearize.verdict(fl.multipliers) == fl.verdict
     r = tiny.floquet(design.replace(dihedral=design.dihedral - np.deg2rad(2.0)))
     assert float(r.radius) > 1.0 + tol and float(r.residual) < 1e-9

@@ -1,10 +1,9 @@
-"""One orbit solver for every command (issue 11): the hover trim, the periodic orbit from
-it, the same multipliers through every path, and jax.grad of the spectral radius through
-the implicit-function-theorem orbit against central differences.
+"""One orbit solver for every command: the hover trim, the periodic orbit from it, the same
+multipliers through every path, and jax.grad of the spectral radius through the
+implicit-function-theorem orbit against central differences.
 
-Cheap settings as tests/test_sweep.py and tests/test_gradients.py: Gamera, no ground,
-dt = 10 ms (150 steps per half revolution), so the compiled programs are shared through the
-persistent compilation cache.
+On the ``shapes.TINY`` Gamera (the session fixture ``tiny`` shares its compiled programs);
+the thesis-size trim height is pinned by the ``regression`` tier.
 """
 
 import json
@@ -13,35 +12,47 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from shapes import TINY, cli_sets
 
 import hphjax
-from hphjax import cli, config, gradients, hover, linearize, orbit, rollout, sweep
+from hphjax import cli, config, gradients, hover, orbit, rollout, sweep
 from hphjax import tuning as tune
 
-SETS = ["ground.enabled=false", "sim.duration=6", "sim.dt=0.01", "sim.sample_dt=0.02"]
 AGREE_TOL = 1e-10  # the same orbit to Newton's tolerance (1e-12) through every path
 FD_RTOL = 1e-5  # central differences (h = 1e-4 x reference) of a converged orbit
+VARY = "dihedral_deg,pitch_scale"  # the design parameters of the gradient and tune paths
+# the thesis-size Gamera without ground contact (10 elements per blade)
+FULL = ["ground.enabled=false", "sim.duration=6", "sim.dt=0.01", "sim.sample_dt=0.02"]
+
+
+def _trim(tiny):
+    """The free-height hover trim of the TINY Gamera, jit-compiled once."""
+    sim = tiny.sim
+    return tiny.jitted("hover.trim(sim, d, 'height')",
+                       lambda: lambda d: hover.trim(sim, d, "height"))
 
 
 @pytest.fixture(scope="module")
-def case():
-    sim = hphjax.simulator("gamera", set=SETS)
-    design = sim.default_design()
-    fl = jax.jit(lambda d: hphjax.floquet(sim, d))
-    return sim, design, fl
+def ref(tiny):
+    """The public API's Floquet result of the TINY baseline: every path must reproduce it."""
+    return tiny.floquet(tiny.design)
 
 
 def _abs(mu):
     return np.sort(np.abs(np.asarray(mu)))[::-1]
 
 
-@pytest.mark.slow
-def test_trim_height_is_the_orbit_height(case):
-    """The trimmed hub height (a static force balance) equals the height of the periodic
-    orbit found by Newton from somewhere else: a settle from rest at 2 m, as the thesis."""
-    sim, design, _ = case
-    tr = jax.jit(lambda d: hphjax.trim(sim, d))(design)
-    assert bool(tr.ok) and abs(float(tr.height) - 3.686) < 1e-3
+def test_the_reference_orbit_is_stable(ref):
+    """The public API's orbit of the baseline: converged to Newton's tolerance, stable."""
+    assert orbit.VERDICTS[int(ref.verdict)] == "stable" and float(ref.residual) < 1e-12
+
+
+def test_trim_balances_forces_and_torques(tiny):
+    """The free-height hover trim: no net vertical force, every hub's torques balanced and
+    held by the PID integral, and the hover coefficients as their definitions."""
+    sim = tiny.sim
+    tr = _trim(tiny)(tiny.design)
+    assert bool(tr.ok)
     assert abs(float(tr.vertical_force)) < 1e-9 * float(tr.weight)
     # torque balance: drive = aero torque, PID integral = Q / Ki, power = Q Omega
     np.testing.assert_allclose(tr.drive_torque, tr.aero_torque, rtol=1e-12)
@@ -54,6 +65,14 @@ def test_trim_height_is_the_orbit_height(case):
     cp = float(tr.aero_torque[0]) * float(tr.omega[0]) / (1.225 * A * tip**3)
     np.testing.assert_allclose([tr.ct[0], tr.cp[0], tr.fm[0]],
                                [ct, cp, ct**1.5 / (np.sqrt(2) * cp)], rtol=1e-12)
+
+
+def test_trim_height_is_the_orbit_height(tiny):
+    """The trimmed hub height (a static force balance) equals the height of the periodic
+    orbit found by Newton from somewhere else: a settle from rest at 2 m, as the thesis."""
+    sim, design = tiny.sim, tiny.design
+    tr = _trim(tiny)(design)
+    assert bool(tr.ok)
     start = design.replace(height=jnp.asarray(2.0))
     x0 = orbit.start_state(sim, start, "initial")
     fl = jax.jit(lambda d, x: orbit.floquet(sim, d, x0=x, settle_periods=30))(design, x0)
@@ -62,27 +81,39 @@ def test_trim_height_is_the_orbit_height(case):
     assert abs(float(fl.hover_z) - float(tr.height)) < 1e-6
 
 
-@pytest.mark.slow
-def test_heavier_gamera_trims_and_gets_a_verdict():
-    """1 % heavier blades, ground off: the settle from 0.65 m at rest falls through the floor
-    (no orbit was found that way); from its trim the orbit and a verdict exist."""
-    sim = hphjax.simulator("gamera", set=[*SETS, "rotors.all.mass_scale=1.01"])
-    fl = linearize.floquet(sim)
-    assert fl.verdict in ("stable", "neutral", "unstable") and fl.residual < 1e-9
-    assert 3.5 < fl.hover_z < 3.69  # heavier: it hovers a little lower than 3.686 m
+@pytest.mark.regression
+def test_trim_height_is_the_thesis_value():
+    """The thesis-size Gamera (10 elements per blade, no ground contact) trims at 3.686 m."""
+    sim = hphjax.simulator("gamera", set=FULL)
+    tr = jax.jit(lambda d: hphjax.trim(sim, d))(sim.default_design())
+    assert bool(tr.ok) and abs(float(tr.height) - 3.686) < 1e-3
 
 
-@pytest.mark.slow
-def test_collective_trim_for_a_target_height(case):
+def test_heavier_gamera_trims_and_gets_a_verdict(tiny):
+    """1 % heavier blades: from its trim the orbit and a verdict exist, and it hovers lower
+    than the baseline trim (at its own trim height)."""
+    heavy = tiny.design.replace(mass_scale=tiny.design.mass_scale * 1.01)
+    fl = tiny.floquet(heavy)
+    assert orbit.VERDICTS[int(fl.verdict)] in ("stable", "neutral", "unstable")
+    assert float(fl.residual) < 1e-9
+    trim = _trim(tiny)
+    base, own = trim(tiny.design), trim(heavy)
+    assert bool(base.ok) and bool(own.ok)
+    assert float(fl.hover_z) < float(base.height)  # heavier: it hovers lower
+    assert abs(float(fl.hover_z) - float(own.height)) < 1e-6
+
+
+def test_collective_trim_for_a_target_height(tiny):
     """Free collective at a given 3.0 m; then the free-height trim of that collective must
     give 3.0 m back (two independent bracketings of the same equilibrium)."""
-    sim, design, _ = case
+    sim, design = tiny.sim, tiny.design
+    assert float(_trim(tiny)(design).height) > 3.0  # the design's own collective trims higher
     d3 = design.replace(height=jnp.asarray(3.0))
     tc = jax.jit(lambda d: hover.trim(sim, d, "collective"))(d3)
-    # lower means more ground effect: less collective than the 3.686 m design needs
+    # lower means more ground effect: less collective than the design's own (1.0)
     assert bool(tc.ok) and 0.8 < float(tc.value) < 1.0
     dt = hover.trimmed_design(sim, d3, tc)
-    th = jax.jit(lambda d: hover.trim(sim, d, "height"))(dt)
+    th = _trim(tiny)(dt)
     assert abs(float(th.height) - 3.0) < 1e-6
 
 
@@ -90,8 +121,8 @@ def test_no_hover_says_why(tmp_path, capsys):
     """Half the rotor speed cannot lift the vehicle at any height: one line with the best
     thrust/weight, exit code 2; the JSON and figure are still written."""
     out = tmp_path / "trim"
-    argv = ["trim", "--preset", "gamera", *sum((["--set", s] for s in SETS), []),
-            "--set", "powerplant.rpm=10", "--out", str(out)]
+    argv = ["trim", "--preset", "gamera", *cli_sets(), "--set", "powerplant.rpm=10",
+            "--out", str(out)]
     assert cli.main(argv) == 2
     err = capsys.readouterr().err
     errors = [ln for ln in err.splitlines() if ln.startswith("hphjax: error")]
@@ -102,55 +133,68 @@ def test_no_hover_says_why(tmp_path, capsys):
     assert (out / "trim.png").is_file()
 
 
-@pytest.mark.slow
-def test_simulation_started_on_trim_stays_on_the_orbit(case):
+def test_simulation_started_on_trim_stays_on_the_orbit(tiny, ref):
     """initial.trim = true: 50 s without a spin-up transient stay within 1 mm of the
-    orbit height (the thesis's start from rest drops to 0.40 m first)."""
-    sim, design, fl = case
-    v = config.load("gamera", overrides=[*SETS, "sim.duration=50", "initial.trim=true"])
-    sim2 = rollout.make_simulator(v)
-    tr = hphjax.simulate(sim2)
-    z_orbit = float(fl(design).orbit_state[2])
+    orbit height (a start from rest drops far below it first)."""
+    v = config.load("gamera", overrides=[*TINY, "sim.duration=50", "initial.trim=true"])
+    tr = hphjax.simulate(rollout.make_simulator(v))
+    z_orbit = float(ref.orbit_state[2])
     assert np.abs(np.asarray(tr.pos[:, 2]) - z_orbit).max() < 1e-3
     assert np.abs(np.asarray(tr.omega) - 2 * np.pi / 3).max() < 1e-6  # 20 rpm throughout
 
 
-@pytest.mark.slow
-def test_every_path_gives_the_same_multipliers(case, tmp_path, capsys):
-    """The public API, the stability command, the sweep's Floquet cells, the gradient path
-    and the tuner: one orbit solver, the same orbit and multipliers."""
-    sim, design, fl = case
-    ref = fl(design)
-    assert orbit.VERDICTS[int(ref.verdict)] == "stable" and float(ref.residual) < 1e-12
-    mu = _abs(ref.multipliers)
-    # hphjax stability (CLI, in process)
-    argv = ["stability", "--preset", "gamera", *sum((["--set", s] for s in SETS), []),
-            "--order", "2", "--t-start", "1", "--out", str(tmp_path / "stab"), "--json"]
+def test_stability_command_gives_the_same_multipliers(ref, tmp_path, capsys):
+    """hphjax stability (the CLI, in process) on the same vehicle: the same multipliers."""
+    argv = ["stability", "--preset", "gamera", *cli_sets(), "--order", "2", "--t-start", "1",
+            "--out", str(tmp_path / "stab"), "--json"]
     assert cli.main(argv) == 0
     st = json.loads(capsys.readouterr().out)["floquet"]
     np.testing.assert_allclose(sorted((r["abs_mu"] for r in st["multipliers"]), reverse=True),
-                               mu, atol=AGREE_TOL)
-    # hphjax sweep --floquet (a cell at the baseline)
-    res = sweep.run(config.load("gamera", overrides=SETS), sweep.make_grid(["roll_deg=0,5"]),
-                    tmp_path / "sw", sweep.Analysis(t_start=1.0, thumb_samples=0, floquet=True),
-                    batch=2)
-    np.testing.assert_allclose(_abs(res.arrays["floquet_mu"][0]), mu, atol=AGREE_TOL)
-    # the gradient path and hphjax tune (its first iterate is the base design)
-    params = gradients.parse_params("dihedral_deg,pitch_scale", sim.vehicle)
-    th = gradients.get_values(design, params)
-    out, _ = jax.jit(gradients.floquet_fn(sim, params, orbit.period_steps(sim)))(th, design)
-    np.testing.assert_allclose(np.asarray(out["abs_z"]), mu, atol=AGREE_TOL)
+                               _abs(ref.multipliers), atol=AGREE_TOL)
+
+
+def test_sweep_floquet_cells_give_the_same_multipliers(ref, tmp_path):
+    """hphjax sweep --floquet: its cell at the baseline has the same multipliers."""
+    # order 2: the identification needs fewer samples than a 6 s TINY record holds for 3
+    analysis = sweep.Analysis(order=2, t_start=1.0, thumb_samples=0, floquet=True)
+    res = sweep.run(config.load("gamera", overrides=TINY), sweep.make_grid(["roll_deg=0,5"]),
+                    tmp_path / "sw", analysis, batch=2)
+    np.testing.assert_allclose(_abs(res.arrays["floquet_mu"][0]), _abs(ref.multipliers),
+                               atol=AGREE_TOL)
+
+
+def test_gradient_path_gives_the_same_multipliers(tiny, ref):
+    """The gradient API's Floquet program (gradients.floquet_grad_fn: floquet_fn's values
+    with their forward derivatives) at the base design's parameter values: the same
+    multipliers."""
+    sim, design = tiny.sim, tiny.design
+    params = gradients.parse_params(VARY, sim.vehicle)
+    steps = orbit.period_steps(sim)
+    grad = tiny.jitted(f"gradients.floquet_grad_fn(sim, {VARY}, {steps})",
+                       lambda: gradients.floquet_grad_fn(sim, params, steps))
+    out, _, _ = grad(gradients.get_values(design, params), design)
+    np.testing.assert_allclose(np.asarray(out["abs_z"]), _abs(ref.multipliers), atol=AGREE_TOL)
+
+
+def test_tune_starts_from_the_same_orbit(tiny, ref):
+    """hphjax tune: its first iterate is the base design, with the same multipliers and
+    hover height; with one iteration its final values evaluation (gradients.floquet_fn) is
+    at the base design too."""
+    sim, design = tiny.sim, tiny.design
+    params = gradients.parse_params(VARY, sim.vehicle)
     tr = tune.tune(sim, design, params, iters=1)
+    mu = _abs(ref.multipliers)
     np.testing.assert_allclose(tr.history[0]["abs_z"], mu[:6], atol=AGREE_TOL)
     np.testing.assert_allclose(tr.history[0]["hover_z_m"], float(ref.hover_z), atol=1e-9)
+    np.testing.assert_allclose(tr.theta, gradients.get_values(design, params), rtol=0)
+    np.testing.assert_allclose(tr.outputs["abs_z"], mu, atol=AGREE_TOL)
 
 
-@pytest.mark.slow
-def test_grad_of_the_radius_matches_central_differences(case):
+def test_grad_of_the_radius_matches_central_differences(tiny):
     """jax.grad through the public API (reverse mode over the IFT orbit), vmapped over two
     designs in one compile, at a non-baseline design (dihedral 2 deg, carrier 0.5 m below
     the hub plane) for the collective pitch, the blade mass and the dihedral."""
-    sim, design, fl = case
+    sim, design, fl = tiny.sim, tiny.design, tiny.floquet
     traces = []
 
     def radius(d):
@@ -166,8 +210,8 @@ def test_grad_of_the_radius_matches_central_differences(case):
     g1 = jax.tree.map(lambda a: a[0], g)
     names = {"pitch_scale": ("pitch_scale", 1.0), "mass_scale": ("mass_scale", 1.0),
              "dihedral": ("dihedral", np.pi / 180)}
-    for leaf, (_, ref) in names.items():
-        h = 1e-4 * ref
+    for leaf, (_, scale) in names.items():
+        h = 1e-4 * scale
         up = fl(d1.replace(**{leaf: getattr(d1, leaf) + h}))
         dn = fl(d1.replace(**{leaf: getattr(d1, leaf) - h}))
         fd = (float(up.radius) - float(dn.radius)) / (2 * h)
@@ -184,9 +228,8 @@ def test_one_verdict_vocabulary():
     assert sweep.FLOQUET_VERDICT == dict(enumerate(orbit.VERDICTS))
 
 
-@pytest.mark.slow
-def test_float32_is_refused_with_a_message(case):
-    sim, design, _ = case
-    d32 = jax.tree.map(lambda a: a.astype(jnp.float32), design)
+def test_float32_is_refused_with_a_message(tiny):
+    """A float32 design is refused before anything is traced, with a message saying why."""
+    d32 = jax.tree.map(lambda a: a.astype(jnp.float32), tiny.design)
     with pytest.raises(config.ConfigError, match="floquet needs float64"):
-        hphjax.floquet(sim, d32)
+        hphjax.floquet(tiny.sim, d32)
