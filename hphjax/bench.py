@@ -763,7 +763,8 @@ def step_profile(sim, batch: int = 32, steps: int = 200, top: int | None = 15) -
     compiled program, on GPU its kernels). Returns ``run_s`` and ``us_per_vehicle_step``
     (best untraced call), ``traced_run_s``, ``op_us_per_vehicle_step`` (the ops' summed
     time under the profiler, which slows them: their shares are what it measures),
-    ``ops``: the ``top`` ops by time (every op when ``top`` is None), each with ``us_per_vehicle_step`` (traced),
+    ``ops``: the ``top`` ops by time (every op when ``top`` is None), each with
+    ``us_per_vehicle_step`` (traced),
     ``share`` (of the ops' sum), ``calls``, ``sources`` and ``scope`` (`_hlo_sources`),
     and ``by_file``: the shares summed by the first source's file (``other``: none)."""
     import collections
