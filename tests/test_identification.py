@@ -253,7 +253,7 @@ def test_lifted_identification_refuses_too_few_records_or_periods():
         identification.identify_excited(u, y, DT / 4, dataclasses.replace(opts, hold=3))
 
 
-@pytest.mark.slow  # one sweep compile: Da Vinci III rollout, orbit + Floquet, 48 records
+@pytest.mark.regression  # full size: Da Vinci III rollout, orbit + Floquet, 48 records
 def test_sweep_lifted_identification_of_the_da_vinci_matches_floquet(tmp_path):
     """The strongly unstable, strongly periodic Da Vinci III (a 5 s period, 500 steps of
     0.01 s; growth 12-65x per period): records of 3 periods from the periodic orbit, the input held
@@ -352,7 +352,7 @@ def test_sweep_excited_identification_does_not_depend_on_sharding(excited_sweep,
     np.testing.assert_array_equal(a["verdict_xid"], ref["verdict_xid"])
 
 
-@pytest.mark.slow  # one compile of the designed experiment (Gamera, dt 0.005, 30 periods)
+@pytest.mark.regression  # the full-size Gamera's exponent, pinned from an H200 run
 def test_pairs_remove_the_quadratic_mode_of_an_unstable_gamera():
     """Gamera at -4.5 deg dihedral (unstable): the exact Floquet exponent ln max|mu| / T is
     0.17456 /s (experiments/results/thesis_studies_gamera_h200.json, the orbit solver and
