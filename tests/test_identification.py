@@ -1,23 +1,29 @@
 """Identification from designed excitation against systems with known eigenvalues.
 
 Independent references: linear systems with analytic eigenvalues (diagonal blocks, a
-rotation pair), and a periodic system whose monodromy matrix is a product of known
-matrices (the exact Floquet multipliers). No MJX: every case is a few small compiles.
+rotation pair), a periodic system whose monodromy matrix is a product of known matrices
+(the exact Floquet multipliers), and for the sweeps of the TINY Gamera (``shapes.TINY``)
+the exact Floquet exponents of the same cells (the orbit solver and the jacfwd monodromy).
+The full-size Da Vinci III and Gamera cases are in the ``regression`` tier.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from shapes import TINY, cli_sets
 
-from hphjax import identification, stability, sysid
+from hphjax import api, config, excitation, identification, orbit, rollout, stability, sweep, sysid
+from hphjax.sweep.grid import _apply_values
 
 DT = 0.5
 # eigenvalues: an unstable real mode 1.04, a stable pair 0.8 e^{+-0.6 i}
@@ -76,6 +82,8 @@ def test_multi_record_n4sid_recovers_analytic_eigenvalues(data):
     A, B, C, D = _system()
     true = sysid.StateSpace(*(jnp.asarray(x) for x in (A, B, C, D)), jnp.zeros(1))
     assert float(sysid.prediction_error(true, u[0], y[0])) < 1e-20
+    # the order from the singular-value gap (noise-free data: ~30 decades after s_3)
+    assert sysid.select_order(u, y, block_rows=3, max_order=4) == 3
 
 
 def test_identify_excited_order_exponents_and_verdict(ident):
@@ -95,7 +103,6 @@ def test_identify_excited_order_exponents_and_verdict(ident):
     assert len(rows) == 2 and rows[0]["growth_per_s"] > 0 and rows[1]["freq_hz"] > 0
 
 
-@pytest.mark.slow  # a second set of per-order compiles (another batch shape)
 def test_identify_excited_batch_size_does_not_change_the_answer(data, ident):
     u, y = data
     A, B, C, D = _system(seed=3)
@@ -107,8 +114,6 @@ def test_identify_excited_batch_size_does_not_change_the_answer(data, ident):
 
 def test_sensor_noise_one_percent_keeps_the_verdict(data):
     u, y = data
-    import dataclasses
-
     r = identification.identify_excited(u, y, DT, dataclasses.replace(OPTS, noise=0.01))
     assert int(r["verdict_id"]) == 2
     assert abs(float(r["sigma_id"]) - np.log(1.04) / DT) < 0.1 * np.log(1.04) / DT
@@ -117,8 +122,6 @@ def test_sensor_noise_one_percent_keeps_the_verdict(data):
 def test_sensor_noise_does_not_depend_on_the_batch(data):
     """A cell's noisy answer is the same alone and in a batch (its noise draw is its own
     shape's, not a slice of the batch's), at either position."""
-    import dataclasses
-
     u, y = data
     A, B, C, D = _system(seed=3)
     u2, y2 = _records(A, B, C, D, seed=4)
@@ -215,8 +218,6 @@ def test_lifted_identification_of_a_periodic_system_gives_the_floquet_multiplier
 def test_lifted_identified_radius_and_its_derivative_are_exact():
     """`identified_radius` with ``lifted`` (traced): for A_s -> (1 + e) A_s the monodromy is
     (1 + e)^q M, so rho(e) = (1 + e)^q rho(0) and d rho / d e = q rho(0) at e = 0."""
-    import jax
-
     rng = np.random.default_rng(9)
     q, n, m, l, h, R, P = 4, 3, 2, 2, 2, 8, 4
     As = [np.eye(n) + 0.4 * rng.normal(size=(n, n)) for _ in range(q)]
@@ -260,8 +261,6 @@ def test_sweep_lifted_identification_of_the_da_vinci_matches_floquet(tmp_path):
     over quarter periods, the lifted identification; its growth rate equals the exact
     Floquet exponent of the same cells (the monodromy by jacfwd in the same sweep) to 1 %,
     and the verdict is unstable with the band above zero."""
-    from hphjax import config, sweep
-
     v = config.load(preset="da_vinci_iii", overrides=["ground.enabled=false", "sim.dt=0.01",
                                                       "sim.duration=12"])
     an = sweep.Analysis(t_start=1.0, thumb_samples=0, excite=True, floquet=True,
@@ -276,16 +275,19 @@ def test_sweep_lifted_identification_of_the_da_vinci_matches_floquet(tmp_path):
     assert np.allclose(a["dt_xid"], 5.0), a["dt_xid"]  # one period
 
 
-EXCITED_SETS = ["ground.enabled=false", "sim.dt=0.01", "sim.duration=12"]
-EXCITED_GRID = "dihedral_deg=0:1:2"
+# the TINY Gamera over 8 s: the sweep's free-response identification (order 3, from 1 s)
+# needs 167 samples, TINY's 6 s at 40 ms hold 126
+EXCITED_SETS = [*TINY, "sim.duration=8"]
+# level, +1 deg (stable; in one device step, in other lanes than in the sharded run below)
+# and -4.5 deg (unstable)
+EXCITED_GRID = "dihedral_deg=0,1,-4.5"
 
 
 @pytest.fixture(scope="module")
 def excited_sweep(tmp_path_factory):
-    """The level and +1 deg Gamera, `Analysis(excite=True, floquet=True)` with the default
-    experiment, one device, both cells in one batch of 2: (analysis, result)."""
-    from hphjax import config, sweep
-
+    """The TINY Gamera at 0, +1 and -4.5 deg dihedral, `Analysis(excite=True,
+    floquet=True)` with the default experiment, one device, 2 cells per step (the level and
+    +1 deg cells together): (analysis, result)."""
     v = config.load(preset="gamera", overrides=EXCITED_SETS)
     an = sweep.Analysis(t_start=1.0, thumb_samples=0, excite=True, floquet=True)
     res = sweep.run(v, sweep.make_grid([EXCITED_GRID]), tmp_path_factory.mktemp("xs") / "s",
@@ -293,16 +295,16 @@ def excited_sweep(tmp_path_factory):
     return an, res
 
 
-@pytest.mark.slow  # one sweep compile (thesis rollout + designed experiment + Floquet)
 def test_sweep_stores_the_excited_identification(excited_sweep):
     """Analysis(excite=True) with its default experiment (4 channels, 4 records of 30 rotor
     periods, orders 1..12): the *_xid fields land in the store with the declared shapes, and
-    the identified growth rate of the level and +1 deg Gamera equals the exact Floquet
-    exponent ln max|mu| / T of the same cells (independent: the monodromy by jacfwd).
+    the identified growth rate of the level and +1 deg Gamera (stable) and of the -4.5 deg
+    one (unstable) equals the exact Floquet exponent ln max|mu| / T of the same cells
+    (independent: the monodromy by jacfwd, the sweep's Floquet stage).
 
-    (A reduced experiment - 2 channels, order <= 4 - is not enough here: the records'
-    singular values show 10-12 states, the order-1 fit leaves 50 % held-out error and the
-    band straddles zero: verdict "uncertain", which is what the CI run of session 4 saw.)"""
+    (At full size a reduced experiment - 2 channels, order <= 4 - is not enough: the
+    records' singular values show 10-12 states, the order-1 fit leaves 50 % held-out error
+    and the band straddles zero: verdict "uncertain".)"""
     an, res = excited_sweep
     a = res.arrays
     for k in ("sigma_xid", "verdict_xid", "s_xid", "order_xid", "exc_u", "exc_y",
@@ -310,31 +312,30 @@ def test_sweep_stores_the_excited_identification(excited_sweep):
         assert k in a
     assert a["exc_u"].shape[1:] == (an.exc_records, an.exc_periods, 4)
     assert a["s_xid"].shape[1:] == (an.xid_max_order,)
+    np.testing.assert_array_equal(a["coord:dihedral_deg"], [0, 1, -4.5])
     exact = np.log(np.max(np.abs(a["floquet_mu"]), axis=-1)) / a["dt_xid"]
-    assert np.all(exact < 0)
-    assert np.all(a["verdict_xid"] == 0), a["verdict_xid"]
+    assert np.all(exact[:2] < 0)  # the level and +1 deg cells
+    assert np.all(a["verdict_xid"][:2] == 0), a["verdict_xid"]
+    assert exact[2] > 0 and a["verdict_xid"][2] == 2, (exact, a["verdict_xid"])
     np.testing.assert_allclose(a["sigma_xid"], exact, rtol=5e-3)
     assert np.all(a["sigma_lo_xid"] <= a["sigma_xid"])
     assert np.all(a["sigma_xid"] <= a["sigma_hi_xid"])
 
 
-@pytest.mark.slow  # one more compile: the same cells sharded, without Floquet, in a process
 def test_sweep_excited_identification_does_not_depend_on_sharding(excited_sweep, tmp_path):
-    """Issue 14's reproducibility: the same 2 cells through the CLI in a fresh process,
-    in a 3-cell grid (-1, 0, 1 deg) sharded 2 per device over 2 forced host devices, so
-    that the 0 and +1 deg cells run on different devices beside other lanes, and without
-    the Floquet stage (another compiled program end to end): the identified radius agrees
-    with the 1-device run above to 1e-6, the growth rate to 1e-6 1/s, the order and the
-    verdict exactly."""
-    from hphjax import sweep
-
+    """Reproducibility: the level and +1 deg cells through the CLI in a fresh process, in a
+    3-cell grid (-1, 0, 1 deg) sharded 2 per device over 2 forced host devices, so that they
+    run on different devices beside other lanes than in the 1-device run, and without the
+    Floquet stage (another compiled program end to end): the identified radius agrees with
+    the 1-device run above to 1e-6, the growth rate to 1e-6 1/s, the order and the verdict
+    exactly."""
     root = Path(__file__).resolve().parents[1]
     env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(root)}
     env.pop("XLA_FLAGS", None)
     out = tmp_path / "sharded"
-    args = ["--preset", "gamera", *sum((["--set", s] for s in EXCITED_SETS), []),
-            "--grid", "dihedral_deg=-1:1:3", "--t-start", "1", "--thumbs", "0", "--excite",
-            "--batch", "2", "--host-devices", "2", "--no-plot", "--json", "--out", str(out)]
+    args = ["--preset", "gamera", *cli_sets(EXCITED_SETS), "--grid", "dihedral_deg=-1:1:3",
+            "--t-start", "1", "--thumbs", "0", "--excite", "--batch", "2", "--host-devices",
+            "2", "--no-plot", "--json", "--out", str(out)]
     r = subprocess.run([sys.executable, "-m", "hphjax.cli", "sweep", *args],
                        capture_output=True, text=True, env=env, timeout=600, cwd=root)
     assert r.returncode == 0, r.stderr
@@ -342,14 +343,53 @@ def test_sweep_excited_identification_does_not_depend_on_sharding(excited_sweep,
     sharded = sweep.load(out)
     assert sharded.meta["timing"]["local_devices"] == 2
     assert "floquet_mu" not in sharded.arrays  # not the same program as the reference
-    ref = excited_sweep[1].arrays
-    a = {k: v[1:] for k, v in sharded.arrays.items()}  # the 0 and +1 deg cells
+    ref = {k: v[:2] for k, v in excited_sweep[1].arrays.items()}  # the 0 and +1 deg cells
+    a = {k: v[1:] for k, v in sharded.arrays.items()}
     np.testing.assert_allclose(a["coord:dihedral_deg"], ref["coord:dihedral_deg"], atol=1e-12)
     assert np.all(np.isfinite(a["rho_xid"]))
     np.testing.assert_allclose(a["rho_xid"], ref["rho_xid"], rtol=0, atol=1e-6)
     np.testing.assert_allclose(a["sigma_xid"], ref["sigma_xid"], rtol=0, atol=1e-6)
     np.testing.assert_array_equal(a["order_xid"], ref["order_xid"])
     np.testing.assert_array_equal(a["verdict_xid"], ref["verdict_xid"])
+
+
+def test_pairs_remove_the_quadratic_mode_of_an_unstable_tiny_gamera(tiny, excited_sweep):
+    """The TINY Gamera at -4.5 deg dihedral (unstable): its exact Floquet exponent
+    ln max|mu| / T is that cell's of the excited sweep (its Floquet stage: the orbit solver
+    and the jacfwd monodromy). From the same +u / -u / unexcited rollouts: the odd part
+    (y(+u) - y(-u)) / 2 (`Excitation.paired`, the default) is identified within 1e-3 of it;
+    excited minus reference keeps the O(a^2) response (heave quadratic in roll and pitch),
+    which grows at twice the rate and is taken for the least-stable mode, and the even part
+    (y(+u) + y(-u)) / 2 - y(0) is that quadratic response: its fitted exponent is about 2x."""
+    an, res = excited_sweep
+    a = res.arrays
+    k = int(np.argmin(np.abs(a["coord:dihedral_deg"] + 4.5)))
+    assert a["coord:dihedral_deg"][k] == -4.5
+    sim, base = tiny.sim, tiny.design
+    N = orbit.period_steps(sim, base)
+    T = N * sim.dt
+    exact = float(np.log(np.max(np.abs(a["floquet_mu"][k]))) / T)
+    assert exact > 0, exact
+    opts = an.identify_options()
+    raw = dataclasses.replace(an.excitation(), paired=False, reference=False)
+    d = _apply_values(sim, base, ("dihedral_deg",), jnp.array([-4.5]))
+    f = jax.jit(jax.vmap(lambda s: excitation.experiment(sim, d, raw, N, s)))
+    u, y = (np.asarray(x) for x in f(jnp.array([1.0, -1.0, 0.0])))
+    odd, minus_ref = 0.5 * (y[0] - y[1]), y[0] - y[2]
+    even = 0.5 * (y[0] + y[1]) - y[2]
+    # both as the two cells of a step of the excited sweep (its compiled identification)
+    r = identification.identify_excited(np.stack([u[0], u[0]]), np.stack([odd, minus_ref]),
+                                        T, opts)
+    s_odd, s_ref = (float(x) for x in np.asarray(r["sigma_id"]))
+    assert abs(s_odd - exact) < 1e-3 * exact, (s_odd, exact)
+    assert s_ref > 1.5 * exact, (s_ref, exact)  # the quadratic mode at ~2 sigma
+    # the even part is O(a^2): tiny next to the odd part, and it grows at about 2 sigma
+    assert np.max(np.abs(even)) < 1e-4 * np.max(np.abs(odd))
+    P = raw.periods  # samples per record: one per period
+    late = slice(2 * P // 3, P)
+    g = np.polyfit(np.arange(P)[late] * T, np.log(np.max(np.abs(even[..., late, :]),
+                                                         axis=(0, 2))), 1)[0]
+    assert 1.6 * exact < g < 2.4 * exact, (g, exact)
 
 
 @pytest.mark.regression  # the full-size Gamera's exponent, pinned from an H200 run
@@ -361,15 +401,6 @@ def test_pairs_remove_the_quadratic_mode_of_an_unstable_gamera():
     excited minus reference keeps the O(a^2) response (heave quadratic in roll and pitch),
     which grows at twice the rate and is taken for the least-stable mode, and the even part
     (y(+u) + y(-u)) / 2 - y(0) is that quadratic response: its fitted exponent is about 2x."""
-    import dataclasses
-    import json
-    from pathlib import Path
-
-    import jax
-
-    from hphjax import api, config, excitation, orbit, rollout, sweep
-    from hphjax.sweep.grid import _apply_values
-
     api.configure(True)
     res = Path(__file__).resolve().parents[1] / "experiments/results"
     fine = json.loads((res / "thesis_studies_gamera_h200.json").read_text())[

@@ -1,4 +1,4 @@
-"""The sweep store cannot be fooled (issue 12): chunks bound to their manifest, broken
+"""The sweep store cannot be fooled: chunks bound to their manifest, broken
 chunks recomputed, sizes refused before anything is written, temporary files never
 through a planted link, one-line errors for bad flags and broken result folders, two
 runs on one --out sharing the work, and kill -9 + corruption + resume = an uninterrupted
@@ -107,8 +107,8 @@ def _leftovers(out: Path) -> list[str]:
     ("dihedral_deg=-1:1:1000000000", "N=1000000000 points; allowed N in 1..10000000"),
 ])
 def test_grid_typos_and_huge_axes_refused(text, needle):
-    """Item 12 ('1,,2' is not [1, 2]) and item 4 (an axis of 1e9 points is refused before
-    its 7.45 GiB are allocated)."""
+    """'1,,2' is not [1, 2], and an axis of 1e9 points is refused before its 7.45 GiB are
+    allocated."""
     t0 = time.perf_counter()
     with pytest.raises(ConfigError, match=needle) as e:
         sweep.parse_axis(text)
@@ -137,7 +137,7 @@ def test_n_cells_is_exact():
     (["--grid", "carrier_z_m=1,,2"], "grid 'carrier_z_m=1,,2' is invalid: an empty value"),
 ])
 def test_cli_flags_one_line_before_compute(flags, needle, tmp_path, capsys, monkeypatch):
-    """Item 8 (and 12): one line, exit 2, nothing written, the sweep never started."""
+    """One line, exit 2, nothing written, the sweep never started."""
     out = tmp_path / "s"
     argv = ["sweep", "--preset", "gamera", *sum((["--set", s] for s in SETS), []),
             "--grid", "dihedral_deg=0,1", *flags, "--out", str(out)]
@@ -168,7 +168,7 @@ def test_analysis_options_checked_in_the_api(vehicle, tmp_path):
 
 @pytest.mark.parametrize("where", ["file", "below_a_file"])
 def test_out_is_a_file(where, tmp_path, capsys, monkeypatch):
-    """Item 9: `sweep --out FILE` is one line, exit 2 (was NotADirectoryError)."""
+    """`sweep --out FILE` (or a folder below a file) is one line, exit 2."""
     f = tmp_path / "f"
     f.write_text("keep")
     out = f if where == "file" else f / "sub"
@@ -196,9 +196,9 @@ def test_out_read_only(tmp_path, capsys, monkeypatch):
 
 
 def test_grid_too_large_for_the_disk_refused_before_writing(tmp_path, capsys):
-    """Item 4: a 1000^3 grid (1e9 cells, about 1.2 kB per cell twice = 2.4 TB) is refused
-    with the numbers, before the manifest or any folder is written (it used to write
-    the manifest, then die allocating the cell values)."""
+    """A 1000^3 grid (1e9 cells, about 1.2 kB per cell twice = 2.4 TB) is refused with the
+    numbers, before the manifest or any folder is written and before the cell values are
+    allocated."""
     out = tmp_path / "big"
     t0 = time.perf_counter()
     rc = cli_mod.main(["sweep", "--preset", "gamera", *sum((["--set", s] for s in SETS), []),
@@ -215,7 +215,7 @@ def test_grid_too_large_for_the_disk_refused_before_writing(tmp_path, capsys):
 
 
 def test_step_too_large_for_memory_refused(vehicle, tmp_path):
-    """Item 4: a device step of 1e8 cells (batch=1e8: the 6 cells padded to it) cannot fit
+    """A device step of 1e8 cells (batch=1e8: the 6 cells padded to it) cannot fit
     the memory: refused with the numbers, nothing written."""
     with pytest.raises(ConfigError) as e:
         sweep.run(vehicle, sweep.make_grid(GRID), tmp_path / "m", ANALYSIS, batch=10**8,
@@ -251,7 +251,7 @@ def test_capacity_numbers():
     ("empty_npz", "results.npz is unreadable"),
 ])
 def test_plot_broken_results_one_line(damage, needle, reference, tmp_path, capsys):
-    """Item 9: `hphjax plot DIR` with a broken results folder: one line, exit 2."""
+    """`hphjax plot DIR` with a broken results folder: one line, exit 2."""
     src = reference[1]
     d = tmp_path / "r"
     d.mkdir()
@@ -292,8 +292,8 @@ def test_reference_chunks_carry_the_store_hash(reference):
 
 
 def test_orphan_chunks_are_not_reused(other, reference):
-    """Item 2: chunks left without their manifest, under another grid with the same names
-    and cell count (the issue's case): every chunk recomputed, a line says so. The middle
+    """Chunks left without their manifest, under another grid with the same names and
+    cell count: every chunk recomputed, a line says so. The middle
     row (dihedral 0 in both grids) is bit for bit the reference's; the others are not."""
     res, out, events, err = other
     ref = reference[0].arrays
@@ -328,10 +328,10 @@ def _drop_array(p: Path, key: str) -> None:
 
 
 def test_foreign_and_broken_chunks_recomputed(vehicle, reference, other, tmp_path):
-    """Items 2 and 3: a chunk of another sweep (same cells, same arrays, other store
-    hash), a truncated one, an empty one; then a bad CRC and a missing array. Each is
-    recomputed with a line naming it (never a traceback, never '0 chunks to compute'),
-    and the resumed arrays equal the reference."""
+    """A chunk of another sweep (same cells, same arrays, other store hash), a truncated
+    one, an empty one; then a bad CRC and a missing array. Each is recomputed with a line
+    naming it (never a traceback, never '0 chunks to compute'), and the resumed arrays
+    equal the reference."""
     ref, src = reference
     out = _copy(src, tmp_path / "a", drop=["results.npz", "results.json"])
     shutil.copy(sweep.chunk_path(other[1], 0), sweep.chunk_path(out, 0))
@@ -357,9 +357,9 @@ def test_foreign_and_broken_chunks_recomputed(vehicle, reference, other, tmp_pat
 
 
 def test_no_write_through_planted_links(vehicle, reference, tmp_path):
-    """Item 7: links planted at the old fixed temporary names, at a claim and at the
-    results' own name: their targets outside --out are untouched, the results are
-    regular files, nothing temporary is left."""
+    """Links planted at predictable temporary names (``results.tmp.npz``, ``NAME.tmp<pid>``),
+    at a claim and at the results' own name: their targets outside --out are untouched,
+    the results are regular files, nothing temporary is left."""
     ref, src = reference
     out = _copy(src, tmp_path / "l", drop=["results.npz", "results.json",
                                            "chunks/chunk_00001.npz"])
@@ -411,7 +411,7 @@ def _claim(out: Path, k: int, pid: int) -> None:
 
 
 def test_claims_live_waited_for_dead_taken_over(vehicle, reference, tmp_path):
-    """Item 11: a chunk claimed by a live process is waited for (and a timeout is one
+    """A chunk claimed by a live process is waited for (and a timeout is one
     line); once that process is gone its claim is taken over and the chunk computed."""
     ref, src = reference
     out = _copy(src, tmp_path / "c", drop=["results.npz", "results.json",
@@ -467,7 +467,7 @@ def _popen(args, env):
 
 
 def test_two_identical_sweeps_share_the_work(reference, tmp_path):
-    """Item 11: two identical CLI sweeps started together on one --out: every chunk is
+    """Two identical CLI sweeps started together on one --out: every chunk is
     computed once in all (the claims), both finish with the reference's arrays."""
     out = tmp_path / "shared"
     args = ["sweep", *CLI_ARGS, "--out", str(out), "--batch", "2", "--chunk", "2",

@@ -156,7 +156,7 @@ def test_parameter_map_writes_the_design():
     sim = rollout.make_simulator(v)
     base = sim.default_design()
     # (per rotor: two axes on the same Design entries, dihedral_deg and dihedral_deg.2,
-    # are refused since the one parameter table, issue 11)
+    # are refused)
     names = ("dihedral_deg.0", "dihedral_deg.1", "dihedral_deg.2", "dihedral_deg.3",
              "carrier_z_m", "mass_scale.1", "pitch_scale", "roll_deg", "pitch_deg", "height_m",
              "vy_m_s", "rpm", "rotor_spacing_m")
