@@ -353,6 +353,30 @@ def test_sweep_excited_identification_does_not_depend_on_sharding(excited_sweep,
     np.testing.assert_array_equal(a["verdict_xid"], ref["verdict_xid"])
 
 
+def _pair_parts(sim, base, raw, N):
+    """The raw experiment at -4.5 deg dihedral, amplitude +1, -1 and 0: (input of the +u
+    rollout, odd part (y(+u) - y(-u)) / 2, excited minus reference y(u) - y(0), even part
+    (y(+u) + y(-u)) / 2 - y(0))."""
+    d = _apply_values(sim, base, ("dihedral_deg",), jnp.array([-4.5]))
+    f = jax.jit(jax.vmap(lambda s: excitation.experiment(sim, d, raw, N, s)))
+    u, y = (np.asarray(x) for x in f(jnp.array([1.0, -1.0, 0.0])))
+    return u[0], 0.5 * (y[0] - y[1]), y[0] - y[2], 0.5 * (y[0] + y[1]) - y[2]
+
+
+def _check_pairs(exact, s_odd, s_ref, odd, even, P, T):
+    """The odd part identified within 1e-3 of the exact exponent; excited minus reference
+    taken for the quadratic mode (> 1.5x); the even part O(a^2) and growing at about 2x.
+    P: samples (periods) per record; T: the period (s)."""
+    assert abs(s_odd - exact) < 1e-3 * exact, (s_odd, exact)
+    assert s_ref > 1.5 * exact, (s_ref, exact)  # the quadratic mode at ~2 sigma
+    # the even part is O(a^2): tiny next to the odd part, and it grows at about 2 sigma
+    assert np.max(np.abs(even)) < 1e-4 * np.max(np.abs(odd))
+    late = slice(2 * P // 3, P)
+    g = np.polyfit(np.arange(P)[late] * T, np.log(np.max(np.abs(even[..., late, :]),
+                                                         axis=(0, 2))), 1)[0]
+    assert 1.6 * exact < g < 2.4 * exact, (g, exact)
+
+
 def test_pairs_remove_the_quadratic_mode_of_an_unstable_tiny_gamera(tiny, excited_sweep):
     """The TINY Gamera at -4.5 deg dihedral (unstable): its exact Floquet exponent
     ln max|mu| / T is that cell's of the excited sweep (its Floquet stage: the orbit solver
@@ -372,24 +396,11 @@ def test_pairs_remove_the_quadratic_mode_of_an_unstable_tiny_gamera(tiny, excite
     assert exact > 0, exact
     opts = an.identify_options()
     raw = dataclasses.replace(an.excitation(), paired=False, reference=False)
-    d = _apply_values(sim, base, ("dihedral_deg",), jnp.array([-4.5]))
-    f = jax.jit(jax.vmap(lambda s: excitation.experiment(sim, d, raw, N, s)))
-    u, y = (np.asarray(x) for x in f(jnp.array([1.0, -1.0, 0.0])))
-    odd, minus_ref = 0.5 * (y[0] - y[1]), y[0] - y[2]
-    even = 0.5 * (y[0] + y[1]) - y[2]
+    u, odd, minus_ref, even = _pair_parts(sim, base, raw, N)
     # both as the two cells of a step of the excited sweep (its compiled identification)
-    r = identification.identify_excited(np.stack([u[0], u[0]]), np.stack([odd, minus_ref]),
-                                        T, opts)
+    r = identification.identify_excited(np.stack([u, u]), np.stack([odd, minus_ref]), T, opts)
     s_odd, s_ref = (float(x) for x in np.asarray(r["sigma_id"]))
-    assert abs(s_odd - exact) < 1e-3 * exact, (s_odd, exact)
-    assert s_ref > 1.5 * exact, (s_ref, exact)  # the quadratic mode at ~2 sigma
-    # the even part is O(a^2): tiny next to the odd part, and it grows at about 2 sigma
-    assert np.max(np.abs(even)) < 1e-4 * np.max(np.abs(odd))
-    P = raw.periods  # samples per record: one per period
-    late = slice(2 * P // 3, P)
-    g = np.polyfit(np.arange(P)[late] * T, np.log(np.max(np.abs(even[..., late, :]),
-                                                         axis=(0, 2))), 1)[0]
-    assert 1.6 * exact < g < 2.4 * exact, (g, exact)
+    _check_pairs(exact, s_odd, s_ref, odd, even, raw.periods, T)
 
 
 @pytest.mark.regression  # the full-size Gamera's exponent, pinned from an H200 run
@@ -416,22 +427,10 @@ def test_pairs_remove_the_quadratic_mode_of_an_unstable_gamera():
     raw = dataclasses.replace(an.excitation(), paired=False, reference=False)
     N = orbit.period_steps(sim, base)
     T = N * sim.dt
-    d = _apply_values(sim, base, ("dihedral_deg",), jnp.array([-4.5]))
-    f = jax.jit(jax.vmap(lambda s: excitation.experiment(sim, d, raw, N, s)))
-    u, y = (np.asarray(a) for a in f(jnp.array([1.0, -1.0, 0.0])))
-    odd, minus_ref = 0.5 * (y[0] - y[1]), y[0] - y[2]
-    even = 0.5 * (y[0] + y[1]) - y[2]
-    s_odd = float(identification.identify_excited(u[0], odd, T, opts)["sigma_id"])
-    s_ref = float(identification.identify_excited(u[0], minus_ref, T, opts)["sigma_id"])
-    assert abs(s_odd - exact) < 1e-3 * exact, (s_odd, exact)
-    assert s_ref > 1.5 * exact, (s_ref, exact)  # the quadratic mode at ~2 sigma
-    # the even part is O(a^2): tiny next to the odd part, and it grows at about 2 sigma
-    assert np.max(np.abs(even)) < 1e-4 * np.max(np.abs(odd))
-    P = raw.periods  # samples per record: one per period
-    late = slice(2 * P // 3, P)
-    g = np.polyfit(np.arange(P)[late] * T, np.log(np.max(np.abs(even[..., late, :]),
-                                                         axis=(0, 2))), 1)[0]
-    assert 1.6 * exact < g < 2.4 * exact, (g, exact)
+    u, odd, minus_ref, even = _pair_parts(sim, base, raw, N)
+    s_odd = float(identification.identify_excited(u, odd, T, opts)["sigma_id"])
+    s_ref = float(identification.identify_excited(u, minus_ref, T, opts)["sigma_id"])
+    _check_pairs(exact, s_odd, s_ref, odd, even, raw.periods, T)
 
 
 def test_thesis_identify_of_a_symmetric_flight_fits_the_moving_channels_only():
