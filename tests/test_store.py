@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from shapes import cli_sets
 from test_sweep import ANALYSIS, CLI_ARGS, ENV, GRID, ROOT, SETS, _assert_same
 
 from hphjax import cli as cli_mod
@@ -139,7 +140,7 @@ def test_n_cells_is_exact():
 def test_cli_flags_one_line_before_compute(flags, needle, tmp_path, capsys, monkeypatch):
     """One line, exit 2, nothing written, the sweep never started."""
     out = tmp_path / "s"
-    argv = ["sweep", "--preset", "gamera", *sum((["--set", s] for s in SETS), []),
+    argv = ["sweep", "--preset", "gamera", *cli_sets(SETS),
             "--grid", "dihedral_deg=0,1", *flags, "--out", str(out)]
     rc, lines = _main(argv, capsys, monkeypatch)
     assert rc == 2 and len(lines) == 1 and lines[0].startswith("hphjax: error: "), lines
@@ -201,7 +202,7 @@ def test_grid_too_large_for_the_disk_refused_before_writing(tmp_path, capsys):
     allocated."""
     out = tmp_path / "big"
     t0 = time.perf_counter()
-    rc = cli_mod.main(["sweep", "--preset", "gamera", *sum((["--set", s] for s in SETS), []),
+    rc = cli_mod.main(["sweep", "--preset", "gamera", *cli_sets(SETS),
                        "--grid", "dihedral_deg=-1:1:1000", "--grid", "carrier_z_m=-1:1:1000",
                        "--grid", "pitch_scale=0.5:1.5:1000", "--t-start", "1",
                        "--host-devices", "1", "--out", str(out)])
