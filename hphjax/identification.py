@@ -149,7 +149,7 @@ def _padded_modes(ss: sysid.StateSpace, K: int, w: jax.Array) -> tuple[jax.Array
     argmax over outputs of |C v| / std (v the unit eigenvector, outputs in std units)."""
     n = ss.A.shape[-1]
     ok = jnp.all(jnp.isfinite(ss.A)) & jnp.all(jnp.isfinite(ss.C))
-    z, V = jnp.linalg.eig(jnp.where(ok, ss.A, 0.0))
+    z, V = sysid.eig(jnp.where(ok, ss.A, 0.0))
     o = jnp.argsort(-jnp.abs(z))
     z, V = z[o], V[:, o]
     dom = jnp.argmax(jnp.abs((ss.C * w[:, None]).astype(V.dtype) @ V), axis=0)
@@ -186,11 +186,18 @@ def _folds(R: int) -> np.ndarray:
 
 
 def _per_cell(f, batched: bool):
-    """jit of f, over a leading cell axis by ``lax.map`` (one cell at a time: concurrent
-    large LAPACK calls hang jaxlib 0.10's CPU thread pool, cf. `hphjax.sweep.evaluate`)."""
+    """jit of f, over a leading cell axis: on the CPU by ``lax.map`` (one cell at a time:
+    concurrent large LAPACK calls hang jaxlib 0.10's CPU thread pool, cf.
+    `hphjax.sweep.evaluate`), elsewhere by ``vmap`` (one batched kernel per operation for
+    all the cells, the eigenvalues one host call, `sysid.eigvals`)."""
     if not batched:
         return jax.jit(f)
-    return jax.jit(lambda *a: jax.lax.map(lambda t: f(*t), a))
+
+    def one_by_one(*a):
+        return jax.lax.map(lambda t: f(*t), a)
+
+    return jax.jit(lambda *a: jax.lax.platform_dependent(*a, cpu=one_by_one,
+                                                         default=jax.vmap(f)))
 
 
 @functools.lru_cache(maxsize=64)
@@ -217,7 +224,7 @@ def _stage_order(n: int, i: int, K: int, detrend, dt: float, batched: bool):
         ok = sysid.is_valid(m)
         err = jnp.where(ok, sysid.prediction_error(m, ur, yr, detrend, w), jnp.inf)
         A, err = jax.lax.optimization_barrier((m.A, err))  # eigvals after the lstsq
-        rad = jnp.where(ok, jnp.max(jnp.abs(jnp.linalg.eigvals(jnp.where(ok, A, 0.0)))),
+        rad = jnp.where(ok, jnp.max(jnp.abs(sysid.eigvals(jnp.where(ok, A, 0.0)))),
                         jnp.nan)
         return err, rad
 
@@ -357,11 +364,11 @@ def identified_radius(u: jax.Array, y: jax.Array, dt: float, order: int,
         u, y, _, w, _ = _prepare(u, y, dt, opts)
         U, Y = _lift(u, y * w, opts.samples_per_period, opts.hold_samples)
         M = _era(_era_basis(_markov(U, Y)), int(order), U.shape[-1])[0]
-        return jnp.max(jnp.abs(jnp.linalg.eigvals(M)))
+        return jnp.max(jnp.abs(sysid.eigvals(M)))
     u, y, dt, _, _ = _prepare(u, y, dt, opts)
     i = opts.rows(y.shape[-1])
     ss = sysid.n4sid(u, y, order=int(order), block_rows=i, dt=dt, detrend=opts.detrend)
-    return jnp.max(jnp.abs(jnp.linalg.eigvals(ss.A)))
+    return jnp.max(jnp.abs(sysid.eigvals(ss.A)))
 
 
 # --------------------------------------------------------------------------------------
@@ -434,7 +441,7 @@ def _stage_lifted(K: int, q: int, h: int, batched: bool):
         for n in range(1, K + 1):
             M, C, G = _era(basis, n, mL)
             ok = jnp.all(jnp.isfinite(M))
-            z, V = jnp.linalg.eig(jnp.where(ok, M, 0.0))
+            z, V = sysid.eig(jnp.where(ok, M, 0.0))
             srt = jnp.argsort(-jnp.abs(z))
             z, V = z[srt], V[:, srt]
             d = jnp.argmax(jnp.abs(C.astype(V.dtype) @ V), axis=0) % l
@@ -448,7 +455,7 @@ def _stage_lifted(K: int, q: int, h: int, batched: bool):
                 e = jnp.sum((Yr - _predict(Dr, Mr, Cr, Gr, Ur[None])[0]) ** 2) / \
                     jnp.maximum(jnp.sum(Yr ** 2), 1e-300)
                 okr = jnp.all(jnp.isfinite(Mr))
-                rad = jnp.max(jnp.abs(jnp.linalg.eigvals(jnp.where(okr, Mr, 0.0))))
+                rad = jnp.max(jnp.abs(sysid.eigvals(jnp.where(okr, Mr, 0.0))))
                 return jnp.where(okr & jnp.isfinite(e), e, jnp.inf), jnp.where(okr, rad,
                                                                                 jnp.nan)
 

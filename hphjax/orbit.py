@@ -49,7 +49,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax import powerplant, stability
+from hphjax import powerplant, stability, sysid
 from hphjax.config import ConfigError
 from hphjax.design import Design
 from hphjax.integrate import quat_exp, quat_mul
@@ -469,7 +469,7 @@ def floquet_at(sim, design: Design, xs: jax.Array, steps: int, *, residual=None,
     r = difference(sim, y, xs)[mask]
     res = jnp.linalg.norm(r) if residual is None else residual
     finite = jnp.all(jnp.isfinite(M))
-    mu = jnp.linalg.eigvals(jnp.where(finite, M, 0.0))  # cuSOLVER geev fails on NaN input
+    mu = sysid.eigvals(jnp.where(finite, M, 0.0))  # batched off the CPU; NaN-free input
     mu = jnp.where(finite, mu, jnp.nan + 0j)
     mu = mu[jnp.argsort(-jnp.abs(mu))]
     mag = stability.magnitudes(mu, temperature)

@@ -474,6 +474,89 @@ def _svd(a: jax.Array) -> tuple[jax.Array, jax.Array]:
     return jax.lax.platform_dependent(a, cpu=lapack, default=_svd_jacobi)
 
 
+# --------------------------------------------------------------------------------------
+# Eigenvalues of small real matrices, batched. On CUDA, XLA's eig is one cuSOLVER geev call
+# per matrix in a loop over the batch (about 0.3 ms for a 3 x 3); one host call to numpy's
+# batched LAPACK geev for the whole batch is about 100 times faster. The CPU keeps XLA's
+# LAPACK call, so CPU results are those of ``jnp.linalg.eigvals`` / ``jnp.linalg.eig``.
+
+
+def _host_eig(a: np.ndarray, vectors: bool):
+    """numpy's eig of a (..., n, n) real batch: w (..., n) complex (and V (..., n, n)).
+    A matrix with a non-finite entry, or whose iteration does not converge, gives NaN."""
+    a = np.asarray(a)
+    n = a.shape[-1]
+    flat = a.reshape(-1, n, n)
+    cdt = np.result_type(a.dtype, np.complex64)
+    w = np.full(flat.shape[:-1], np.nan, cdt)
+    V = np.full(flat.shape, np.nan, cdt)
+    good = np.flatnonzero(np.all(np.isfinite(flat), axis=(-2, -1)))
+
+    def solve(x):
+        return np.linalg.eig(x) if vectors else (np.linalg.eigvals(x), None)
+
+    try:
+        wg, Vg = solve(flat[good])
+        w[good] = wg
+        if vectors:
+            V[good] = Vg
+    except np.linalg.LinAlgError:  # one matrix did not converge: the others one by one
+        for k in good:
+            try:
+                wk, Vk = solve(flat[k])
+            except np.linalg.LinAlgError:
+                continue
+            w[k] = wk
+            if vectors:
+                V[k] = Vk
+    w = w.reshape(a.shape[:-1])
+    return (w, V.reshape(a.shape).astype(cdt)) if vectors else w
+
+
+def _complex(dtype) -> np.dtype:
+    return np.result_type(dtype, np.complex64)
+
+
+def _eig_host(a: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(w, V) of a (..., n, n) by one host callback for the whole batch (not
+    differentiable)."""
+    c = _complex(a.dtype)
+    shapes = (jax.ShapeDtypeStruct(a.shape[:-1], c), jax.ShapeDtypeStruct(a.shape, c))
+    return jax.pure_callback(functools.partial(_host_eig, vectors=True), shapes, a,
+                             vmap_method="expand_dims")
+
+
+@jax.custom_jvp
+def _eigvals_host(a: jax.Array) -> jax.Array:
+    """Eigenvalues of a (..., n, n) by one host callback for the whole batch."""
+    shape = jax.ShapeDtypeStruct(a.shape[:-1], _complex(a.dtype))
+    return jax.pure_callback(functools.partial(_host_eig, vectors=False), shape, a,
+                             vmap_method="expand_dims")
+
+
+@_eigvals_host.defjvp
+def _eigvals_host_jvp(primals, tangents):
+    """dw = diag(V^-1 dA V), the derivative rule of ``jnp.linalg.eigvals``."""
+    (a,), (da,) = primals, tangents
+    w, V = _eig_host(a)
+    dw = jnp.diagonal(jnp.linalg.solve(V, da.astype(V.dtype) @ V), axis1=-2, axis2=-1)
+    return w, dw
+
+
+def eigvals(a: jax.Array) -> jax.Array:
+    """Eigenvalues of real a (..., n, n) -> (..., n) complex, as ``jnp.linalg.eigvals``:
+    XLA's LAPACK call on the CPU, one numpy host callback for the whole batch elsewhere
+    (same derivative rule; a non-finite matrix gives NaN there). jit / vmap / grad."""
+    return jax.lax.platform_dependent(a, cpu=jnp.linalg.eigvals, default=_eigvals_host)
+
+
+def eig(a: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(w, V) of real a (..., n, n), as ``jnp.linalg.eig``: XLA's LAPACK call on the CPU,
+    one numpy host callback for the whole batch elsewhere (not differentiable there)."""
+    return jax.lax.platform_dependent(a, cpu=lambda x: tuple(jnp.linalg.eig(x)),
+                                      default=_eig_host)
+
+
 class _Factor(NamedTuple):
     L: jax.Array  # (2 i (m + l), 2 i (m + l)) lower triangular, rows [Uf; Up; Yp; Yf]
     U: jax.Array  # (l i, l i) left singular vectors of L32
