@@ -48,15 +48,15 @@ def _validation_module():
 
 
 def _vehicle(polar: str | None, inflow: str, oge: bool, reynolds: float):
-    from hphjax import config, polars
+    from hphjax import config
 
     sets = [f'aero.inflow="{inflow}"', f"powerplant.rpm={RPM}"]
     if oge:
         sets.append('aero.ground_effect="none"')
     if polar is None:
         return config.load(preset="test_stand", overrides=sets)
-    return polars.vehicle(preset="test_stand", polar=polar, overrides=tuple(sets),
-                          reynolds=reynolds)
+    return config.load_with_polar(preset="test_stand", polar=polar, overrides=tuple(sets),
+                                  reynolds=reynolds)
 
 
 def _hover_point(pitch: np.ndarray, thrust: np.ndarray, power: np.ndarray,

@@ -250,9 +250,10 @@ def run_case(name: str, spec: dict, pitches: np.ndarray, n_annuli: int) -> dict:
     kg = kg_atlas_np(spec["z_over_r"])
     cd0 = float(np.mean(np.atleast_1d(af.cd0)))
     table = polars.load(spec["polar"])
-    v_nf = polars.vehicle(preset=spec["preset"], polar=spec["polar"], reynolds=0.75 * tip_re)
-    v_nf_u = polars.vehicle(preset=spec["preset"], polar=spec["polar"], reynolds=0.75 * tip_re,
-                            overrides=("aero.inflow=uniform",))
+    v_nf = config.load_with_polar(preset=spec["preset"], polar=spec["polar"],
+                                  reynolds=0.75 * tip_re)
+    v_nf_u = config.load_with_polar(preset=spec["preset"], polar=spec["polar"],
+                                    reynolds=0.75 * tip_re, overrides=("aero.inflow=uniform",))
     t0 = time.perf_counter()
     curves = {
         "hphjax": hphjax_sweep(v, pitches, spec["rpm"], spec["z_over_r"]),

@@ -24,13 +24,12 @@ from typing import Any
 
 import numpy as np
 
+from hphjax import polars
+from hphjax.errors import ConfigError
+
 Scalars = float | tuple[float, ...]  # a scalar, or one value per blade element
 INFLOW_MODELS = ("uniform", "local", "tiploss", "momentum", "pitt_peters")
 GROUND_EFFECT_MODELS = ("atlas", "cheeseman_bennett", "hayden", "none", "table")
-
-
-class ConfigError(ValueError):
-    """Invalid vehicle description. The message names the field and the allowed range."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -1301,8 +1300,6 @@ def vehicle_from_dict(data: dict) -> Vehicle:
 def _named_polar(name: Any, path: str) -> dict[str, Any]:
     """``airfoil.polar``: the stored table's airfoil fields (`hphjax.polars.airfoil_config`:
     ``table``, ``cl_alpha``, ``alpha0_deg``), or a one-line ConfigError naming ``path``."""
-    from hphjax import polars
-
     stored = polars.names()
     _check(isinstance(name, str) and name in stored, path, name,
            f"one of {', '.join(stored)} (stored tables in hphjax/data/polars; build others "
@@ -1483,3 +1480,18 @@ def load(preset: str | None = None, path: str | Path | None = None,
          overrides: Sequence[str] = ()) -> Vehicle:
     """Load, override and validate a vehicle (preset name or TOML path)."""
     return vehicle_from_dict(apply_overrides(load_dict(preset, path), overrides))
+
+
+def airfoil_table(name: str) -> AirfoilTable:
+    """The stored NeuralFoil table ``name`` (`hphjax.polars.load`) as an `AirfoilTable`."""
+    t = polars.load(name)
+    return AirfoilTable(alpha_deg=tuple(t["alpha_deg"]), reynolds=tuple(t["reynolds"]),
+                        cl=tuple(tuple(r) for r in t["cl"]), cd=tuple(tuple(r) for r in t["cd"]))
+
+
+def load_with_polar(preset: str | None = None, path: str | Path | None = None,
+                    polar: str = "e387", overrides: Sequence[str] = (),
+                    reynolds: float | None = None) -> Vehicle:
+    """`load` with every rotor on the stored ``polar`` table (`hphjax.polars.with_polar`)."""
+    data = apply_overrides(load_dict(preset, path), overrides)
+    return vehicle_from_dict(polars.with_polar(data, polar, reynolds))

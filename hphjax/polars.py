@@ -13,8 +13,8 @@ The tables are the format of `hphjax.config.AirfoilTable` (``cl``, ``cd`` of sha
 the Reynolds edges; an angle outside ``alpha_deg`` is stalled: no lift, flat-plate drag).
 
 NeuralFoil and AeroSandbox are needed only to (re)build a table (`build_table`, `build`,
-``python -m hphjax.polars``); loading a stored one (`load`, `airfoil_table`,
-`airfoil_config`) needs numpy only.
+``python -m hphjax.polars``); loading a stored one (`load`, `airfoil_config`;
+`hphjax.config.airfoil_table`) needs numpy only.
 
 The thesis's inflow models (eq. 2.50, 2.53 and the ``momentum`` model) are closed forms of
 the *linear* lift curve, Cl = cl_alpha (alpha - alpha0); with a table they cannot read it and
@@ -28,6 +28,7 @@ the rotor thrust from the section forces themselves and are consistent with any 
 
 from __future__ import annotations
 
+import argparse
 import datetime
 import hashlib
 import json
@@ -37,6 +38,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from hphjax.errors import ConfigError
 
 # name -> (label, where the coordinates come from)
 AIRFOILS: dict[str, tuple[str, str]] = {
@@ -72,10 +75,18 @@ def names() -> list[str]:
     return sorted(p.stem for p in data_dir().glob("*.json"))
 
 
+def _neuralfoil():
+    """``(aerosandbox, neuralfoil)``, the table builder's own dependencies (the ``polars``
+    extra): imported here, when a table is built, so that reading a stored one needs neither."""
+    import aerosandbox  # noqa: PLC0415 - optional dependency of the builder (polars extra)
+    import neuralfoil  # noqa: PLC0415 - optional dependency of the builder (polars extra)
+
+    return aerosandbox, neuralfoil
+
+
 def _coordinates(name: str) -> np.ndarray:
     """(n, 2) airfoil coordinates x/c, y/c from AeroSandbox (needs aerosandbox)."""
-    import aerosandbox as asb
-
+    asb, _ = _neuralfoil()
     af = asb.Airfoil(name)
     if af.coordinates is None:
         raise ValueError(f"airfoil {name!r}: AeroSandbox has no coordinates for it")
@@ -92,9 +103,7 @@ def neuralfoil_coefficients(name: str, alpha_deg: np.ndarray, reynolds: np.ndarr
     Returns:
       dict of (n,) arrays ``cl``, ``cd``, ``confidence``.
     """
-    import aerosandbox as asb
-    import neuralfoil as nf
-
+    asb, nf = _neuralfoil()
     a = np.asarray(alpha_deg, float).ravel()
     re = np.asarray(reynolds, float).ravel()
     out = nf.get_aero_from_airfoil(asb.Airfoil(name, coordinates=_coordinates(name)), alpha=a,
@@ -122,9 +131,7 @@ def build_table(airfoil_name: str, alpha_deg: tuple[float, ...] = ALPHA_DEG,
       ``confidence`` (nre, na), ``samples`` (NeuralFoil at the off-grid `SAMPLES`) and
       ``provenance`` (tool versions, model size, n_crit, date, coordinate source and hash).
     """
-    import aerosandbox
-    import neuralfoil
-
+    aerosandbox, neuralfoil = _neuralfoil()
     a = np.asarray(alpha_deg, float)
     re = np.asarray(reynolds, float)
     if a.ndim != 1 or a.size < 2 or np.any(np.diff(a) <= 0):
@@ -171,21 +178,10 @@ def load(name: str) -> dict[str, Any]:
 
     Raises `hphjax.config.ConfigError` (a ValueError) for a name that is not stored.
     """
-    from hphjax.config import ConfigError
-
     if name not in names():
         raise ConfigError(f"polar={name!r} is invalid: allowed {', '.join(names())} (stored "
                          f"tables in {data_dir()}; build others with python -m hphjax.polars)")
     return json.loads((data_dir() / f"{name}.json").read_text())
-
-
-def airfoil_table(name: str):
-    """The stored table as a `hphjax.config.AirfoilTable` (cl, cd (nre, na))."""
-    from hphjax.config import AirfoilTable
-
-    t = load(name)
-    return AirfoilTable(alpha_deg=tuple(t["alpha_deg"]), reynolds=tuple(t["reynolds"]),
-                        cl=tuple(tuple(r) for r in t["cl"]), cd=tuple(tuple(r) for r in t["cd"]))
 
 
 def interpolate(t: dict[str, Any], alpha_deg: np.ndarray,
@@ -261,15 +257,6 @@ def with_polar(data: dict, name: str, reynolds: float | None = None) -> dict:
     return out
 
 
-def vehicle(preset: str | None = None, path: str | Path | None = None, polar: str = "e387",
-            overrides: tuple[str, ...] = (), reynolds: float | None = None):
-    """`hphjax.config.load` with every rotor on the stored ``polar`` table."""
-    from hphjax import config
-
-    data = config.apply_overrides(config.load_dict(preset, path), overrides)
-    return config.vehicle_from_dict(with_polar(data, polar, reynolds))
-
-
 def toml_table(name: str, reynolds: float | None = None, prefix: str = "rotor_template") -> str:
     """TOML text of ``[<prefix>.airfoil]`` with the stored table inline (for a config file)."""
     t = load(name)
@@ -306,8 +293,6 @@ def linear_parabolic_table(cl_alpha: float, cd0: float, k: float,
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m hphjax.polars [NAME ...] [--out DIR]``: build and store tables."""
-    import argparse
-
     p = argparse.ArgumentParser(description="Build NeuralFoil Cl/Cd tables into the package.")
     p.add_argument("names", nargs="*", default=list(AIRFOILS), help="AeroSandbox airfoil names")
     p.add_argument("--out", default=None, help="folder (default: hphjax/data/polars)")

@@ -41,7 +41,7 @@ def test_stored_tables_have_provenance_and_the_config_shape():
         for key in ("cl", "cd", "confidence"):
             assert np.asarray(t[key]).shape == (nre, na), (name, key)
         assert np.all(np.diff(t["alpha_deg"]) > 0) and np.all(np.diff(t["reynolds"]) > 0)
-        tab = polars.airfoil_table(name)
+        tab = config.airfoil_table(name)
         assert isinstance(tab, config.AirfoilTable) and len(tab.cl) == nre
 
 
@@ -110,9 +110,9 @@ def test_bemt_with_the_linear_parabolic_table_reproduces_the_closed_form(height_
 
 
 def test_named_polar_reaches_the_vehicle_and_the_example_config_is_the_stored_table():
-    v = polars.vehicle(preset="gamera", polar="e387")
+    v = config.load_with_polar(preset="gamera", polar="e387")
     t = polars.load("e387")
-    assert all(r.airfoil.table == polars.airfoil_table("e387") for r in v.rotors)
+    assert all(r.airfoil.table == config.airfoil_table("e387") for r in v.rotors)
     fit = polars.linear_fit(t, math.sqrt(t["reynolds"][0] * t["reynolds"][-1]))
     assert v.rotors[0].airfoil.cl_alpha == pytest.approx(fit["cl_alpha"], rel=1e-12)
     path = ROOT / "experiments" / "configs" / "gamera_e387.toml"
@@ -120,7 +120,7 @@ def test_named_polar_reaches_the_vehicle_and_the_example_config_is_the_stored_ta
     for key in ("alpha_deg", "reynolds", "cl", "cd"):
         assert raw[key] == t[key], key
     vc = config.load(path=path)
-    assert vc.rotors[3].airfoil.table == polars.airfoil_table("e387")
+    assert vc.rotors[3].airfoil.table == config.airfoil_table("e387")
     # E387 is cambered: zero lift near -3.6 deg (NeuralFoil; UIUC wind-tunnel data: about -3 to
     # -4 deg), and Cl at 5 deg near 0.95 at Re 3e5
     f3 = polars.linear_fit(t, 3e5)
@@ -197,7 +197,7 @@ def _gamera_hover_power_oge(polar: str, inflow: str) -> float:
     stand = config.load("test_stand")
     r = stand.rotors[0]
     tip_re = 2 * math.pi * rpm / 60 * r.radius * r.chord / stand.env.nu
-    v = polars.vehicle(preset="test_stand", polar=polar, reynolds=0.75 * tip_re,
+    v = config.load_with_polar(preset="test_stand", polar=polar, reynolds=0.75 * tip_re,
                        overrides=(f'aero.inflow="{inflow}"', f"powerplant.rpm={rpm}",
                                   'aero.ground_effect="none"'))
     b = model.build(v)
@@ -237,13 +237,13 @@ def test_polar_by_name_in_the_vehicle_config_is_the_stored_table():
     vc = config.load(path=ROOT / "experiments" / "configs" / "gamera_e387.toml")
     ref = polars.airfoil_config("e387")
     for r, rc in zip(v.rotors, vc.rotors, strict=True):
-        assert r.airfoil.table == rc.airfoil.table == polars.airfoil_table("e387")
+        assert r.airfoil.table == rc.airfoil.table == config.airfoil_table("e387")
         assert r.airfoil.polar == "e387"
         assert r.airfoil.cl_alpha == ref["cl_alpha"]
         assert r.airfoil.alpha0_deg == ref["alpha0_deg"]
     assert -4.5 < v.rotors[0].airfoil.alpha0_deg < -3.0  # E387: cambered
     one = config.load("gamera", overrides=['rotors.1.airfoil.polar="naca0012"'])
-    assert one.rotors[1].airfoil.table == polars.airfoil_table("naca0012")
+    assert one.rotors[1].airfoil.table == config.airfoil_table("naca0012")
     assert one.rotors[0].airfoil.table is None
     for bad in ('"e388"', "5"):
         with pytest.raises(config.ConfigError) as err:
