@@ -79,7 +79,8 @@ __all__ = sorted(_API)
 
 
 def _precision() -> None:
-    import jax
+    import jax  # noqa: PLC0415 - ``import hphjax`` stays cheap: JAX loads with the first name
+
 
     if os.environ.get("HPHJAX_FLOAT32", "") not in ("1", "true", "yes"):
         jax.config.update("jax_enable_x64", True)

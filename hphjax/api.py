@@ -9,6 +9,9 @@ import weakref
 from collections.abc import Callable, Sequence
 
 import jax
+import numpy as np
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
 
 from hphjax import config
 from hphjax.design import Design
@@ -35,10 +38,6 @@ def shard_batch(f: Callable, devices: Sequence, always: bool = False
     and not ``always``, ``g`` is ``f`` itself on that device; ``always`` keeps the shard_map
     even then, so that the per-device program is the same whatever the device count (the
     sweep's bit-identical cells)."""
-    import numpy as np
-    from jax.sharding import Mesh, NamedSharding
-    from jax.sharding import PartitionSpec as P
-
     devices = list(devices)
     if len(devices) <= 1 and not always:
         return f, (lambda x: jax.device_put(x, devices[0]))

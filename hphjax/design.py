@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from hphjax import rider as rider_lib
 from hphjax._mjx import mjx
 from hphjax.config import Vehicle, rotor_rpm
 from hphjax.model import Index, mount_pose, rotor_mass_properties
@@ -103,8 +104,7 @@ def default(v: Vehicle, dtype=None) -> Design:
 def _rider_default(v: Vehicle, dtype):
     if v.powerplant.mode != "rider":
         return None
-    from hphjax import rider
-    return rider.default_params(v, dtype)
+    return rider_lib.default_params(v, dtype)
 
 
 # Bounds used by sweeps and tuning: name -> (low, high), in the units of the named parameter.

@@ -63,7 +63,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax.config import ConfigError
+from hphjax import hover as trim_lib
+from hphjax import orbit
+from hphjax.config import ConfigError, rotor_rpm
 from hphjax.design import Design
 
 __all__ = ["CHANNELS", "OUTPUTS", "Excitation", "channel_scale", "experiment",
@@ -159,8 +161,6 @@ class Excitation:
 
 def channel_scale(sim) -> dict[str, float]:
     """Physical size of amplitude 1 per channel kind: W (N), W L (N m), Omega (rad/s each)."""
-    from hphjax.config import rotor_rpm
-
     v = sim.vehicle
     weight = float(np.sum(sim.built.mj_model.body_mass) * v.env.g)
     arm = max([float(np.max(sim.index.radius))]
@@ -228,8 +228,6 @@ def start_design(sim, design: Design) -> Design:
                            rates=jnp.zeros_like(design.rates))
     if sim.vehicle.initial.trim:
         return level  # `Simulator.rollout` trims it
-    from hphjax import hover as trim_lib
-
     free = "height" if sim.index.carrier_free else "none"
     return trim_lib.trimmed_design(sim, level, trim_lib.trim(sim, level, free))
 
@@ -239,8 +237,6 @@ def _orbit_start(sim, d0: Design, exc: Excitation, steps: int) -> jax.Array | No
     ``d0`` with ``exc.start == "orbit"`` (`hphjax.orbit.solve`), else None (the trim)."""
     if exc.start != "orbit":
         return None
-    from hphjax import orbit
-
     return orbit.solve(sim, d0, steps)[0]
 
 

@@ -36,6 +36,7 @@ a derivative of either branch); stall and reversed flow are switches in the BEMT
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 
 import jax
@@ -446,8 +447,6 @@ def elasticities(values: np.ndarray, jac: np.ndarray, theta: np.ndarray,
 
 def compiled_memory(fn: Callable, *args) -> dict:
     """Compile ``jax.jit(fn)`` for args and read XLA's memory analysis (bytes) and times."""
-    import time
-
     t0 = time.perf_counter()
     lowered = jax.jit(fn).lower(*args)
     compiled = lowered.compile()

@@ -42,6 +42,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from hphjax import aero, ground_contact
+from hphjax._mjx import mjx
+from hphjax.aero import inflow_dynamic
+from hphjax.aero.ground import ground_factor
 from hphjax.config import ConfigError
 from hphjax.design import Design
 
@@ -163,10 +167,6 @@ def _generalized_forces(sim, design: Design, omega: jax.Array, phase: jax.Array)
     hubs at speeds ``omega`` (nr,) rad/s and azimuth ``phase`` x (2 pi / Nb). Returns the
     vertical generalized force (free carrier), the hub generalized forces (nr,) (spin sense)
     and the aero outputs."""
-    from hphjax import aero, ground_contact
-    from hphjax._mjx import mjx
-    from hphjax.aero import inflow_dynamic
-
     idx = sim.index
     flat = design.replace(attitude=design.attitude * jnp.array([0.0, 0.0, 1.0]),
                           velocity=jnp.zeros_like(design.velocity),
@@ -334,8 +334,6 @@ def _result(sim, d, out, free, value, ok, best_tw, best_at, lo, hi, grid, tw) ->
     p_aero = out["aero_torque"] * omega
     cp = p_aero / (rho * A * tip**3)
     fm = jnp.where(cp > 0, jnp.maximum(ct, 0.0) ** 1.5 / (math.sqrt(2.0) * cp), 0.0)
-    from hphjax.aero.ground import ground_factor
-
     zr = (out["hub_z"] - sim.vehicle.env.ground_z) / R
     o = sim.opts
     kg = ground_factor(zr, o.ground_effect, o.ge_z_over_r or None, o.ge_kg or None,

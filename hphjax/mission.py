@@ -43,7 +43,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from hphjax._mjx import mjx
-from hphjax.rider import RiderParams
+from hphjax.rider import RiderParams, scale_level
 
 CRITERIA = ("height", "duration", "box", "energy")
 
@@ -223,7 +223,6 @@ def to_python(result: dict) -> dict:
 
 def with_power(design, p60):
     """The design with its rider scaled to a 60 s power ``p60`` W (`hphjax.rider.scale_level`)."""
-    from hphjax.rider import scale_level
     return design.replace(rider=scale_level(design.rider, p60))
 
 

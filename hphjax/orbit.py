@@ -49,10 +49,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax import powerplant, stability
-from hphjax.config import ConfigError
+from hphjax import hover as trim_lib
+from hphjax import stability
+from hphjax.config import ConfigError, rotor_rpm
 from hphjax.design import Design
 from hphjax.integrate import quat_exp, quat_mul
+from hphjax.rollout import _layout, pack, unpack
 
 VERDICTS = ("stable", "neutral", "unstable", "no-trim")
 """Verdict codes 0..3 of `FloquetResult.verdict`; "no-trim": no periodic orbit was found."""
@@ -74,11 +76,6 @@ def quat_log(q: jax.Array) -> jax.Array:
     small = s2 < 1e-12
     scale = jnp.where(small, 2.0 / q[0], 2.0 * jnp.arctan2(s, q[0]) / jnp.where(small, 1.0, s))
     return scale * v
-
-
-def _layout(sim) -> tuple[int, int, int, bool]:
-    m = sim.built.mj_model
-    return m.nq, m.nv, sim.index.n_rotors, bool(sim.index.carrier_free)
 
 
 def tangent_names(sim) -> list[str]:
@@ -104,20 +101,6 @@ def neutral_mask(sim) -> np.ndarray:
         drop |= {n for n in names if n.endswith("_prev_error")}
     drop |= {f"pid{i}_integral" for i, d in enumerate(sim.index.driven_mask()) if not d}
     return np.array([n in drop for n in names])
-
-
-def pack(st) -> jax.Array:
-    """SimState -> packed state x (nq + nv + 2 nr,)."""
-    d = st.data
-    return jnp.concatenate([d.qpos, d.qvel, st.pid.integral, st.pid.prev_error])
-
-
-def unpack(sim, x: jax.Array, template):
-    """Packed state -> SimState (the other fields from ``template``)."""
-    nq, nv, nr, _ = _layout(sim)
-    d = template.data.replace(qpos=x[:nq], qvel=x[nq:nq + nv])
-    return template._replace(data=d, pid=powerplant.PIDState(
-        integral=x[nq + nv:nq + nv + nr], prev_error=x[nq + nv + nr:]))
 
 
 def retract(sim, x: jax.Array, delta: jax.Array) -> jax.Array:
@@ -153,8 +136,6 @@ def period_steps(sim, design: Design | None = None, override: int | None = None)
         if int(override) < 1:
             raise ConfigError(f"period steps={override} is invalid: allowed >= 1")
         return int(override)
-    from hphjax.config import rotor_rpm
-
     v = sim.vehicle
     om = np.array([rotor_rpm(v, i) * math.pi / 30 for i in range(v.n_rotors)])
     if design is not None:
@@ -204,8 +185,6 @@ def start_state(sim, design: Design, start: str = "trim") -> jax.Array:
     """Packed initial guess of the orbit: ``trim`` (the hover trim, level and at rest) or
     ``initial`` (the design's own initial state, e.g. the thesis's start from rest)."""
     if start == "trim":
-        from hphjax import hover as trim_lib
-
         level = design.replace(attitude=design.attitude * jnp.array([0.0, 0.0, 1.0]),
                                velocity=jnp.zeros_like(design.velocity),
                                rates=jnp.zeros_like(design.rates))

@@ -26,9 +26,10 @@ import math
 import re
 from collections.abc import Sequence
 
+import jax.numpy as jnp
 import numpy as np
 
-from hphjax.config import ConfigError
+from hphjax.config import ConfigError, rotor_parent
 
 _DEG = math.pi / 180.0
 _RPM = 2.0 * math.pi / 60.0
@@ -151,8 +152,6 @@ def _rotor_masks(vehicle_or_n) -> tuple[int, np.ndarray, np.ndarray]:
         n = int(vehicle_or_n)
         return n, np.ones(n, bool), np.ones(n, bool)
     v = getattr(vehicle_or_n, "vehicle", vehicle_or_n)
-    from hphjax.config import rotor_parent
-
     n = v.n_rotors
     mounted = np.array([rotor_parent(v, i) < 0 for i in range(n)])
     driven = np.array([bool(getattr(r, "driven", True)) for r in v.rotors])
@@ -250,8 +249,6 @@ def check_values(params: Sequence[Param], values, what: str = "") -> None:
 def get_values(design, params: Sequence[Param]):
     """theta (P,) in user units from a design; an every-rotor form reads the mean over its
     target rotors (the spacing: their mean horizontal distance)."""
-    import jax.numpy as jnp
-
     vals = []
     for p in params:
         s = p.spec
@@ -275,8 +272,6 @@ def set_values(design, params: Sequence[Param], theta):
     ``rpm`` also scales ``omega0`` (the initial rotor speeds) by the same ratio; the spacing
     scales each target hub's horizontal position to the given distance.
     """
-    import jax.numpy as jnp
-
     new: dict[str, object] = {}
     for k, p in enumerate(params):
         s = p.spec

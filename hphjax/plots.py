@@ -20,6 +20,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from PIL import Image  # noqa: E402
 
 from hphjax.report_text import MU_FLOOR  # noqa: E402,F401  (|mu| not drawn)
 
@@ -37,8 +38,6 @@ class PlotPath(type(Path())):
 
 def read_plotted(path) -> dict:
     """The ``plotted`` dict stored in a PNG written by this module."""
-    from PIL import Image
-
     with Image.open(path) as im:
         return json.loads(im.text.get(PLOTTED_KEY, "{}"))
 

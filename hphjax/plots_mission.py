@@ -7,7 +7,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+
+from hphjax.plots import save
 
 
 def mission_figure(time: np.ndarray, point: np.ndarray, power: dict[str, np.ndarray],
@@ -22,11 +26,7 @@ def mission_figure(time: np.ndarray, point: np.ndarray, power: dict[str, np.ndar
       height, duration, box: the prize limits (m, s, m side of the square centred at the
         start). liftoff: s, when the flight began (draws liftoff + duration), None: 0.
     """
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     t = np.asarray(time)
     p = np.asarray(point)
     rel = p[:, :2] - p[0, :2]
@@ -65,8 +65,6 @@ def mission_figure(time: np.ndarray, point: np.ndarray, power: dict[str, np.ndar
     a.legend(fontsize=8, loc="best")
     if title:
         fig.suptitle(title)
-    from hphjax.plots import save  # the one figure writer: tight layout, 110 dpi
-
     return save(fig, path)
 
 
@@ -78,11 +76,7 @@ def boundary_figure(p60: np.ndarray, values: np.ndarray, margin: np.ndarray,
     Args: p60 (P,) W; values (V,) the design parameter; margin (V, P) the smooth margin;
       passed (V, P) bool; required (V,) W the bisected required power (drawn), or None.
     """
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     fig, a = plt.subplots(figsize=(7, 5))
     vv, pp = np.meshgrid(np.asarray(values), np.asarray(p60), indexing="ij")
     m = np.asarray(margin, float)
@@ -97,6 +91,4 @@ def boundary_figure(p60: np.ndarray, values: np.ndarray, margin: np.ndarray,
         a.plot(values, required, "b-", lw=1.5, label="required P60 (bisection)")
     a.set(xlabel=xlabel, ylabel="rider 60 s power (W)", title=title)
     a.legend(fontsize=8, loc="best")
-    from hphjax.plots import save  # the one figure writer: tight layout, 110 dpi
-
     return save(fig, path)

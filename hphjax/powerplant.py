@@ -31,7 +31,7 @@ from hphjax import aero, ground_contact, pilot, rider
 from hphjax._mjx import mjx
 from hphjax._mjx import smooth as mjx_smooth  # solve_m (not re-exported by mjx)
 from hphjax.aero import inflow_dynamic
-from hphjax.config import Vehicle
+from hphjax.config import ConfigError, Vehicle
 from hphjax.integrate import integrate_qpos
 
 
@@ -103,7 +103,6 @@ def rider_init(sim, st, design):
     mj = sim.built.mj_model
     if np.any(mj.dof_damping > 0) and not (mj.opt.disableflags
                                            & int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)):
-        from hphjax.config import ConfigError
         raise ConfigError("powerplant.mode='rider' is invalid: allowed only without joint "
                           "damping (hinge/elastic blade damping: Euler's implicit damping "
                           "would break the drivetrain constraint)")

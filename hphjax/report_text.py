@@ -13,7 +13,7 @@ import tomllib
 from importlib import resources
 from typing import Any
 
-from hphjax.sweep.evaluate import (
+from hphjax.verdicts import (
     DIVERGED,
     FLOQUET_VERDICT,
     LEFT_BOX,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib.metadata
 import json
 import math
 import os
@@ -14,6 +15,12 @@ from typing import Any
 import numpy as np
 
 from hphjax import __version__
+from hphjax.config import ConfigError
+
+CLAIM_TIMEOUT_S = 3600.0
+"""s: a sweep chunk's claim file (`hphjax.sweep.store`) whose owner cannot be checked from
+here (a process on another host name, e.g. a container since restarted) is taken over once
+this old (its ``time``; the file's mtime where that is missing)."""
 
 
 def git_revision() -> str | None:
@@ -26,11 +33,10 @@ def git_revision() -> str | None:
 
 
 def versions() -> dict[str, str]:
-    import jax
-    import mujoco
-
-    return {"hphjax": __version__, "jax": jax.__version__, "mujoco": mujoco.__version__,
-            "numpy": np.__version__}
+    """Versions of hphjax, JAX, MuJoCo and numpy (JAX and MuJoCo read from their installed
+    distributions, without importing them)."""
+    return {"hphjax": __version__, "jax": importlib.metadata.version("jax"),
+            "mujoco": importlib.metadata.version("mujoco"), "numpy": np.__version__}
 
 
 def save(path: Path, arrays: dict[str, np.ndarray], meta: dict) -> Path:
@@ -95,8 +101,6 @@ def check_out_dir(path: str | Path, flag: str = "--out") -> Path:
     Raises `ConfigError` (one line, naming ``flag``) for a path that is a file, sits under a
     file, or cannot be created or written (read-only folder or file system).
     """
-    from hphjax.config import ConfigError
-
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise ConfigError(f"{flag}={str(p)!r} is invalid: allowed a folder (this is a file)")

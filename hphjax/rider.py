@@ -74,6 +74,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from hphjax.config import ConfigError, rotor_rpm, validate
+
 # (a, b0, b1, b2) of (R1), AeroSandbox aerosandbox/library/power_human.py
 POWER_HUMAN = {
     "healthy_men": (373.153360, -0.173127, 0.083282, -0.042785),
@@ -248,7 +250,6 @@ def default_params(v, dtype=None) -> RiderParams:
     if r.gear_ratio is not None:
         gear = [r.gear_ratio] * v.n_rotors
     else:
-        from hphjax.config import rotor_rpm
         gear = [rotor_rpm(v, i) / r.cadence_rpm for i in range(v.n_rotors)]
 
     def f(x):
@@ -289,8 +290,6 @@ def on_board(v):
     inertia) with every carrier-mounted hub moved by -G_xy, and a dict of what was added.
     Raises `hphjax.config.ConfigError` where ``rider.mass`` is not stated (None).
     """
-    from hphjax.config import ConfigError, validate
-
     r = v.rider
     if r.mass is None:
         raise ConfigError(

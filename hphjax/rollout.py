@@ -27,6 +27,7 @@ import numpy as np
 
 from hphjax import aero, ground_contact, pilot, powerplant, rider
 from hphjax import design as design_lib
+from hphjax import hover as trim_lib
 from hphjax._mjx import mjx
 from hphjax.aero import inflow_dynamic
 from hphjax.aero.bemt import AeroOptions, ElementProps
@@ -256,7 +257,7 @@ class Simulator:
           excitation: None, or (n_steps // sample_every, 6 + nr) traced inputs held over each
             sample block: carrier force (N) and moment (N m), world frame, then offsets of the
             rotors' speed commands (rad/s). Built by `hphjax.excitation`.
-          state0: None, or a packed state (`hphjax.orbit.pack`, e.g. the periodic orbit's
+          state0: None, or a packed state (`pack`, e.g. the periodic orbit's
             x* from `hphjax.orbit.solve`) to start from instead of the design's initial state
             (no trim then).
         """
@@ -265,15 +266,11 @@ class Simulator:
         if n_steps % every:
             raise ValueError(f"n_steps={n_steps} must be a multiple of sample_every={every}")
         if self.vehicle.initial.trim and state0 is None:  # start on the hover trim (traced)
-            from hphjax import hover as trim_lib
-
             free = "height" if self.index.carrier_free else "none"
             design = trim_lib.trimmed_design(self, design, trim_lib.trim(self, design, free))
         mx, props = self.model(design)
         st0 = self.init_state(mx, design)
         if state0 is not None:
-            from hphjax.orbit import unpack
-
             st0 = unpack(self, state0, st0)
 
         def block(st, e):
@@ -300,6 +297,26 @@ class Simulator:
         obs = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, obs)
         time = jnp.arange(n_steps // every + 1) * (every * self.dt)
         return Trajectory(time=time.astype(obs["pos"].dtype), **obs)
+
+
+def _layout(sim) -> tuple[int, int, int, bool]:
+    """(nq, nv, rotors, carrier free) of a simulator's packed state."""
+    m = sim.built.mj_model
+    return m.nq, m.nv, sim.index.n_rotors, bool(sim.index.carrier_free)
+
+
+def pack(st) -> jax.Array:
+    """SimState -> packed state x (nq + nv + 2 nr,)."""
+    d = st.data
+    return jnp.concatenate([d.qpos, d.qvel, st.pid.integral, st.pid.prev_error])
+
+
+def unpack(sim, x: jax.Array, template):
+    """Packed state -> SimState (the other fields from ``template``)."""
+    nq, nv, nr, _ = _layout(sim)
+    d = template.data.replace(qpos=x[:nq], qvel=x[nq:nq + nv])
+    return template._replace(data=d, pid=powerplant.PIDState(
+        integral=x[nq + nv:nq + nv + nr], prev_error=x[nq + nv + nr:]))
 
 
 def make_simulator(v: Vehicle) -> Simulator:

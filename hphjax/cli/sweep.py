@@ -33,8 +33,8 @@ from hphjax.cli import (
 )
 from hphjax.cli.stability import EXCITATION_DESTS
 from hphjax.config import ConfigError
-from hphjax.sweep import DIVERGED, STATUS
-from hphjax.sweep.store import CLAIM_TIMEOUT_S
+from hphjax.results import CLAIM_TIMEOUT_S
+from hphjax.verdicts import DIVERGED, STATUS
 
 CLAIM_TIMEOUT_TEXT = f"{CLAIM_TIMEOUT_S / 3600:g} h"
 

@@ -3,11 +3,12 @@
 One subpackage, split by concern:
 
 - `hphjax.sweep.grid`: the named parameters (``PARAMETERS``), axes, grids, validation and
-  the map from swept values to a `Design` (numpy only at import);
-- `hphjax.sweep.evaluate`: the per-cell analysis options and the compiled stages
-  (`Analysis`, `Evaluator`, `make_evaluator`, memory sizing);
+  the map from swept values to a `Design`;
+- `hphjax.sweep.options`: the per-cell analysis options (`Analysis`, `check_analysis`);
+- `hphjax.sweep.evaluate`: the compiled stages (`Evaluator`, `make_evaluator`, memory
+  sizing);
 - `hphjax.sweep.store`: the chunk store on disk (manifest, atomic writes, assembly,
-  `load`, `summary`; numpy only);
+  `load`, `summary`: numpy, nothing compiled);
 - `hphjax.sweep.run`: `run` (chunks -> store, resume, multi-process).
 
 Every name is re-exported here: ``from hphjax import sweep; sweep.run(...)``.
@@ -41,25 +42,18 @@ process p evaluates chunks k with k % P == p on its own devices and writes their
 the shared OUT folder; process 0 writes the manifest and assembles the results once every
 chunk file is present.
 
-Per-cell status (``STATUS``): ok, diverged (NaN/inf or runaway speed/rate), left the 10 m box
-(the Sikorsky box, centred on the start), not identified (N4SID returned NaN). A bad cell
+Per-cell status (``STATUS``, from `hphjax.verdicts`): ok, diverged (NaN/inf or runaway
+speed/rate), left the 10 m box (the Sikorsky box, centred on the start), not identified
+(N4SID returned NaN). A bad cell
 stays in its own vmap lane: its NaNs are replaced before identification and never reach
 another cell.
 """
 
 # the private helpers too: tests and other modules use them as ``sweep._name``
 from hphjax.sweep.evaluate import (  # noqa: F401
-    DIVERGED,
-    FLOQUET_VERDICT,
-    LEFT_BOX,
     MIN_BATCH,
-    NOT_IDENTIFIED,
-    OK,
-    STATUS,
-    Analysis,
     Evaluator,
     cell_bytes,
-    check_analysis,
     default_batch,
     floquet_steps,
     make_evaluator,
@@ -74,6 +68,7 @@ from hphjax.sweep.grid import (  # noqa: F401
     parse_axis,
     validate,
 )
+from hphjax.sweep.options import Analysis, check_analysis
 from hphjax.sweep.run import (  # noqa: F401
     _localise,
     _process_info,
@@ -103,6 +98,7 @@ from hphjax.sweep.store import (  # noqa: F401
     store_hash,
     summary,
 )
+from hphjax.verdicts import DIVERGED, FLOQUET_VERDICT, LEFT_BOX, NOT_IDENTIFIED, OK, STATUS
 
 __all__ = [
     "PARAMETERS", "Axis", "Grid", "make_grid", "parse_axis", "validate",

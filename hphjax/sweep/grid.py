@@ -1,6 +1,6 @@
 """Sweep grids: the named design parameters, their axes, the grid of cells, validation.
 
-Numpy only at import (JAX is imported lazily by `_apply_values`, the one traced piece).
+`_apply_values` is the one traced piece (numpy everywhere else).
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hphjax import params as params_lib
-from hphjax.config import ConfigError
+from hphjax.config import ConfigError, rotor_parent
 
 if TYPE_CHECKING:
-    from hphjax.sweep.evaluate import Analysis
+    from hphjax.sweep.options import Analysis
 
 
 # --------------------------------------------------------------------------- parameters
@@ -183,8 +183,6 @@ def make_grid(specs: Sequence[str | Axis], sampling: str = "factorial",
 def validate(grid: Grid, v, analysis: Analysis | None = None) -> None:
     """Check every grid value against its parameter's range and the vehicle; one-line
     `ConfigError` naming the parameter and the range. No JAX, no compute."""
-    from hphjax.config import rotor_parent
-
     nr = v.n_rotors
     h0 = None if analysis is None or not analysis.floquet else analysis.floquet_start_height
     if h0 is not None and not (v.env.ground_z < h0 <= 1000.0 and math.isfinite(h0)):

@@ -10,21 +10,18 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import jax
 import numpy as np
 
+from hphjax import config as config_lib
+from hphjax import results as results_lib
+from hphjax import rollout
+from hphjax._mjx import mjx
 from hphjax.config import ConfigError
 from hphjax.results import dumps
-from hphjax.sweep.evaluate import (
-    FLOQUET_VERDICT,
-    MIN_BATCH,
-    STATUS,
-    Analysis,
-    cell_bytes,
-    check_analysis,
-    default_batch,
-    make_evaluator,
-)
+from hphjax.sweep.evaluate import MIN_BATCH, cell_bytes, default_batch, make_evaluator
 from hphjax.sweep.grid import Grid, validate
+from hphjax.sweep.options import Analysis, check_analysis
 from hphjax.sweep.store import (
     FORMAT,
     STORE_HASH,
@@ -45,11 +42,10 @@ from hphjax.sweep.store import (
     try_claim,
     usable_chunk,
 )
+from hphjax.verdicts import FLOQUET_VERDICT, STATUS
 
 
 def _process_info() -> tuple[int, int]:
-    import jax
-
     return jax.process_index(), jax.process_count()
 
 
@@ -90,8 +86,6 @@ def run(v, grid: Grid, out: str | Path, analysis: Analysis = Analysis(), *,  # n
       ConfigError: a grid value or option out of range, a store that would not fit the
         disk or memory, an inconsistent store, ... (one line).
     """
-    import jax
-
     out = Path(out)
     check_analysis(analysis, v)
     _check_layout(batch, chunk_size)
@@ -116,14 +110,7 @@ def run(v, grid: Grid, out: str | Path, analysis: Analysis = Analysis(), *,  # n
 
 def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devices, fused,
          run_meta, wait_timeout, manifest_path, pid, nproc) -> SweepResult:
-    import jax
-
-    from hphjax import config as config_lib
-    from hphjax import results as results_lib
-
     if sim is None:
-        from hphjax import rollout
-
         sim = rollout.make_simulator(v)
     if nproc > 1:
         sim = _localise(sim)
@@ -310,10 +297,6 @@ def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devic
 def _localise(sim):
     """The simulator with its mjx.Model on this process's first device (``mjx.put_model``
     picks global device 0, which another process cannot address)."""
-    import jax
-
-    from hphjax._mjx import mjx
-
     dev = jax.local_devices()[0]
     leaves = [x for x in jax.tree.leaves(sim.built.mjx_model) if isinstance(x, jax.Array)]
     if all(x.is_fully_addressable for x in leaves):

@@ -23,7 +23,7 @@ Safety rules (tests/test_store.py):
   taken over, and so are claims of processes on another host (which cannot be checked)
   once `CLAIM_TIMEOUT_S` old, or at once with `claim_policy` ``force``.
 
-Numpy only: `load` and `summary` read a finished sweep without JAX.
+Numpy only: `load` and `summary` read a finished sweep without compiling anything.
 """
 
 from __future__ import annotations
@@ -45,9 +45,10 @@ from typing import Any
 import numpy as np
 
 from hphjax.config import ConfigError
-from hphjax.results import dumps
-from hphjax.sweep.evaluate import STATUS
+from hphjax.identification import VERDICTS_ID
+from hphjax.results import CLAIM_TIMEOUT_S, dumps
 from hphjax.sweep.grid import Grid
+from hphjax.verdicts import STATUS
 
 FORMAT = "hphjax-sweep/1"
 STORE_HASH = "store_hash"  # the array in every chunk file that binds it to its manifest
@@ -299,10 +300,6 @@ def _read_claim(path: Path):
         return None
 
 
-CLAIM_TIMEOUT_S = 3600.0
-"""s: a claim whose owner cannot be checked from here (a process on another host name, e.g.
-a container since restarted) is taken over once this old (its ``time``; the file's mtime
-where that is missing)."""
 _FORCE_CLAIMS = False  # `claim_policy`: take such claims over at once
 
 
@@ -702,8 +699,6 @@ def summary(res: SweepResult) -> dict:
     if "stable_id" in a:
         s["stable_identified_cells"] = int(np.sum(a["stable_id"]))
     if "verdict_xid" in a:
-        from hphjax.identification import VERDICTS_ID
-
         s["excited_verdicts"] = {n: int(np.sum(a["verdict_xid"] == c))
                                  for c, n in enumerate(VERDICTS_ID)}
     if "floquet_verdict" in a:
@@ -751,8 +746,6 @@ def cell_table(res: SweepResult) -> list[dict]:
         row["identified"] = ("unstable" if rid >= 1 else "stable") if np.isfinite(rid) else "-"
         row.update(rho_id=rid, sigma_id_per_s=sid)
         if "verdict_xid" in a:
-            from hphjax.identification import VERDICTS_ID
-
             row["identified_excited"] = VERDICTS_ID[int(np.asarray(a["verdict_xid"])[pick])]
             row.update(sigma_xid_per_s=get("sigma_xid"), sigma_xid_band_per_s=[
                 get("sigma_lo_xid"), get("sigma_hi_xid")], order_xid=get("order_xid"))
