@@ -25,7 +25,8 @@ Precision: the first use of this API turns on JAX's float64 (``jax_enable_x64``)
 CLI does, so that Python and CLI give the same numbers (orbit residuals of 1e-12,
 identification and eigenvalue derivatives need it). Set ``HPHJAX_FLOAT32=1`` before to keep
 float32; `floquet` then refuses with a message saying so. Attributes are imported lazily, so
-``import hphjax`` (and the CLI's start-up) stays cheap.
+``import hphjax`` (and the CLI's start-up) stays cheap; ``hphjax/__init__.pyi`` lists them, with
+their homes, for type checkers.
 """
 
 from __future__ import annotations

@@ -1,0 +1,51 @@
+"""Names of the public API (`hphjax/__init__.py` imports them lazily) for type checkers."""
+
+__version__: str
+
+from hphjax.api import configure as configure
+from hphjax.api import simulate as simulate
+from hphjax.api import simulator as simulator
+from hphjax.cli.sweep import ProgressBar as ProgressBar
+from hphjax.config import ConfigError as ConfigError
+from hphjax.config import Vehicle as Vehicle
+from hphjax.config import load as load_vehicle
+from hphjax.config import presets as presets
+from hphjax.design import Design as Design
+from hphjax.excitation import Excitation as Excitation
+from hphjax.excitation import experiment as excite
+from hphjax.gradients import sensitivity as sensitivity
+from hphjax.hover import TrimResult as TrimResult
+from hphjax.hover import trim as trim
+from hphjax.hover import trimmed_design as trimmed_design
+from hphjax.identification import IdentifyOptions as IdentifyOptions
+from hphjax.identification import identify as identify
+from hphjax.identification import identify_excited as identify_excited
+from hphjax.orbit import VERDICTS as VERDICTS
+from hphjax.orbit import FloquetResult as FloquetResult
+from hphjax.orbit import floquet as floquet
+from hphjax.orbit import period_steps as period_steps
+from hphjax.params import TABLE as PARAMETERS
+from hphjax.params import get_values as get_values
+from hphjax.params import parse as parse_params
+from hphjax.params import set_values as set_values
+from hphjax.rollout import Simulator as Simulator
+from hphjax.rollout import Trajectory as Trajectory
+from hphjax.rollout import make_simulator as make_simulator
+from hphjax.stability import match_exponents as match_exponents
+from hphjax.stability import spectral_radius as spectral_radius
+from hphjax.sweep import Analysis as Analysis
+from hphjax.sweep import load as load_sweep
+from hphjax.sweep import make_grid as make_grid
+from hphjax.sweep import run as run_sweep
+from hphjax.tuning import Constraints as Constraints
+from hphjax.tuning import tune as tune
+
+__all__ = [
+    "Analysis", "ConfigError", "Constraints", "Design", "Excitation", "FloquetResult",
+    "IdentifyOptions", "PARAMETERS", "ProgressBar", "Simulator", "Trajectory", "TrimResult",
+    "VERDICTS", "Vehicle", "configure", "excite", "floquet", "get_values", "identify",
+    "identify_excited", "load_sweep", "load_vehicle", "make_grid", "make_simulator",
+    "match_exponents", "parse_params", "period_steps", "presets", "run_sweep", "sensitivity",
+    "set_values", "simulate", "simulator", "spectral_radius", "trim", "trimmed_design",
+    "tune",
+]
