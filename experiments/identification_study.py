@@ -608,7 +608,7 @@ def main(argv=None) -> int:
     setup(args)
     import jax
 
-    from hphjax.sweep.evaluate import check_analysis
+    from hphjax.sweep.options import check_analysis
 
     try:  # --exc (after setup: hphjax is imported once JAX's devices are configured)
         exc = exc_overrides(args.exc)
