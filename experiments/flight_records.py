@@ -88,7 +88,8 @@ def parse(argv=None):
 
 
 def _vehicle(name: str, sets: list[str]):
-    from hphjax import config, rider
+    from hphjax import rider
+    from hphjax.vehicle import config
 
     v, board = rider.on_board(config.load(preset=name, overrides=sets))
     return v, board
@@ -436,7 +437,8 @@ def main(argv=None) -> dict:
     logging.basicConfig(level=logging.WARNING, format="[flight_records] %(message)s")
     log.setLevel(logging.INFO)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from hphjax import cli, config
+    from hphjax import cli
+    from hphjax.vehicle import config
 
     out = Path(a.out or (ROOT / ("runs/flight_records_smoke" if a.smoke
                                  else "experiments/results/flight_records")))

@@ -105,8 +105,9 @@ def _log(msg):
 def fd_floquet(args) -> dict:
     jax = _setup_jax()
 
-    from hphjax import config, orbit, rollout
     from hphjax import gradients as G
+    from hphjax import orbit, rollout
+    from hphjax.vehicle import config
 
     sets = BASE_SETS + (["sim.dt=0.01"] if args.smoke else [])
     cases = {"baseline": [], "dihedral_-5": ["rotors.all.dihedral_deg=-5"]}
@@ -191,8 +192,9 @@ def fd_floquet_md(res: dict) -> str:
 def fd_sysid(args) -> dict:
     jax = _setup_jax()
 
-    from hphjax import config, rollout, sysid
     from hphjax import gradients as G
+    from hphjax import rollout, sysid
+    from hphjax.vehicle import config
 
     dur = 10.0 if args.smoke else 50.0
     spin = 2.0 if args.smoke else 5.0
@@ -280,8 +282,9 @@ def scan(args) -> dict:
     jax = _setup_jax()
     import jax.numpy as jnp
 
-    from hphjax import config, rollout
     from hphjax import gradients as G
+    from hphjax import rollout
+    from hphjax.vehicle import config
 
     dur = 10.0 if args.smoke else 50.0
     n = 9 if args.smoke else 41
@@ -360,8 +363,9 @@ def child(cfg: dict) -> dict:
     jax = _setup_jax()
     import jax.numpy as jnp
 
-    from hphjax import config, orbit, rollout
     from hphjax import gradients as G
+    from hphjax import orbit, rollout
+    from hphjax.vehicle import config
 
     sets = BASE_SETS + cfg.get("sets", [])
     v = config.load("gamera", overrides=sets)

@@ -132,7 +132,8 @@ def quasi_steady_rate(sim, props, settled) -> float:
 
 
 def run_model(inflow: str, args) -> dict:
-    from hphjax import config, rollout
+    from hphjax import rollout
+    from hphjax.vehicle import config
 
     t0 = time.perf_counter()
     for ground in ("false", "true"):

@@ -213,8 +213,9 @@ def reidentify(ev, a: dict, opts, batch: int | None = None) -> dict:
 def run_study(name: str, args, out: Path) -> dict:
     import dataclasses
 
-    from hphjax import ProgressBar, config, sweep
+    from hphjax import ProgressBar, sweep
     from hphjax.sweep.evaluate import make_evaluator
+    from hphjax.vehicle import config
 
     spec = STUDIES[name]
     sets = [*spec["sets"], *args.set]
@@ -340,8 +341,9 @@ def direct_study(name: str, args, out: Path) -> dict:
     import jax
     import jax.numpy as jnp
 
-    from hphjax import config, excitation, identification, orbit
+    from hphjax import excitation, identification, orbit
     from hphjax.sweep.grid import _apply_values
+    from hphjax.vehicle import config
 
     spec = STUDIES[name]
     names = tuple(q for q, _, _ in spec["axes"])
@@ -548,8 +550,9 @@ def checks(args) -> dict:
     import jax
     import jax.numpy as jnp
 
-    from hphjax import config, excitation, identification, orbit, rollout
+    from hphjax import excitation, identification, orbit, rollout
     from hphjax.sweep.grid import _apply_values
+    from hphjax.vehicle import config
 
     sets = ["ground.enabled=false"] + (["sim.dt=0.01"] if args.smoke else [])
     v = config.load(preset="gamera", overrides=sets)

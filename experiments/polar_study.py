@@ -2,7 +2,7 @@
 
 The thesis's airfoil (Table 4.1: Cl_alpha 6.45 /rad through alpha = 0, Cd = 0.01216 + 0.013
 Cl^2; eq. 2.41, 2.44) against NeuralFoil tables of Eppler 387 (the FSTR's Gamera blade, Table
-3.2), NACA 0012 and the DAE-11/21/31 sections of the Daedalus HPA (`hphjax.polars`). One
+3.2), NACA 0012 and the DAE-11/21/31 sections of the Daedalus HPA (`hphjax.vehicle.polars`). One
 Gamera rotor (R 6.5 m, c 1 m, 2 blades, no twist, 20 RPM) on the ``test_stand`` preset:
 
 - CT-CP curves over the collective at z/R = 2 and at Gamera's hover height z/R = 0.1;
@@ -12,9 +12,10 @@ Gamera rotor (R 6.5 m, c 1 m, 2 blades, no twist, 20 RPM) on the ``test_stand`` 
   thesis's 5 deg collective.
 
 Each polar is run three ways: hphjax with the thesis's inflow (eq. 2.50, which takes the
-table's fitted lift slope and zero-lift angle, at theta - alpha0: `hphjax.polars`), hphjax with the
-uniform inflow (eq. 2.49, iterated on the rotor's own thrust: consistent with any table), and
-the independent numpy BEMT of experiments/validation.py (annulus momentum with the table).
+table's fitted lift slope and zero-lift angle, at theta - alpha0: `hphjax.vehicle.polars`),
+hphjax with the uniform inflow (eq. 2.49, iterated on the rotor's own thrust: consistent with
+any table), and the independent numpy BEMT of experiments/validation.py (annulus momentum with
+the table).
 
     python experiments/polar_study.py --out experiments/results/polars [--smoke]
 """
@@ -48,7 +49,7 @@ def _validation_module():
 
 
 def _vehicle(polar: str | None, inflow: str, oge: bool, reynolds: float):
-    from hphjax import config
+    from hphjax.vehicle import config
 
     sets = [f'aero.inflow="{inflow}"', f"powerplant.rpm={RPM}"]
     if oge:
@@ -71,7 +72,8 @@ def _hover_point(pitch: np.ndarray, thrust: np.ndarray, power: np.ndarray,
 
 
 def run(args) -> dict:
-    from hphjax import config, model, polars
+    from hphjax import model
+    from hphjax.vehicle import config, polars
 
     V = _validation_module()
     stand = config.load(preset="test_stand")
@@ -229,8 +231,8 @@ def main(argv=None) -> int:
         d = json.loads((Path(args.out) / "polar_study.json").read_text())
         print(f"wrote {figure(d, Path(args.out) / d['figure'])}")
         return 0
-    from hphjax import polars
     from hphjax.api import configure
+    from hphjax.vehicle import polars
 
     configure(True)
     out = Path(args.out)

@@ -223,7 +223,8 @@ def setup(args) -> None:
 
 
 def run_study(name: str, spec: dict, n: int, floquet: bool, args, out: Path) -> dict:
-    from hphjax import ProgressBar, config, plots_sweep, sweep
+    from hphjax import ProgressBar, plots_sweep, sweep
+    from hphjax.vehicle import config
 
     sets = [*spec["sets"], *args.set]
     if args.smoke and spec["preset"] == "gamera":

@@ -77,9 +77,10 @@ def main(argv=None) -> int:
     cli.setup_jax(True)
     import jax
 
-    from hphjax import config, linearize, plots, rollout
     from hphjax import gradients as G
+    from hphjax import linearize, plots, rollout
     from hphjax import tuning as tune
+    from hphjax.vehicle import config
 
     # ---------------------------------------------------------------- 1. tune (the CLI)
     t0 = time.perf_counter()

@@ -14,7 +14,7 @@ Per case a collective sweep gives CT-CP curves from:
    (eq. 2.41, 2.44) and the thesis's inflow (eq. 2.50), 10 elements per blade, kG on the
    inflow (eq. 2.55);
 2. ``hphjax_neuralfoil``: the same with the stored NeuralFoil table of the rig's airfoil
-   (`hphjax.polars`; naca0012, e387); eq. 2.50 takes the inflow from the table's fitted
+   (`hphjax.vehicle.polars`; naca0012, e387); eq. 2.50 takes the inflow from the table's fitted
    lift slope and zero-lift angle (evaluated at theta - alpha0, `hphjax.aero.bemt`), so also
    ``hphjax_neuralfoil_uniform``: the table with the uniform inflow (eq. 2.49, iterated on the
    rotor's own thrust, consistent with any polar);
@@ -237,7 +237,7 @@ def _at_ct(ct: list, cp: list, probe: float) -> float | None:
 
 
 def run_case(name: str, spec: dict, pitches: np.ndarray, n_annuli: int) -> dict:
-    from hphjax import config, polars
+    from hphjax.vehicle import config, polars
 
     v = config.load(preset=spec["preset"])
     r = v.rotors[0]
@@ -362,7 +362,7 @@ def main(argv=None) -> int:
         print(f"[validation] {name}", file=sys.stderr)
         results[name] = run_case(name, CASES[name], pitches, args.annuli)
     fig = figure(results, out / "validation_ct_cp.png")
-    from hphjax import polars
+    from hphjax.vehicle import polars
 
     report = {
         "experiment": "validation", "smoke": args.smoke,

@@ -85,7 +85,8 @@ def element_study(a) -> dict:
     import jax.numpy as jnp
     import numpy as np
 
-    from hphjax import aero, config, model
+    from hphjax import aero, model
+    from hphjax.vehicle import config
 
     base = config.load_dict("test_stand")
     proto = dict(base["rotors"][0])

@@ -6,10 +6,6 @@ from hphjax.api import configure as configure
 from hphjax.api import simulate as simulate
 from hphjax.api import simulator as simulator
 from hphjax.cli.sweep import ProgressBar as ProgressBar
-from hphjax.config import ConfigError as ConfigError
-from hphjax.config import Vehicle as Vehicle
-from hphjax.config import load as load_vehicle
-from hphjax.config import presets as presets
 from hphjax.design import Design as Design
 from hphjax.excitation import Excitation as Excitation
 from hphjax.excitation import experiment as excite
@@ -24,10 +20,6 @@ from hphjax.orbit import VERDICTS as VERDICTS
 from hphjax.orbit import FloquetResult as FloquetResult
 from hphjax.orbit import floquet as floquet
 from hphjax.orbit import period_steps as period_steps
-from hphjax.params import TABLE as PARAMETERS
-from hphjax.params import get_values as get_values
-from hphjax.params import parse as parse_params
-from hphjax.params import set_values as set_values
 from hphjax.rollout import Simulator as Simulator
 from hphjax.rollout import Trajectory as Trajectory
 from hphjax.rollout import make_simulator as make_simulator
@@ -39,6 +31,14 @@ from hphjax.sweep import make_grid as make_grid
 from hphjax.sweep import run as run_sweep
 from hphjax.tuning import Constraints as Constraints
 from hphjax.tuning import tune as tune
+from hphjax.vehicle.config import ConfigError as ConfigError
+from hphjax.vehicle.config import Vehicle as Vehicle
+from hphjax.vehicle.config import load as load_vehicle
+from hphjax.vehicle.config import presets as presets
+from hphjax.vehicle.params import TABLE as PARAMETERS
+from hphjax.vehicle.params import get_values as get_values
+from hphjax.vehicle.params import parse as parse_params
+from hphjax.vehicle.params import set_values as set_values
 
 __all__ = [
     "Analysis", "ConfigError", "Constraints", "Design", "Excitation", "FloquetResult",

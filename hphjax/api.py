@@ -13,9 +13,9 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from hphjax import config
 from hphjax.design import Design
 from hphjax.rollout import Simulator, Trajectory, make_simulator
+from hphjax.vehicle import config
 
 
 def split_host_devices(n: int | None) -> None:

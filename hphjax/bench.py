@@ -666,7 +666,7 @@ def scaling(vehicle, batches: Sequence[int] = (1, 4, 16, 64), steps: int = 1000,
 
 def with_elements(vehicle, n: int):
     """The vehicle with ``--set rotors.all.n_elements=n`` applied (validated, rebuilt)."""
-    from hphjax import config
+    from hphjax.vehicle import config
 
     d = config.apply_overrides(config.to_dict(vehicle), [f"rotors.all.n_elements={int(n)}"])
     return config.vehicle_from_dict(d)

@@ -24,8 +24,8 @@ import numpy as np
 
 from hphjax import rider as rider_lib
 from hphjax._mjx import mjx
-from hphjax.config import Vehicle, rotor_rpm
 from hphjax.model import Index, mount_pose, rotor_mass_properties
+from hphjax.vehicle.config import Vehicle, rotor_rpm
 
 
 @jax.tree_util.register_dataclass

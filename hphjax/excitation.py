@@ -65,8 +65,8 @@ import numpy as np
 
 from hphjax import hover as trim_lib
 from hphjax import orbit
-from hphjax.config import ConfigError, rotor_rpm
 from hphjax.design import Design
+from hphjax.vehicle.config import ConfigError, rotor_rpm
 
 __all__ = ["CHANNELS", "OUTPUTS", "Excitation", "channel_scale", "experiment",
            "input_matrix", "linearity", "signals"]

@@ -16,7 +16,7 @@ forward and reverse derivatives):
   tangents), so memory is that of the forward pass; ``jax.grad`` through
   `hphjax.orbit.floquet` gives the same numbers in reverse mode.
 
-Design parameters are named at the user edge by the one table, `hphjax.params` (re-exported
+Design parameters are named at the user edge by the one table, `hphjax.vehicle.params` (re-exported
 here: `PARAMS`, `parse_params`, `get_values`, `set_values`, `config_overrides`). An "every
 rotor" parameter *sets* every target rotor's value (like ``rotors.all.x=v``).
 
@@ -44,12 +44,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from hphjax import orbit as orbit_lib
-from hphjax import params as params_lib
 from hphjax import stability
 from hphjax import sysid as sysid_lib
-from hphjax.config import ConfigError
 from hphjax.design import Design
 from hphjax.rollout import Simulator
+from hphjax.vehicle import params as params_lib
+from hphjax.vehicle.config import ConfigError
 
 __all__ = [
     "PARAMS",
@@ -75,7 +75,7 @@ __all__ = [
     "value_and_jacfwd",
 ]
 
-# The parameter table, its selection and setter live in `hphjax.params` (one home);
+# The parameter table, its selection and setter live in `hphjax.vehicle.params` (one home);
 # re-exported here for the gradient API.
 Param = params_lib.Param
 PARAMS = params_lib.TABLE
@@ -85,7 +85,7 @@ config_overrides = params_lib.config_overrides
 
 
 def parse_params(spec: str | Sequence[str], vehicle_or_n) -> tuple[Param, ...]:
-    """``"dihedral_deg,carrier_z_m,pitch_scale.0"`` -> Params (`hphjax.params.parse`)."""
+    """``"dihedral_deg,carrier_z_m,pitch_scale.0"`` -> Params (`hphjax.vehicle.params.parse`)."""
     return params_lib.parse(spec, vehicle_or_n)
 
 

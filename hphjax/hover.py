@@ -46,8 +46,8 @@ from hphjax import aero, ground_contact
 from hphjax._mjx import mjx
 from hphjax.aero import inflow_dynamic
 from hphjax.aero.ground import ground_factor
-from hphjax.config import ConfigError
 from hphjax.design import Design
+from hphjax.vehicle.config import ConfigError
 
 FREE = ("height", "collective", "rpm", "none")
 

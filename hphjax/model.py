@@ -53,7 +53,7 @@ import mujoco
 import numpy as np
 
 from hphjax._mjx import mjx
-from hphjax.config import ConfigError, Rotor, Vehicle, rotor_parent, validate
+from hphjax.vehicle.config import ConfigError, Rotor, Vehicle, rotor_parent, validate
 
 
 @dataclasses.dataclass(frozen=True)

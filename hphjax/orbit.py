@@ -51,10 +51,10 @@ import numpy as np
 
 from hphjax import hover as trim_lib
 from hphjax import stability, sysid
-from hphjax.config import ConfigError, rotor_rpm
 from hphjax.design import Design
 from hphjax.integrate import quat_exp, quat_mul
 from hphjax.rollout import _layout, pack, unpack
+from hphjax.vehicle.config import ConfigError, rotor_rpm
 
 VERDICTS = ("stable", "neutral", "unstable", "no-trim")
 """Verdict codes 0..3 of `FloquetResult.verdict`; "no-trim": no periodic orbit was found."""

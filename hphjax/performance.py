@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from hphjax import aero, model
-from hphjax.config import SPEED_OF_SOUND, ConfigError, Vehicle
+from hphjax.vehicle.config import SPEED_OF_SOUND, ConfigError, Vehicle
 
 
 def hover_performance(v: Vehicle, rotor: int = 0, rpm: float | None = None,

@@ -31,8 +31,8 @@ from hphjax import aero, ground_contact, pilot, rider
 from hphjax._mjx import mjx
 from hphjax._mjx import smooth as mjx_smooth  # solve_m (not re-exported by mjx)
 from hphjax.aero import inflow_dynamic
-from hphjax.config import ConfigError, Vehicle
 from hphjax.integrate import integrate_qpos
+from hphjax.vehicle.config import ConfigError, Vehicle
 
 
 @dataclasses.dataclass(frozen=True)

@@ -74,7 +74,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax.config import ConfigError, rotor_rpm, validate
+from hphjax.vehicle.config import ConfigError, rotor_rpm, validate
 
 # (a, b0, b1, b2) of (R1), AeroSandbox aerosandbox/library/power_human.py
 POWER_HUMAN = {
@@ -288,7 +288,7 @@ def on_board(v):
 
     Returns (vehicle, summary): the vehicle whose carrier is frame + rider (mass, COM height,
     inertia) with every carrier-mounted hub moved by -G_xy, and a dict of what was added.
-    Raises `hphjax.config.ConfigError` where ``rider.mass`` is not stated (None).
+    Raises `hphjax.vehicle.config.ConfigError` where ``rider.mass`` is not stated (None).
     """
     r = v.rider
     if r.mass is None:

@@ -31,10 +31,10 @@ from hphjax import hover as trim_lib
 from hphjax._mjx import mjx
 from hphjax.aero import inflow_dynamic
 from hphjax.aero.bemt import AeroOptions, ElementProps
-from hphjax.config import Vehicle
 from hphjax.design import Design
 from hphjax.integrate import integrate_qpos
 from hphjax.model import Built, build
+from hphjax.vehicle.config import Vehicle
 
 
 class SimState(NamedTuple):

@@ -38,9 +38,9 @@ import optax
 
 from hphjax import gradients as G
 from hphjax import orbit as orbit_lib
-from hphjax import params as params_lib
 from hphjax.design import Design
 from hphjax.rollout import Simulator
+from hphjax.vehicle import params as params_lib
 
 OBJECTIVES = ("smooth_radius", "radius")
 PATHS = ("floquet", "sysid")
@@ -54,7 +54,7 @@ DEFAULT_POWER_BUDGET_W = 700.0
 DEFAULT_MIN_HOVER_HEIGHT_M = 3.0
 
 # normalised coordinates: one unit of the optimiser is this step of the parameter (the
-# table's tuning scale, `hphjax.params`)
+# table's tuning scale, `hphjax.vehicle.params`)
 TUNE_SCALES = {name: p.tune_scale for name, p in params_lib.TABLE.items()}
 
 

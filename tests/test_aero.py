@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from hphjax import aero, config, model
+from hphjax import aero, model
+from hphjax.vehicle import config
 
 # --------------------------------------------------------------------------- tolerances
 # package vs independent numpy BEMT: the acceptance bound asked for (same discretisation, so
@@ -51,7 +52,7 @@ CHORD = 1.0
 CL_ALPHA = 6.45
 CD0 = 0.01216
 K_POLAR = 0.013
-CD90 = 1.98  # flat-plate broadside drag of the stall model (hphjax.config.Airfoil)
+CD90 = 1.98  # flat-plate broadside drag of the stall model (hphjax.vehicle.config.Airfoil)
 CL_MAX = 1.4  # gamera preset
 OGE = 1e3  # z/R "out of ground effect"
 NO_STALL = "rotors.all.airfoil.cl_max=100.0"  # stall angle 15.5 rad: linear Cl everywhere

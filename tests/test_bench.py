@@ -17,10 +17,11 @@ import numpy as np
 import pytest
 from shapes import TINY, cli_sets
 
-from hphjax import aero, bench, cli, config, rollout
+from hphjax import aero, bench, cli, rollout
 from hphjax import bench_peers as bp
 from hphjax._mjx import mjx
 from hphjax.aero import bemt
+from hphjax.vehicle import config
 
 # numpy vs XLA on the same float64 formulas: operation order and libm (arctan2, exp, sqrt,
 # arccos) differ by a few ulp, so element forces agree to ~1e-15 relative; 1e-12 of the

@@ -17,8 +17,9 @@ import pytest
 import scipy.linalg
 from scipy.optimize import curve_fit
 
-from hphjax import aero, config, model, rollout
+from hphjax import aero, model, rollout
 from hphjax._mjx import mjx
+from hphjax.vehicle import config
 
 OMEGA = 20.0 * 2 * math.pi / 60  # rad/s, the test-stand speed (Gamera's 20 RPM)
 K_BETA = 3000.0  # N m/rad: lambda_beta = 3.96 for the Gamera blade (I_beta = 46.7 kg m^2)

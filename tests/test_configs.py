@@ -18,8 +18,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from hphjax import aero, config, design, model
-from hphjax.config import ConfigError
+from hphjax import aero, design, model
+from hphjax.vehicle import config
+from hphjax.vehicle.config import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ROOT / "experiments" / "configs"

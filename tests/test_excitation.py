@@ -14,7 +14,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hphjax import config, excitation, orbit
+from hphjax import excitation, orbit
+from hphjax.vehicle import config
 
 
 def test_prbs_is_plus_minus_one_held_and_seeded_per_record():

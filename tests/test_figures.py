@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 from shapes import cli_sets
 
-from hphjax import cli, config, performance, plots, plots_sweep, report_text, summary
+from hphjax import cli, performance, plots, plots_sweep, report_text, summary
 from hphjax.cli import free_folder
+from hphjax.vehicle import config
 
 
 def _trajectory(n=101, nr=4, roll_noise=1e-15):

@@ -1,6 +1,6 @@
-"""Blade geometry by radial stations and laws: `hphjax.config.Geometry`.
+"""Blade geometry by radial stations and laws: `hphjax.vehicle.config.Geometry`.
 
-References, each independent of `hphjax.config.resolve_geometry`:
+References, each independent of `hphjax.vehicle.config.resolve_geometry`:
 - the per-element form of the same blade, computed here from the laws at the element centres
   (a tapered, twisted rotor by stations, by laws and per element gives the same loads);
 - SciPy's PchipInterpolator and CubicSpline(bc_type="natural") for the interpolants;
@@ -23,8 +23,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hphjax import aero, config, model
-from hphjax.config import ConfigError
+from hphjax import aero, model
+from hphjax.vehicle import config
+from hphjax.vehicle.config import ConfigError
 from hphjax.verification import richardson
 
 X0, C_ROOT, TAPER, TH75, TWIST = 0.15, 0.2, 0.5, 7.0, -8.0  # the test blade

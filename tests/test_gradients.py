@@ -15,8 +15,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hphjax import config, linearize, rollout
 from hphjax import gradients as G
+from hphjax import linearize, rollout
+from hphjax.vehicle import config
 
 VARY = "dihedral_deg,pitch_scale"
 # float64 central differences of a converged Floquet pipeline (h = 1e-4 x reference):

@@ -14,8 +14,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from hphjax import config, ground_contact, model, rollout
+from hphjax import ground_contact, model, rollout
 from hphjax._mjx import mjx
+from hphjax.vehicle import config
 
 # The drop tests use a small Gamera (2 elements per blade: same 5 contact points, cheaper)
 # with a sharp smoothing s = 0.5 mm, so that the rest penetration d = W / (n k) = 2.9 mm is

@@ -22,8 +22,9 @@ import numpy as np
 import pytest
 from shapes import TINY, cli_sets
 
-from hphjax import api, config, excitation, identification, orbit, rollout, stability, sweep, sysid
+from hphjax import api, excitation, identification, orbit, rollout, stability, sweep, sysid
 from hphjax.sweep.grid import _apply_values
+from hphjax.vehicle import config
 
 DT = 0.5
 # eigenvalues: an unstable real mode 1.04, a stable pair 0.8 e^{+-0.6 i}

@@ -25,8 +25,9 @@ import pytest
 from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
-from hphjax import cli, config, model, results
-from hphjax.config import ConfigError
+from hphjax import cli, model, results
+from hphjax.vehicle import config
+from hphjax.vehicle.config import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 PRESET_DIR = ROOT / "hphjax" / "presets"  # the shipped presets, one TOML each

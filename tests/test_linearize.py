@@ -10,7 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hphjax import config, linearize, orbit, rollout
+from hphjax import linearize, orbit, rollout
+from hphjax.vehicle import config
 
 # float64 central differences of a smooth 75-step map: truncation + round-off ~1e-7
 FD_TOL = 1e-5

@@ -2,7 +2,7 @@
 
 The coupled flights use the Gamera with ``shapes.TINY``'s blades (3 elements per blade, the
 same blade mass) on the ground at the preset's dt = 5 ms: the explicit contact damper needs
-c dt / m_point < 2 (`hphjax.config.Ground`), i.e. dt < 7.5 ms here, so TINY's 20 ms would
+c dt / m_point < 2 (`hphjax.vehicle.config.Ground`), i.e. dt < 7.5 ms here, so TINY's 20 ms would
 bounce off the ground. The PID path is checked on ``shapes.TINY`` itself."""
 
 from __future__ import annotations
@@ -26,7 +26,8 @@ from hypothesis import strategies as st
 from shapes import TINY, cli_sets
 
 import hphjax.cli.mission
-from hphjax import cli, config, mission, model, pilot, rider, rollout
+from hphjax import cli, mission, model, pilot, rider, rollout
+from hphjax.vehicle import config
 
 DUR = 4.0  # s: spin-up, settling onto the ground, liftoff, climb
 BLADES = [s for s in TINY if s.startswith("rotors.")]  # TINY's 3 elements per blade

@@ -30,7 +30,7 @@ def test_the_table_covers_the_promised_places():
     files = {m.file for m in MC.MUTATIONS}
     for f in ("hphjax/aero/bemt.py", "hphjax/aero/ground.py", "hphjax/powerplant.py",
               "hphjax/orbit.py", "hphjax/sysid.py", "hphjax/excitation.py",
-              "hphjax/sweep/store.py", "hphjax/config.py", "hphjax/sweep/grid.py"):
+              "hphjax/sweep/store.py", "hphjax/vehicle/config.py", "hphjax/sweep/grid.py"):
         assert f in files, f
 
 

@@ -1,4 +1,4 @@
-"""NeuralFoil polar tables (`hphjax.polars`) and the tabulated-airfoil BEMT path.
+"""NeuralFoil polar tables (`hphjax.vehicle.polars`) and the tabulated-airfoil BEMT path.
 
 References: NeuralFoil itself (recomputed when installed, the version that built the tables),
 NeuralFoil's values at off-grid points stored with each table (provenance in the JSON), and
@@ -16,7 +16,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hphjax import aero, config, model, polars
+from hphjax import aero, model
+from hphjax.vehicle import config, polars
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPECTED = {"e387", "naca0012", "dae11", "dae21", "dae31"}

@@ -8,8 +8,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from hphjax import config, rollout
+from hphjax import rollout
 from hphjax._mjx import mjx
+from hphjax.vehicle import config
 
 # Same MJCF, same applied forces, float64: MJX and C differ only by floating-point order of
 # operations, amplified by the (unstable-ish) free-flight dynamics over 1000 steps.

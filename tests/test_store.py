@@ -30,9 +30,10 @@ from shapes import cli_sets
 from test_sweep import ANALYSIS, CLI_ARGS, ENV, GRID, ROOT, SETS, _assert_same
 
 from hphjax import cli as cli_mod
-from hphjax import config, sweep
-from hphjax.config import ConfigError
+from hphjax import sweep
 from hphjax.sweep import store
+from hphjax.vehicle import config
+from hphjax.vehicle.config import ConfigError
 
 GRID_B = ["dihedral_deg=-2:2:3", "carrier_z_m=-0.5,0.5"]  # same names, other values
 

@@ -30,8 +30,9 @@ import pytest
 from shapes import TINY, cli_sets
 
 from hphjax import cli as cli_mod
-from hphjax import config, plots_sweep, rollout, sweep
-from hphjax.config import ConfigError
+from hphjax import plots_sweep, rollout, sweep
+from hphjax.vehicle import config
+from hphjax.vehicle.config import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT)}

@@ -21,9 +21,10 @@ import numpy as np
 import pytest
 from shapes import TINY, cli_sets
 
-from hphjax import cli, config
+from hphjax import cli
 from hphjax import gradients as G
 from hphjax import tuning as tune
+from hphjax.vehicle import config
 
 UNSTABLE = [*TINY, "rotors.all.dihedral_deg=-2"]
 VARY = "dihedral_deg,pitch_scale"

@@ -50,7 +50,7 @@ def test_numpy_bemt_reproduces_the_closed_form_inflow_at_small_angles():
 @pytest.mark.parametrize("preset,rpm,zr", [("test_stand_getr", 82.0, 2.0),
                                            ("test_stand_fstr", 18.0, 0.1)])
 def test_numpy_bemt_matches_hphjax_at_the_same_stations(preset, rpm, zr):
-    from hphjax import config
+    from hphjax.vehicle import config
 
     V = _validation()
     v = config.load(preset=preset)
@@ -79,7 +79,7 @@ def test_committed_validation_results_are_current_and_consistent():
                     (name, probe)
     # the numpy curves of one case recomputed from the script give the committed numbers
     c = d["cases"]["fstr_z01"]
-    from hphjax import config
+    from hphjax.vehicle import config
 
     v = config.load(preset=c["preset"])
     af = v.rotors[0].airfoil

@@ -29,8 +29,8 @@ import numpy as np
 from hphjax import vec3
 from hphjax._mjx import mjx
 from hphjax.aero.bemt import AeroOptions, ElementProps, element_forces
-from hphjax.config import Vehicle
 from hphjax.model import Index
+from hphjax.vehicle.config import Vehicle
 
 
 def options(v: Vehicle) -> AeroOptions:

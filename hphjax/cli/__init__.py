@@ -46,7 +46,7 @@ if Path(sys.argv[0] if sys.argv else "").name in ("hphjax", "-m") and \
         threading.current_thread() is threading.main_thread():
     signal.signal(signal.SIGINT, _quit_while_loading)
 
-from hphjax.config import INFLOW_MODELS, ConfigError  # noqa: E402 - after the handler
+from hphjax.vehicle.config import INFLOW_MODELS, ConfigError  # noqa: E402 - after the handler
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -203,7 +203,7 @@ def free_folder(base: Path) -> Path:
 
 
 def load_vehicle(args):
-    from hphjax import config
+    from hphjax.vehicle import config
 
     if not args.preset and not args.config:
         args.preset = "gamera"
@@ -240,8 +240,8 @@ def check_initial_trim(sim, design, result: dict | None = None) -> None:
 
 
 def cmd_simulate(args) -> dict:
-    from hphjax import config as config_lib
     from hphjax import plots, results, rollout, summary
+    from hphjax.vehicle import config as config_lib
 
     if args.duration is not None:
         args.set = [*args.set, f"sim.duration={args.duration}"]
@@ -310,7 +310,7 @@ def cmd_performance(args) -> dict:
                                         height_ratio=args.height_ratio, climb=args.climb)
     if args.out:
         from hphjax import plots
-        from hphjax.config import to_dict
+        from hphjax.vehicle.config import to_dict
 
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -353,7 +353,8 @@ def cmd_export_mjcf(args) -> dict:
 
 
 def cmd_presets(args) -> dict:
-    from hphjax import config, report_text
+    from hphjax import report_text
+    from hphjax.vehicle import config
 
     names = config.presets()
     return {"presets": names,

@@ -18,7 +18,7 @@ import sys
 
 from hphjax.cli import add_vehicle_args, load_vehicle, progress, setup_jax
 from hphjax.cli.sweep import _host_devices  # one home: the sweep's --host-devices
-from hphjax.config import ConfigError
+from hphjax.vehicle.config import ConfigError
 
 MAX_HOST_DEVICES = 1024
 
@@ -106,7 +106,7 @@ def cmd_bench(args) -> dict:
         make_grid(args.map_grid)  # the text, one line
     mv = None
     if args.map_set:
-        from hphjax import config
+        from hphjax.vehicle import config
 
         mv = config.vehicle_from_dict(config.apply_overrides(config.to_dict(v), args.map_set))
     _host_devices(args.host_devices if args.sharded else 1)
@@ -196,7 +196,7 @@ def register(sub) -> None:
                    help="steps per period (default: the rotor period)")
     g.add_argument("--grad-cells", type=int, default=2, help="cells of the gradient suite")
     g.add_argument("--grad-params", default="dihedral_deg",
-                   help="design parameters of the gradient (hphjax.params names)")
+                   help="design parameters of the gradient (hphjax.vehicle.params names)")
     g = s.add_argument_group("scaling")
     g.add_argument("--elements", default="", help="elements per blade, e.g. 5,10,20")
     g.add_argument("--scale-steps", default="", help="steps, e.g. 500,1000,2000")

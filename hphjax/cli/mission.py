@@ -26,7 +26,7 @@ import tomllib
 from pathlib import Path
 
 from hphjax.cli import add_vehicle_args, load_vehicle, progress, setup_jax
-from hphjax.config import ConfigError
+from hphjax.vehicle.config import ConfigError
 
 
 def _rider_overrides(path: str) -> list[str]:
@@ -134,8 +134,8 @@ def cmd_mission(args) -> dict:
     setup_jax(not args.float32)
     import jax
 
-    from hphjax import config as config_lib
     from hphjax import mission, plots_mission, rollout
+    from hphjax.vehicle import config as config_lib
 
     rules = mission.PrizeRules(
         height=args.prize_height if args.prize_height is not None else 3.0,

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hphjax.config import ConfigError
+from hphjax.vehicle.config import ConfigError
 
 BACKENDS = ("egl", "osmesa")
 
@@ -217,7 +217,8 @@ def write_animation(frames: list[np.ndarray], path: Path, fps: float,
 
 def _load(args):
     """Vehicle and (optional) trajectory from the arguments."""
-    from hphjax import cli, config, results
+    from hphjax import cli, results
+    from hphjax.vehicle import config
 
     tr = None
     if args.results:

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 
-from hphjax import config
 from hphjax import results as results_lib
 from hphjax.cli import (
     EXCITATION_FLAGS,
@@ -25,7 +24,8 @@ from hphjax.cli import (
     progress,
     setup_jax,
 )
-from hphjax.config import ConfigError
+from hphjax.vehicle import config
+from hphjax.vehicle.config import ConfigError
 
 EXCITATION_DESTS = ("exc_amplitude", "exc_periods", "exc_records", "exc_unpaired",
                     "exc_samples_per_period", "exc_hold", "exc_start", "xid_max_order",

@@ -32,8 +32,8 @@ from hphjax.cli import (
     setup_jax,
 )
 from hphjax.cli.stability import EXCITATION_DESTS
-from hphjax.config import ConfigError
 from hphjax.results import CLAIM_TIMEOUT_S
+from hphjax.vehicle.config import ConfigError
 from hphjax.verdicts import DIVERGED, STATUS
 
 CLAIM_TIMEOUT_TEXT = f"{CLAIM_TIMEOUT_S / 3600:g} h"
@@ -42,7 +42,7 @@ CLAIM_TIMEOUT_TEXT = f"{CLAIM_TIMEOUT_S / 3600:g} h"
 def params_names() -> str:
     """The parameter names of the one table, NAME[.N] for per-rotor ones, with units and
     ranges (for --help)."""
-    from hphjax.params import TABLE
+    from hphjax.vehicle.params import TABLE
 
     return "; ".join(f"{p.name}{'[.N]' if p.per_rotor else ''} "
                      f"{p.bounds[0]:g}..{p.bounds[1]:g}{(' ' + p.unit) if p.unit else ''}"
@@ -271,7 +271,7 @@ def register(sub) -> None:
     add_vehicle_args(s)
     s.add_argument("--grid", action="append", metavar="NAME=LO:HI:N",
                    help="a swept parameter: NAME=LO:HI:N (N points), NAME=V1,V2,... or NAME=V "
-                        "(repeat for more dimensions); names (hphjax.params): "
+                        "(repeat for more dimensions); names (hphjax.vehicle.params): "
                         + params_names())
     s.add_argument("--sampling", choices=["factorial", "random", "lhs"], default="factorial",
                    help="full factorial grid (default) or N random / Latin-hypercube samples "

@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 
-from hphjax import params as params_lib
 from hphjax.cli import (
     EXIT_DIVERGED,
     Outcome,
@@ -27,7 +26,8 @@ from hphjax.cli import (
     setup_jax,
 )
 from hphjax.cli.sweep import params_names
-from hphjax.config import ConfigError
+from hphjax.vehicle import params as params_lib
+from hphjax.vehicle.config import ConfigError
 
 DEFAULT_SENSITIVITY_PARAMS = {
     "floquet": "dihedral_deg,carrier_z_m,pitch_scale,mass_scale,inertia_scale",
@@ -94,7 +94,7 @@ def _setup(args):
     v = load_vehicle(args)
     _check_flags(args)
     if args.path == "floquet":
-        from hphjax import config
+        from hphjax.vehicle import config
 
         config.check_floquet(v)
     from hphjax import results
@@ -328,7 +328,7 @@ def register(sub) -> None:
     add_vehicle_args(s)
     s.add_argument("--vary", required=True,
                    help="comma-separated design parameters, e.g. dihedral_deg,carrier_z_m; "
-                        "names (hphjax.params): " + params_names())
+                        "names (hphjax.vehicle.params): " + params_names())
     s.add_argument("--objective", choices=tune.OBJECTIVES, default="smooth_radius")
     s.add_argument("--min-height", type=_optional_float,
                    default=tune.DEFAULT_MIN_HOVER_HEIGHT_M,

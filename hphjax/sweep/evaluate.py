@@ -20,9 +20,9 @@ import numpy as np
 
 from hphjax import excitation, identification, orbit, stability, sysid
 from hphjax.api import shard_batch
-from hphjax.errors import ConfigError
 from hphjax.sweep.grid import Grid, _apply_values, _split_name, validate
 from hphjax.sweep.options import Analysis, check_analysis
+from hphjax.vehicle.errors import ConfigError
 from hphjax.verdicts import DIVERGED, LEFT_BOX, NOT_IDENTIFIED, OK
 
 # Smallest vmap width per device: XLA compiles a batch of 1 differently on a multi-device

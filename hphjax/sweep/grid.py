@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hphjax import params as params_lib
-from hphjax.config import ConfigError, rotor_parent
+from hphjax.vehicle import params as params_lib
+from hphjax.vehicle.config import ConfigError, rotor_parent
 
 if TYPE_CHECKING:
     from hphjax.sweep.options import Analysis
@@ -23,7 +23,7 @@ if TYPE_CHECKING:
 # --------------------------------------------------------------------------- parameters
 
 
-# The named parameters are the one table of `hphjax.params` (name -> `Parameter`: unit,
+# The named parameters are the one table of `hphjax.vehicle.params` (name -> `Parameter`: unit,
 # bounds, help, per-rotor, which rotors, Design leaf).
 PARAMETERS = params_lib.TABLE
 
@@ -220,5 +220,5 @@ def validate(grid: Grid, v, analysis: Analysis | None = None) -> None:
 
 def _apply_values(sim, base, names: tuple[str, ...], vals):
     """Design with the swept values written in (traced; ``vals`` (P,) in user units):
-    `hphjax.params.set_values`, the one setter."""
+    `hphjax.vehicle.params.set_values`, the one setter."""
     return params_lib.set_values(base, params_lib.parse(list(names), sim.vehicle), vals)

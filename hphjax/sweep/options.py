@@ -8,9 +8,9 @@ import math
 
 import numpy as np
 
-from hphjax.errors import ConfigError
 from hphjax.excitation import Excitation
 from hphjax.identification import IdentifyOptions, lifted_inputs, min_record_samples
+from hphjax.vehicle.errors import ConfigError
 
 
 @dataclasses.dataclass(frozen=True)

@@ -13,11 +13,9 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from hphjax import config as config_lib
 from hphjax import results as results_lib
 from hphjax import rollout
 from hphjax._mjx import mjx
-from hphjax.config import ConfigError
 from hphjax.results import dumps
 from hphjax.sweep.evaluate import MIN_BATCH, cell_bytes, default_batch, make_evaluator
 from hphjax.sweep.grid import Grid, validate
@@ -42,6 +40,8 @@ from hphjax.sweep.store import (
     try_claim,
     usable_chunk,
 )
+from hphjax.vehicle import config as config_lib
+from hphjax.vehicle.config import ConfigError
 from hphjax.verdicts import FLOQUET_VERDICT, STATUS
 
 
@@ -65,7 +65,7 @@ def run(v, grid: Grid, out: str | Path, analysis: Analysis = Analysis(), *,  # n
     """Run (or resume) a sweep into ``out`` and return the assembled results.
 
     Args:
-      v: the vehicle (`hphjax.config.Vehicle`). Float64 needs ``jax_enable_x64``.
+      v: the vehicle (`hphjax.vehicle.config.Vehicle`). Float64 needs ``jax_enable_x64``.
       grid: the cells (`make_grid`); validated before anything is built or compiled.
       out: folder of the chunk store (``manifest.json``, ``chunks/``, ``results.npz``).
       analysis: the per-cell options (part of the manifest).

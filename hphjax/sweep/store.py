@@ -44,10 +44,10 @@ from typing import Any
 
 import numpy as np
 
-from hphjax.config import ConfigError
 from hphjax.identification import VERDICTS_ID
 from hphjax.results import CLAIM_TIMEOUT_S, dumps
 from hphjax.sweep.grid import Grid
+from hphjax.vehicle.config import ConfigError
 from hphjax.verdicts import STATUS
 
 FORMAT = "hphjax-sweep/1"

@@ -8,13 +8,13 @@ network trained on XFoil), from the airfoil coordinates that AeroSandbox ships (
 airfoil database; NACA 4-digit sections from their analytical equation), and stores them in
 the package as ``hphjax/data/polars/<name>.json`` with their provenance.
 
-The tables are the format of `hphjax.config.AirfoilTable` (``cl``, ``cd`` of shape
+The tables are the format of `hphjax.vehicle.config.AirfoilTable` (``cl``, ``cd`` of shape
 (len(reynolds), len(alpha_deg))), interpolated bilinearly by `hphjax.aero.bemt` (clamped at
 the Reynolds edges; an angle outside ``alpha_deg`` is stalled: no lift, flat-plate drag).
 
 NeuralFoil and AeroSandbox are needed only to (re)build a table (`build_table`, `build`,
-``python -m hphjax.polars``); loading a stored one (`load`, `airfoil_config`;
-`hphjax.config.airfoil_table`) needs numpy only.
+``python -m hphjax.vehicle.polars``); loading a stored one (`load`, `airfoil_config`;
+`hphjax.vehicle.config.airfoil_table`) needs numpy only.
 
 The thesis's inflow models (eq. 2.50, 2.53 and the ``momentum`` model) are closed forms of
 the *linear* lift curve, Cl = cl_alpha (alpha - alpha0); with a table they cannot read it and
@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from hphjax.errors import ConfigError
+from hphjax.vehicle.errors import ConfigError
 
 # name -> (label, where the coordinates come from)
 AIRFOILS: dict[str, tuple[str, str]] = {
@@ -159,7 +159,7 @@ def build_table(airfoil_name: str, alpha_deg: tuple[float, ...] = ALPHA_DEG,
             "date": datetime.date.today().isoformat(), "coordinates": source,
             "coordinates_points": int(xy.shape[0]),
             "coordinates_sha256": hashlib.sha256(np.round(xy, 9).tobytes()).hexdigest()[:16],
-            "command": f"python -m hphjax.polars {airfoil_name}",
+            "command": f"python -m hphjax.vehicle.polars {airfoil_name}",
         },
     }
 
@@ -176,11 +176,12 @@ def save(table: dict[str, Any], folder: Path | None = None) -> Path:
 def load(name: str) -> dict[str, Any]:
     """A stored table (``hphjax/data/polars/<name>.json``) as a dict of lists.
 
-    Raises `hphjax.config.ConfigError` (a ValueError) for a name that is not stored.
+    Raises `hphjax.vehicle.config.ConfigError` (a ValueError) for a name that is not stored.
     """
     if name not in names():
         raise ConfigError(f"polar={name!r} is invalid: allowed {', '.join(names())} (stored "
-                         f"tables in {data_dir()}; build others with python -m hphjax.polars)")
+                         f"tables in {data_dir()}; build others with "
+                         "python -m hphjax.vehicle.polars)")
     return json.loads((data_dir() / f"{name}.json").read_text())
 
 
@@ -242,7 +243,7 @@ def airfoil_config(name: str, reynolds: float | None = None) -> dict[str, Any]:
 
 
 def with_polar(data: dict, name: str, reynolds: float | None = None) -> dict:
-    """A raw vehicle dict (`hphjax.config.load_dict`) with every rotor on the stored table.
+    """A raw vehicle dict (`hphjax.vehicle.config.load_dict`) with every rotor on the stored table.
 
     The table goes into ``rotor_template.airfoil`` and each ``rotors`` entry's airfoil
     (every rotor must share one table: `hphjax.aero.element_props`).
@@ -292,7 +293,7 @@ def linear_parabolic_table(cl_alpha: float, cd0: float, k: float,
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m hphjax.polars [NAME ...] [--out DIR]``: build and store tables."""
+    """``python -m hphjax.vehicle.polars [NAME ...] [--out DIR]``: build and store tables."""
     p = argparse.ArgumentParser(description="Build NeuralFoil Cl/Cd tables into the package.")
     p.add_argument("names", nargs="*", default=list(AIRFOILS), help="AeroSandbox airfoil names")
     p.add_argument("--out", default=None, help="folder (default: hphjax/data/polars)")

@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from hphjax import polars
-from hphjax.errors import ConfigError
+from hphjax.vehicle import polars
+from hphjax.vehicle.errors import ConfigError
 
 Scalars = float | tuple[float, ...]  # a scalar, or one value per blade element
 INFLOW_MODELS = ("uniform", "local", "tiploss", "momentum", "pitt_peters")
@@ -58,8 +58,8 @@ class Airfoil:
     2.53 and ``momentum``) take ``cl_alpha`` and ``alpha0_deg`` also with a ``table`` (they
     are closed forms of the linear lift curve, evaluated at the pitch from zero lift).
 
-    ``polar``: the name of a stored NeuralFoil table (`hphjax.polars.names`); it sets
-    ``table``, ``cl_alpha`` and ``alpha0_deg`` from `hphjax.polars.airfoil_config`
+    ``polar``: the name of a stored NeuralFoil table (`hphjax.vehicle.polars.names`); it sets
+    ``table``, ``cl_alpha`` and ``alpha0_deg`` from `hphjax.vehicle.polars.airfoil_config`
     (overriding those fields where they are also given).
     """
 
@@ -1298,12 +1298,12 @@ def vehicle_from_dict(data: dict) -> Vehicle:
 
 
 def _named_polar(name: Any, path: str) -> dict[str, Any]:
-    """``airfoil.polar``: the stored table's airfoil fields (`hphjax.polars.airfoil_config`:
+    """``airfoil.polar``: the stored table's airfoil fields (`hphjax.vehicle.polars.airfoil_config`:
     ``table``, ``cl_alpha``, ``alpha0_deg``), or a one-line ConfigError naming ``path``."""
     stored = polars.names()
     _check(isinstance(name, str) and name in stored, path, name,
            f"one of {', '.join(stored)} (stored tables in hphjax/data/polars; build others "
-           "with python -m hphjax.polars)")
+           "with python -m hphjax.vehicle.polars)")
     return polars.airfoil_config(name)
 
 
@@ -1483,7 +1483,7 @@ def load(preset: str | None = None, path: str | Path | None = None,
 
 
 def airfoil_table(name: str) -> AirfoilTable:
-    """The stored NeuralFoil table ``name`` (`hphjax.polars.load`) as an `AirfoilTable`."""
+    """The stored NeuralFoil table ``name`` (`hphjax.vehicle.polars.load`) as an `AirfoilTable`."""
     t = polars.load(name)
     return AirfoilTable(alpha_deg=tuple(t["alpha_deg"]), reynolds=tuple(t["reynolds"]),
                         cl=tuple(tuple(r) for r in t["cl"]), cd=tuple(tuple(r) for r in t["cd"]))
@@ -1492,6 +1492,7 @@ def airfoil_table(name: str) -> AirfoilTable:
 def load_with_polar(preset: str | None = None, path: str | Path | None = None,
                     polar: str = "e387", overrides: Sequence[str] = (),
                     reynolds: float | None = None) -> Vehicle:
-    """`load` with every rotor on the stored ``polar`` table (`hphjax.polars.with_polar`)."""
+    """`load` with every rotor on the stored ``polar`` table
+    (`hphjax.vehicle.polars.with_polar`)."""
     data = apply_overrides(load_dict(preset, path), overrides)
     return vehicle_from_dict(polars.with_polar(data, polar, reynolds))

@@ -29,7 +29,7 @@ from collections.abc import Sequence
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax.config import ConfigError, rotor_parent
+from hphjax.vehicle.config import ConfigError, rotor_parent
 
 _DEG = math.pi / 180.0
 _RPM = 2.0 * math.pi / 60.0
