@@ -2,13 +2,13 @@
 
 Vehicles (presets, each field's public source in its TOML): Gamera II (``gamera_ii``, 2012),
 Atlas (``atlas``, 2013), Da Vinci III (``da_vinci_iii_1989``, 1989), Yuri I (``yuri_i``,
-1994), every one with its pilot on board (`hphjax.rider.on_board`) and the pilot's
+1994), every one with its pilot on board (`hphjax.model.rider.on_board`) and the pilot's
 centre-of-gravity offset ``rider.cg_offset`` (1 cm sideways by default) as the disturbance
 that lets the flight drift.
 
 Per vehicle:
   1. hover: the pilot power (shaft power / drivetrain efficiency) of the hover trim at the
-     recorded height and rotor speed (`hphjax.hover.trim`, collective free), beside the
+     recorded height and rotor speed (`hphjax.model.hover.trim`, collective free), beside the
      reported pilot power; the same under every ground-effect curve (sensitivity);
   2. flights of the coupled model (rider drive, ground contact, 70 s): the Sikorsky mission
      (hold pilot, hub target 3.5 m: verdict and margins), the flight at the recorded height
@@ -88,7 +88,7 @@ def parse(argv=None):
 
 
 def _vehicle(name: str, sets: list[str]):
-    from hphjax import rider
+    from hphjax.model import rider
     from hphjax.vehicle import config
 
     v, board = rider.on_board(config.load(preset=name, overrides=sets))
@@ -100,7 +100,7 @@ def hover_power(name: str, sets: list[str], heights: dict[str, float],
     """Pilot power W of the hover trim (collective free) at each hub height, per curve."""
     import jax
 
-    from hphjax import hover, rollout
+    from hphjax.model import hover, rollout
 
     out = {}
     for curve in curves:
@@ -172,7 +172,8 @@ def flights(name: str, sets: list[str], record_h: float, profile: tuple | None) 
     import jax
     import jax.numpy as jnp
 
-    from hphjax import mission, rollout
+    from hphjax import mission
+    from hphjax.model import rollout
 
     v, board = _vehicle(name, sets)
     sim = rollout.make_simulator(v)

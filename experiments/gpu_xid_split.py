@@ -52,7 +52,8 @@ def main(out: str, subset: int = 256, npt: int = 64, extra: list[str] | None = N
     import jax.numpy as jnp
     import numpy as np
 
-    from hphjax import excitation, identification, rollout, sweep
+    from hphjax import excitation, identification, sweep
+    from hphjax.model import rollout
 
     res: dict = {"device": jax.devices()[0].device_kind, "jax": jax.__version__,
                  "command": "hphjax sweep " + " ".join(S + (extra or []) + g)

@@ -106,7 +106,8 @@ def fd_floquet(args) -> dict:
     jax = _setup_jax()
 
     from hphjax import gradients as G
-    from hphjax import orbit, rollout
+    from hphjax import orbit
+    from hphjax.model import rollout
     from hphjax.vehicle import config
 
     sets = BASE_SETS + (["sim.dt=0.01"] if args.smoke else [])
@@ -193,7 +194,8 @@ def fd_sysid(args) -> dict:
     jax = _setup_jax()
 
     from hphjax import gradients as G
-    from hphjax import rollout, sysid
+    from hphjax import sysid
+    from hphjax.model import rollout
     from hphjax.vehicle import config
 
     dur = 10.0 if args.smoke else 50.0
@@ -283,7 +285,7 @@ def scan(args) -> dict:
     import jax.numpy as jnp
 
     from hphjax import gradients as G
-    from hphjax import rollout
+    from hphjax.model import rollout
     from hphjax.vehicle import config
 
     dur = 10.0 if args.smoke else 50.0
@@ -364,7 +366,8 @@ def child(cfg: dict) -> dict:
     import jax.numpy as jnp
 
     from hphjax import gradients as G
-    from hphjax import orbit, rollout
+    from hphjax import orbit
+    from hphjax.model import rollout
     from hphjax.vehicle import config
 
     sets = BASE_SETS + cfg.get("sets", [])

@@ -2,7 +2,7 @@
 
 The hover height of a human-powered helicopter is set by the ground-effect curve kG(z/R)
 (thesis eq. 2.54-2.55): its rotors cannot lift the vehicle out of ground effect. For each
-``aero.ground_effect`` of `hphjax.aero.ground` (atlas, the default; cheeseman_bennett with
+``aero.ground_effect`` of `hphjax.model.aero.ground` (atlas, the default; cheeseman_bennett with
 its floor ``aero.ge_cb_floor``; hayden; none) this trims each vehicle in hover with the height
 free (`hphjax.trim`, ground contact off as in the thesis; collective and rpm as the preset)
 and tabulates the hub height, z/R, kG at the hub, the total shaft power and the thrust/weight
@@ -89,7 +89,7 @@ def trim_row(vehicle: str, model: str, a, free: str = "height") -> dict:
 def curves() -> dict:
     import numpy as np
 
-    from hphjax.aero.ground import ground_factor
+    from hphjax.model.aero.ground import ground_factor
 
     z = np.linspace(0.05, 3.0, 296)
     return {"z_over_R": z.tolist(),

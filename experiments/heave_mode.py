@@ -115,7 +115,7 @@ def quasi_steady_rate(sim, props, settled) -> float:
     import jax
     import jax.numpy as jnp
 
-    from hphjax import aero
+    from hphjax.model import aero
 
     idx = sim.index
     d = settled.data
@@ -132,7 +132,7 @@ def quasi_steady_rate(sim, props, settled) -> float:
 
 
 def run_model(inflow: str, args) -> dict:
-    from hphjax import rollout
+    from hphjax.model import rollout
     from hphjax.vehicle import config
 
     t0 = time.perf_counter()

@@ -138,7 +138,7 @@ def exc_overrides(items: list[str]) -> dict:
 
 
 def setup(args) -> None:
-    from hphjax.api import configure
+    from hphjax.model.api import configure
 
     configure(True, host_devices=args.host_devices or None)  # None: one device per core
 
@@ -358,7 +358,7 @@ def direct_study(name: str, args, out: Path) -> dict:
     exc, opts = an.excitation(), an.identify_options()
     N = orbit.period_steps(sim, base)
     dt = N // exc.samples_per_period * sim.dt
-    from hphjax.api import shard_batch
+    from hphjax.model.api import shard_batch
 
     devs = jax.local_devices()
     b = (args.batch or 8) * len(devs)  # --batch cells per device, the batch over the devices
@@ -465,7 +465,7 @@ def reidentify_arrays(u, y, dt, opts, batch=None) -> dict:
 
 
 def _sim(v):
-    from hphjax import rollout
+    from hphjax.model import rollout
 
     return rollout.make_simulator(v)
 
@@ -550,7 +550,8 @@ def checks(args) -> dict:
     import jax
     import jax.numpy as jnp
 
-    from hphjax import excitation, identification, orbit, rollout
+    from hphjax import excitation, identification, orbit
+    from hphjax.model import rollout
     from hphjax.sweep.grid import _apply_values
     from hphjax.vehicle import config
 

@@ -53,7 +53,7 @@ def parse(argv=None) -> argparse.Namespace:
 
 def main(argv=None) -> int:
     args = parse(argv)
-    from hphjax.api import configure
+    from hphjax.model.api import configure
 
     configure(True, host_devices=args.host_devices or None)  # None: one device per core
 

@@ -64,7 +64,7 @@ import sys, jax, numpy as np
 jax.config.update("jax_enable_x64", True)
 import hphjax
 from hphjax.vehicle import config
-from hphjax import rollout
+from hphjax.model import rollout
 v = config.load(preset="gamera", overrides=["ground.enabled=false"])
 sim = rollout.make_simulator(v)
 tr = jax.jit(sim.rollout)(sim.default_design()).to_numpy()
@@ -118,7 +118,8 @@ def main(argv=None) -> dict:
     import jax.numpy as jnp
     import optax
 
-    from hphjax import cli, mission, plots_mission, rollout
+    from hphjax import cli, mission, plots_mission
+    from hphjax.model import rollout
     from hphjax.vehicle import config
 
     cli.setup_jax(True)

@@ -83,25 +83,25 @@ class Mutation:
 
 MUTATIONS: tuple[Mutation, ...] = (
     Mutation(
-        "bemt_inflow_root_sign", "hphjax/aero/bemt.py",
+        "bemt_inflow_root_sign", "hphjax/model/aero/bemt.py",
         "return a / (16.0 * F) * (jnp.sqrt(arg) - 1.0)",
         "return a / (16.0 * F) * (jnp.sqrt(arg) + 1.0)",
         "closed-form inflow (eq. 2.50/2.53): the other root, sqrt(...) + 1",
         ("tests/test_aero.py", "tests/test_inflow.py")),
     Mutation(
-        "prandtl_tip_loss", "hphjax/aero/bemt.py",
+        "prandtl_tip_loss", "hphjax/model/aero/bemt.py",
         "f = 0.5 * n_blades * (1.0 - r) / jnp.maximum(jnp.abs(lam), 1e-6)",
         "f = n_blades * (1.0 - r) / jnp.maximum(jnp.abs(lam), 1e-6)",
         "Prandtl tip loss f = Nb (1 - r) / lambda instead of Nb / 2 (1 - r) / lambda",
         ("tests/test_aero.py", "tests/test_inflow.py")),
     Mutation(
-        "ground_effect_factor", "hphjax/aero/ground.py",
+        "ground_effect_factor", "hphjax/model/aero/ground.py",
         "return 1.0 / (1.0 + (0.25 / z_over_r) ** 2)",
         "return 1.0 / (1.0 + (0.5 / z_over_r) ** 2)",
         "Atlas kG = 1 / (1 + (R / 2z)^2) instead of (R / 4z)^2",
         ("tests/test_aero.py", "tests/test_ground.py")),
     Mutation(
-        "pid_gains_swapped", "hphjax/powerplant.py",
+        "pid_gains_swapped", "hphjax/model/powerplant.py",
         "PIDGains(kp=pp.kp, ki=pp.ki, kd=pp.kd,",
         "PIDGains(kp=pp.kp, ki=pp.kd, kd=pp.ki,",
         "PID speed loop: the integral and derivative gains swapped",
@@ -269,7 +269,7 @@ def run_env(copy: Path, cache: Path) -> dict[str, str]:
 
 
 def module_name(file: str) -> str:
-    """``hphjax/aero/bemt.py`` -> ``hphjax.aero.bemt``."""
+    """``hphjax/model/aero/bemt.py`` -> ``hphjax.model.aero.bemt``."""
     parts = list(Path(file).with_suffix("").parts)
     if parts[-1] == "__init__":
         parts.pop()

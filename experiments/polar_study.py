@@ -72,7 +72,7 @@ def _hover_point(pitch: np.ndarray, thrust: np.ndarray, power: np.ndarray,
 
 
 def run(args) -> dict:
-    from hphjax import model
+    from hphjax.model import model
     from hphjax.vehicle import config, polars
 
     V = _validation_module()
@@ -231,7 +231,7 @@ def main(argv=None) -> int:
         d = json.loads((Path(args.out) / "polar_study.json").read_text())
         print(f"wrote {figure(d, Path(args.out) / d['figure'])}")
         return 0
-    from hphjax.api import configure
+    from hphjax.model.api import configure
     from hphjax.vehicle import polars
 
     configure(True)

@@ -475,9 +475,9 @@ def flight_records(results: Path, records: list, root: Path, report_dir: Path) -
     try:
         out += [f"From `{s.rel}` (`python experiments/flight_records.py`; smoke: "
                 f"{s.txt('smoke')}; {s.num('wall_s', fmt='.0f')} s on this machine's CPU). "
-                "Every vehicle flies with its pilot on board (`hphjax.rider.on_board`) and the "
-                "pilot 1 cm off the centre line (`rider.cg_offset`); each preset's TOML gives "
-                "the public source of every value, or how it was estimated. Comparable "
+                "Every vehicle flies with its pilot on board (`hphjax.model.rider.on_board`) "
+                "and the pilot 1 cm off the centre line (`rider.cg_offset`); each preset's TOML "
+                "gives the public source of every value, or how it was estimated. Comparable "
                 f"numbers: {s.num('comparable_numbers', fmt='.0f')}.", ""]
         rows = []
         for i, r in enumerate(s.get("rows")):

@@ -217,7 +217,7 @@ def parse(argv=None) -> argparse.Namespace:
 
 
 def setup(args) -> None:
-    from hphjax.api import configure
+    from hphjax.model.api import configure
 
     configure(True, host_devices=args.host_devices or None)  # None: one device per core
 

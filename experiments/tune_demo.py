@@ -78,8 +78,9 @@ def main(argv=None) -> int:
     import jax
 
     from hphjax import gradients as G
-    from hphjax import linearize, plots, rollout
+    from hphjax import linearize, plots
     from hphjax import tuning as tune
+    from hphjax.model import rollout
     from hphjax.vehicle import config
 
     # ---------------------------------------------------------------- 1. tune (the CLI)

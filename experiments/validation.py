@@ -10,12 +10,12 @@ The two UMD rigs of Table 3.2, at the thesis's speeds and heights (presets
 
 Per case a collective sweep gives CT-CP curves from:
 
-1. ``hphjax``: `hphjax.aero.hover_loads` with the preset's linear lift and parabolic drag
+1. ``hphjax``: `hphjax.model.aero.hover_loads` with the preset's linear lift and parabolic drag
    (eq. 2.41, 2.44) and the thesis's inflow (eq. 2.50), 10 elements per blade, kG on the
    inflow (eq. 2.55);
 2. ``hphjax_neuralfoil``: the same with the stored NeuralFoil table of the rig's airfoil
    (`hphjax.vehicle.polars`; naca0012, e387); eq. 2.50 takes the inflow from the table's fitted
-   lift slope and zero-lift angle (evaluated at theta - alpha0, `hphjax.aero.bemt`), so also
+   lift slope and zero-lift angle (evaluated at theta - alpha0, `hphjax.model.aero.bemt`), so also
    ``hphjax_neuralfoil_uniform``: the table with the uniform inflow (eq. 2.49, iterated on the
    rotor's own thrust, consistent with any polar);
 3. ``numpy_bemt``: an independent blade-element momentum theory written here in numpy (not
@@ -187,13 +187,13 @@ def momentum_cp(ct: np.ndarray, sigma: float, cd0: float, kg: float,
 
 
 def hphjax_sweep(v, pitches_deg: np.ndarray, rpm: float, z_over_r: float) -> dict:
-    """CT, CP (npitch,) of rotor 0 of ``v`` from `hphjax.aero.hover_loads`, one jit + vmap."""
+    """CT, CP (npitch,) of rotor 0 of ``v`` from `hphjax.model.aero.hover_loads`, one jit + vmap."""
     import dataclasses
 
     import jax
     import jax.numpy as jnp
 
-    from hphjax import aero, model
+    from hphjax.model import aero, model
 
     b = model.build(v)
     props = aero.element_props(v, b.index)
@@ -351,7 +351,7 @@ def main(argv=None) -> int:
         d = json.loads((Path(args.out) / "validation.json").read_text())
         print(f"wrote {figure(d['cases'], Path(args.out) / d['figure'])}")
         return 0
-    from hphjax.api import configure
+    from hphjax.model.api import configure
 
     configure(True)
     out = Path(args.out)

@@ -5,7 +5,7 @@ Three studies, each a ladder of solutions and `richardson` on its triples (Roach
 Celik et al. 2008: apparent order p, extrapolated value, GCI_fine = 1.25 e_a / (r^p - 1)):
 
 1. elements per blade: CP and CT of one rotor in hover from the force function
-   (`hphjax.aero.hover_loads`; thesis local inflow, eq. 2.50) for the thesis's N = 10, 30, 45
+   (`hphjax.model.aero.hover_loads`; thesis local inflow, eq. 2.50) for the thesis's N = 10, 30, 45
    (ratios 3, 1.5) and a constant-ratio ladder N = 10, 20, 40, 80, 160 (h = 1/N, r = 2);
    for the test-stand rotor (Gamera blade, Table 4.1: untapered, untwisted, no cut-out, hub at
    z/R = 2) and for a tapered, twisted blade given by laws (`[rotors.geometry]`: cut-out 0.1,
@@ -85,7 +85,7 @@ def element_study(a) -> dict:
     import jax.numpy as jnp
     import numpy as np
 
-    from hphjax import aero, model
+    from hphjax.model import aero, model
     from hphjax.vehicle import config
 
     base = config.load_dict("test_stand")

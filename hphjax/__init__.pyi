@@ -2,27 +2,27 @@
 
 __version__: str
 
-from hphjax.api import configure as configure
-from hphjax.api import simulate as simulate
-from hphjax.api import simulator as simulator
 from hphjax.cli.sweep import ProgressBar as ProgressBar
-from hphjax.design import Design as Design
 from hphjax.excitation import Excitation as Excitation
 from hphjax.excitation import experiment as excite
 from hphjax.gradients import sensitivity as sensitivity
-from hphjax.hover import TrimResult as TrimResult
-from hphjax.hover import trim as trim
-from hphjax.hover import trimmed_design as trimmed_design
 from hphjax.identification import IdentifyOptions as IdentifyOptions
 from hphjax.identification import identify as identify
 from hphjax.identification import identify_excited as identify_excited
+from hphjax.model.api import configure as configure
+from hphjax.model.api import simulate as simulate
+from hphjax.model.api import simulator as simulator
+from hphjax.model.design import Design as Design
+from hphjax.model.hover import TrimResult as TrimResult
+from hphjax.model.hover import trim as trim
+from hphjax.model.hover import trimmed_design as trimmed_design
+from hphjax.model.rollout import Simulator as Simulator
+from hphjax.model.rollout import Trajectory as Trajectory
+from hphjax.model.rollout import make_simulator as make_simulator
 from hphjax.orbit import VERDICTS as VERDICTS
 from hphjax.orbit import FloquetResult as FloquetResult
 from hphjax.orbit import floquet as floquet
 from hphjax.orbit import period_steps as period_steps
-from hphjax.rollout import Simulator as Simulator
-from hphjax.rollout import Trajectory as Trajectory
-from hphjax.rollout import make_simulator as make_simulator
 from hphjax.stability import match_exponents as match_exponents
 from hphjax.stability import spectral_radius as spectral_radius
 from hphjax.sweep import Analysis as Analysis

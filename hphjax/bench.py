@@ -116,7 +116,7 @@ def mjx_rollout_row(sim, batch: int, steps: int, repeat: int = 2, devices=None) 
         tr = jax.vmap(lambda x: sim.rollout(x, n_steps=steps))(d)
         return tr.pos[:, -1]
 
-    from hphjax.api import shard_batch
+    from hphjax.model.api import shard_batch
 
     f, put = shard_batch(f, devs)
     designs = put(designs)
@@ -131,7 +131,7 @@ def mjx_bare_row(sim, batch: int, steps: int, repeat: int = 2, devices=None) -> 
     PID; MJX's own Euler), as `mjx_rollout_row`: what the multibody step alone costs."""
     import jax
 
-    from hphjax._mjx import mjx
+    from hphjax.model._mjx import mjx
 
     devs = list(jax.local_devices()[:1] if devices is None else devices)
     nd = len(devs)
@@ -150,7 +150,7 @@ def mjx_bare_row(sim, batch: int, steps: int, repeat: int = 2, devices=None) -> 
         data, _ = jax.lax.scan(body, data, None, length=steps)
         return data.qpos[:3]
 
-    from hphjax.api import shard_batch
+    from hphjax.model.api import shard_batch
 
     f, put = shard_batch(jax.vmap(one), devs)
     c, r, _ = _timed(f, put(designs), repeat=repeat)
@@ -356,7 +356,7 @@ def map_stages(sim, grid_specs: Sequence[str], analysis=None, batch: int | None 
     order = analysis.order
     i_rows = sysid.default_block_rows(order)
     dev0 = ev.devices[0]
-    from hphjax.api import shard_batch
+    from hphjax.model.api import shard_batch
 
     def mesh_f(f, devices):  # the sweep's mesh: shard_map on any device count
         return shard_batch(f, devices, always=True)
@@ -612,7 +612,7 @@ def scaling(vehicle, batches: Sequence[int] = (1, 4, 16, 64), steps: int = 1000,
     vehicle-second; ``slope`` the log-log least-squares slope of run_s (1 = linear)."""
     import jax
 
-    from hphjax import rollout
+    from hphjax.model import rollout
 
     devs = list(jax.local_devices()[:1] if devices is None else devices)
     sim = rollout.make_simulator(vehicle)
@@ -931,7 +931,7 @@ def run_suite(vehicle, suites: Sequence[str] = ("rollout",), *, batches=(1, 64, 
 
     ``map_vehicle``: the vehicle of the map and gradient suites (default ``vehicle``;
     e.g. with ground contact off, as the thesis maps)."""
-    from hphjax import rollout
+    from hphjax.model import rollout
 
     bad = [s for s in suites if s not in SUITES]
     if bad:

@@ -2,18 +2,18 @@
 
 What a user writes instead of hphjax, on the same vehicle and the same force model:
 
-* `NumpyLoads`: a numpy port of the per-element BEMT (`hphjax.aero.bemt.element_forces`,
+* `NumpyLoads`: a numpy port of the per-element BEMT (`hphjax.model.aero.bemt.element_forces`,
   inflow models ``local``, ``tiploss``, ``momentum``, ``uniform``; analytic airfoil), the
-  loads of `hphjax.aero.forces.aero_loads` written the direct way, from MuJoCo's element
+  loads of `hphjax.model.aero.forces.aero_loads` written the direct way, from MuJoCo's element
   site frames (element velocities from ``cvel`` at ``site_xpos``, forces along the site
   axes, torques about each body COM) where `aero_loads` maps per-body numbers through
-  `hphjax.aero.forces.ElementMaps`: the tests compare the two, the smooth penalty ground
-  (`hphjax.ground_contact.ground_loads`) and the PID speed loop
-  (`hphjax.powerplant.pid_torque`). Every function broadcasts over leading batch axes:
+  `hphjax.model.aero.forces.ElementMaps`: the tests compare the two, the smooth penalty ground
+  (`hphjax.model.ground_contact.ground_loads`) and the PID speed loop
+  (`hphjax.model.powerplant.pid_torque`). Every function broadcasts over leading batch axes:
   the same code serves one vehicle ((ne,) arrays) and a lockstep batch ((B, ne)).
 * `naive_rollout`: one `mujoco.MjData`, a Python loop of ``mj_step1`` -> numpy loads ->
   ``xfrc_applied`` / ``ctrl`` -> ``mj_step2`` (the staged step of
-  `hphjax.rollout.Simulator.step`: forces from the current positions and velocities).
+  `hphjax.model.rollout.Simulator.step`: forces from the current positions and velocities).
 * `lockstep_rollout`: B ``MjData`` stepped in lockstep, ONE vectorised numpy loads call
   per step for the whole batch (gather the kinematics of every vehicle, one call, scatter).
 * `bare_rollout`: ``mujoco.rollout`` (multi-threaded C) of the same model with zero
@@ -33,7 +33,7 @@ import time
 import mujoco
 import numpy as np
 
-from hphjax.aero import ground
+from hphjax.model.aero import ground
 
 # --------------------------------------------------------------------------- BEMT (numpy)
 
@@ -57,7 +57,7 @@ class NpProps:
 
 
 def np_props(props) -> NpProps:
-    """`hphjax.aero.bemt.ElementProps` (JAX, unbatched) -> `NpProps` (float64 numpy)."""
+    """`hphjax.model.aero.bemt.ElementProps` (JAX, unbatched) -> `NpProps` (float64 numpy)."""
     if props.table is not None:
         raise ValueError("bench peers: airfoil tables are not ported to numpy (analytic "
                          "airfoil only)")
@@ -69,7 +69,7 @@ def np_props(props) -> NpProps:
 
 
 def ground_factor(z_over_r: np.ndarray, opts) -> np.ndarray:
-    """kG(z/R) of `hphjax.aero.ground.ground_factor` (its closed forms, evaluated in numpy:
+    """kG(z/R) of `hphjax.model.aero.ground.ground_factor` (its closed forms, evaluated in numpy:
     every model of the family, atlas | cheeseman_bennett (with ``ge_cb_floor``) | hayden |
     table | none); any shape."""
     return ground.ground_factor(np.asarray(z_over_r, dtype=np.float64), opts.ground_effect,
@@ -90,7 +90,7 @@ def _prandtl_f(n_blades, r, lam):
 
 
 def section_forces(p: NpProps, theta, UT, UR, UP, opts):
-    """(Fx, Fz) in the element frame (..., ne), as `hphjax.aero.bemt.section_forces`."""
+    """(Fx, Fz) in the element frame (..., ne), as `hphjax.model.aero.bemt.section_forces`."""
     U2 = UT * UT + UR * UR + UP * UP
     phi = np.arctan2(UP, UT)  # 0 at UT = UP = 0, as the JAX safe branch
     alpha = theta - phi
@@ -120,7 +120,7 @@ def _root_momentum(B, C):
 
 
 def element_forces(p: NpProps, UT, UR, Vn, omega_r, z_over_r, rotor_onehot, opts):
-    """BEMT forces (Fx, Fz) (..., ne) N in element frames: `hphjax.aero.bemt.element_forces`.
+    """BEMT forces (Fx, Fz) (..., ne) N in element frames: `hphjax.model.aero.bemt.element_forces`.
 
     Args: UT, UR, Vn, omega_r, z_over_r (..., ne); rotor_onehot (ne, nr) float (the segment
     sums of the ``uniform`` model); opts the `AeroOptions`.
@@ -191,7 +191,7 @@ def _sigmoid(x):
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class NumpyLoads:
-    """The applied loads of `hphjax.rollout.Simulator.loads` in numpy, batch-broadcasting.
+    """The applied loads of `hphjax.model.rollout.Simulator.loads` in numpy, batch-broadcasting.
 
     Build with `numpy_loads`. ``__call__(kin, pid)`` takes the gathered kinematics (a dict
     of arrays with an optional leading batch axis B, see `gather`) and the PID state
@@ -226,7 +226,7 @@ class NumpyLoads:
     scatter_g: np.ndarray  # (nbody, nc)
 
     def aero(self, kin: dict) -> np.ndarray:
-        """xfrc (..., nbody, 6) of the BEMT loads (`hphjax.aero.forces.aero_loads`)."""
+        """xfrc (..., nbody, 6) of the BEMT loads (`hphjax.model.aero.forces.aero_loads`)."""
         p = kin["site_xpos"][..., self.sites, :]  # (..., ne, 3)
         R = kin["site_xmat"][..., self.sites, :].reshape(p.shape[:-1] + (3, 3))
         cvel = kin["cvel"][..., self.el_body, :]
@@ -243,7 +243,8 @@ class NumpyLoads:
         return np.concatenate([self.scatter_el @ F, self.scatter_el @ tau], axis=-1)
 
     def ground(self, kin: dict) -> np.ndarray:
-        """xfrc (..., nbody, 6) of the smooth ground (`hphjax.ground_contact.ground_loads`)."""
+        """xfrc (..., nbody, 6) of the smooth ground
+        (`hphjax.model.ground_contact.ground_loads`)."""
         gc = self.gc
         xmat = kin["xmat"].reshape(kin["xmat"].shape[:-1] + (3, 3))
         pt = kin["xpos"][..., self.g_bid, :] + np.einsum(
@@ -315,7 +316,7 @@ def check_supported(sim) -> None:
 
 
 def numpy_loads(sim, design=None) -> NumpyLoads:
-    """The numpy loads of a `hphjax.rollout.Simulator` at a design (default the vehicle's).
+    """The numpy loads of a `hphjax.model.rollout.Simulator` at a design (default the vehicle's).
 
     The element properties (static geometry, pitch) are evaluated once by the JAX
     `Simulator.model`; everything computed per step is numpy.
@@ -357,7 +358,7 @@ def initial_states(sim, designs) -> tuple[np.ndarray, np.ndarray, tuple]:
     (a `Design` with a leading axis B on every leaf), exactly as the MJX rollout starts."""
     import jax
 
-    from hphjax import design as design_lib
+    from hphjax.model import design as design_lib
 
     def one(d):
         mx, _ = sim.model(d)

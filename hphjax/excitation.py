@@ -6,7 +6,7 @@ Here the experiment is designed instead (cf. Ljung, "System Identification", 2nd
 sec. 13.3, persistently exciting inputs; Tischler & Remple, "Aircraft and Rotorcraft System
 Identification", ch. 5, multi-input PRBS and multisine inputs):
 
-* **start**: the hover trim of the design, level and at rest (`hphjax.hover`), the same start
+* **start**: the hover trim of the design, level and at rest (`hphjax.model.hover`), the same start
   `hphjax.orbit.start_state` uses; the PID loop stays closed, so the identified system is the
   closed-loop vehicle from the *known* excitation to the outputs (the excitation is
   independent of the outputs; the PID torque is an internal signal, not an input).
@@ -63,9 +63,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax import hover as trim_lib
 from hphjax import orbit
-from hphjax.design import Design
+from hphjax.model import hover as trim_lib
+from hphjax.model.design import Design
 from hphjax.vehicle.config import ConfigError, rotor_rpm
 
 __all__ = ["CHANNELS", "OUTPUTS", "Excitation", "channel_scale", "experiment",
@@ -257,7 +257,7 @@ def experiment(sim, design: Design, exc: Excitation, steps: int,
       scale: factor on the amplitude (the linearity check runs 0.5 and 2).
       start: a design whose initial state (height, attitude, velocity, rates, rotor speeds,
         PID integrals) is used instead of the design's own trim (e.g. held fixed for a
-        derivative: `hphjax.hover.trim`'s bisection carries no derivative).
+        derivative: `hphjax.model.hover.trim`'s bisection carries no derivative).
       state0: a packed state to start every record from instead (default with
         ``exc.start == "orbit"``: `hphjax.orbit.solve`'s periodic orbit x* of the design,
         so the reference flight is periodic; from the trim it departs from the orbit at the

@@ -46,8 +46,8 @@ import numpy as np
 from hphjax import orbit as orbit_lib
 from hphjax import stability
 from hphjax import sysid as sysid_lib
-from hphjax.design import Design
-from hphjax.rollout import Simulator
+from hphjax.model.design import Design
+from hphjax.model.rollout import Simulator
 from hphjax.vehicle import params as params_lib
 from hphjax.vehicle.config import ConfigError
 

@@ -13,8 +13,8 @@ import jax
 import numpy as np
 
 from hphjax import orbit
-from hphjax.design import Design
-from hphjax.rollout import Simulator
+from hphjax.model.design import Design
+from hphjax.model.rollout import Simulator
 
 # the coordinates and the period rule, re-exported from their home
 state_names = orbit.tangent_names

@@ -42,8 +42,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax._mjx import mjx
-from hphjax.rider import RiderParams, scale_level
+from hphjax.model._mjx import mjx
+from hphjax.model.rider import RiderParams, scale_level
 
 CRITERIA = ("height", "duration", "box", "energy")
 
@@ -108,7 +108,7 @@ def evaluate(traj, rules: PrizeRules = PrizeRules(), rider: RiderParams | None =
     """Mission figures, margins, verdict and smooth margin of one trajectory (pure jnp).
 
     Args:
-      traj: `hphjax.rollout.Trajectory` (or an object with its fields): time (S,), pos (S, 3),
+      traj: `hphjax.model.rollout.Trajectory` (or an object with its fields): time (S,), pos (S, 3),
         euler (S, 3), finite (S,), power (S, nr), and in rider mode ``rider`` (dict of (S,)).
       rules: the limits. rider: the rider's parameters (the energy budget; None: none).
       below_hub: () m, ``c`` of (M1) when ``rules.cockpit_below_hub`` is None (None: 0; pass
@@ -222,7 +222,8 @@ def to_python(result: dict) -> dict:
 
 
 def with_power(design, p60):
-    """The design with its rider scaled to a 60 s power ``p60`` W (`hphjax.rider.scale_level`)."""
+    """The design with its rider scaled to a 60 s power ``p60`` W
+    (`hphjax.model.rider.scale_level`)."""
     return design.replace(rider=scale_level(design.rider, p60))
 
 

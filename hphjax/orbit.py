@@ -2,7 +2,7 @@
 
 Near hover the vehicle is a periodic system: two-bladed rotors' inertia and loads repeat
 every 1/Nb revolution. With the state x = (qpos, qvel, PID states) and the step map
-x_{k+1} = Phi(x_k) (`hphjax.rollout.Simulator.step`), one period is N steps (`period_steps`:
+x_{k+1} = Phi(x_k) (`hphjax.model.rollout.Simulator.step`), one period is N steps (`period_steps`:
 the longest rotor period 2 pi / (Nb Omega), when every other rotor's period divides it).
 The orbit x* solves r(x, p) = Phi^N(x; p) (-) x = 0 on the non-neutral tangent directions
 (the blades swap places after N steps: an exact symmetry). The monodromy matrix
@@ -20,7 +20,7 @@ Neutral directions (`neutral_mask`), held out of the reduced state, multipliers 
 phase); the PID previous errors when Kd = 0 (they do not feed back); the PID integrals of
 undriven rotors (a free bearing: nothing regulates that speed error).
 
-The solver (`solve`): start from the hover trim (`hphjax.hover`; no spin-up transient, so
+The solver (`solve`): start from the hover trim (`hphjax.model.hover`; no spin-up transient, so
 strongly unstable or heavy vehicles need no hand-tuned settle), optionally settle a few
 periods, then damped Newton: the step solves (M - I) dx = -r in the minimum-norm least-squares
 sense (M - I is singular when the orbit is not isolated, e.g. a tilted drifting family), every
@@ -49,11 +49,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax import hover as trim_lib
 from hphjax import stability, sysid
-from hphjax.design import Design
-from hphjax.integrate import quat_exp, quat_mul
-from hphjax.rollout import _layout, pack, unpack
+from hphjax.model import hover as trim_lib
+from hphjax.model.design import Design
+from hphjax.model.integrate import quat_exp, quat_mul
+from hphjax.model.rollout import _layout, pack, unpack
 from hphjax.vehicle.config import ConfigError, rotor_rpm
 
 VERDICTS = ("stable", "neutral", "unstable", "no-trim")
@@ -407,7 +407,7 @@ def floquet(sim, design: Design | None = None, *, steps: int | None = None,
     at import): the orbit residual must reach 1e-12.
 
     Args:
-      sim: the vehicle's `hphjax.rollout.Simulator`. design: default the vehicle's own.
+      sim: the vehicle's `hphjax.model.rollout.Simulator`. design: default the vehicle's own.
       steps: steps per period (default `period_steps` of the design's nominal speeds; under
         a trace the vehicle's own: parameters that change the period cannot be traced here).
       start: ``trim`` (default) or ``initial``; or give ``x0`` (a packed state, e.g. the

@@ -4,7 +4,7 @@ CT = T / (rho A (Omega R)^2), CP = P / (rho A (Omega R)^3), FM = CT^1.5 / (sqrt(
 (Leishman, Principles of Helicopter Aerodynamics, eq. 2.20-2.36).
 
 Two operating points at the same speed, pitch and climb: at the given hub height z/R, in
-ground effect (IGE) through kG(z/R) of ``aero.ground_effect`` (`hphjax.aero.ground`), and out
+ground effect (IGE) through kG(z/R) of ``aero.ground_effect`` (`hphjax.model.aero.ground`), and out
 of ground effect (OGE: kG = 1, the same rotor with the ground removed). No finite height is
 OGE in the model: every curve is below 1 at z/R = 2 (Atlas 0.984), so the label says IGE
 with the kG it used. The figure of merit compares the shaft power with the ideal (momentum)
@@ -22,7 +22,7 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax import aero, model
+from hphjax.model import aero, model
 from hphjax.vehicle.config import SPEED_OF_SOUND, ConfigError, Vehicle
 
 

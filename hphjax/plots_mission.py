@@ -1,6 +1,6 @@
 """Mission figure: height, excursion and power against time with the prize limits drawn.
 
-Numpy input only (the arrays of `hphjax.rollout.Trajectory.to_numpy` plus the cockpit point).
+Numpy input only (the arrays of `hphjax.model.rollout.Trajectory.to_numpy` plus the cockpit point).
 """
 
 from __future__ import annotations

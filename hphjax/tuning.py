@@ -38,8 +38,8 @@ import optax
 
 from hphjax import gradients as G
 from hphjax import orbit as orbit_lib
-from hphjax.design import Design
-from hphjax.rollout import Simulator
+from hphjax.model.design import Design
+from hphjax.model.rollout import Simulator
 from hphjax.vehicle import params as params_lib
 
 OBJECTIVES = ("smooth_radius", "radius")

@@ -1,10 +1,10 @@
-"""BEMT aerodynamics (hphjax.aero, thesis sec. 2.4, eq. 2.35-2.55) against independent checks.
+"""BEMT aerodynamics (hphjax.model.aero, thesis sec. 2.4, eq. 2.35-2.55) against independent checks.
 
 The reference is a textbook blade-element-momentum model written here in plain numpy
 (Leishman, Principles of Helicopter Aerodynamics, 2nd ed., ch. 3; thesis eq. 2.36-2.55): the
 midpoint rule over N elements per blade, exact element velocity geometry, and the three
 inflow models (uniform momentum 2.49, local closed form 2.50, Prandtl tip loss 2.51-2.53),
-each solved to convergence. Nothing in the reference calls ``hphjax.aero``.
+each solved to convergence. Nothing in the reference calls ``hphjax.model.aero``.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from hphjax import aero, model
+from hphjax.model import aero, model
 from hphjax.vehicle import config
 
 # --------------------------------------------------------------------------- tolerances

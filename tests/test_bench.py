@@ -17,10 +17,11 @@ import numpy as np
 import pytest
 from shapes import TINY, cli_sets
 
-from hphjax import aero, bench, cli, rollout
+from hphjax import bench, cli
 from hphjax import bench_peers as bp
-from hphjax._mjx import mjx
-from hphjax.aero import bemt
+from hphjax.model import aero, rollout
+from hphjax.model._mjx import mjx
+from hphjax.model.aero import bemt
 from hphjax.vehicle import config
 
 # numpy vs XLA on the same float64 formulas: operation order and libm (arctan2, exp, sqrt,
@@ -74,7 +75,7 @@ def test_numpy_bemt_matches_jax_element_by_element(sim, inflow, mode):
 @pytest.mark.parametrize("inflow", ["local", "momentum"])
 def test_numpy_bemt_matches_jax_for_the_ground_effect_family_and_camber(sim, ground_effect,
                                                                          inflow):
-    """The whole kG family (`hphjax.aero.ground`: Cheeseman-Bennett on and off its floor,
+    """The whole kG family (`hphjax.model.aero.ground`: Cheeseman-Bennett on and off its floor,
     Hayden, a user table; z/R 0.01..3) and a cambered section (alpha0 = -3.6 deg, the closed
     forms at theta - alpha0) in the numpy port == the JAX force function."""
     opts = dataclasses.replace(sim.opts, inflow=inflow, ground_effect=ground_effect,
@@ -167,9 +168,9 @@ def test_step_profile_attributes_the_step_to_its_functions(sim):
         assert not o["name"].startswith(("while", "conditional", "call")), o
     assert sum(o["calls"] == steps for o in p["ops"]) >= 8
     srcs = {s for o in p["ops"] for s in o["sources"]}
-    assert "hphjax/aero/bemt.py:section_forces" in srcs, srcs
-    assert "hphjax/aero/forces.py:element_kinematics" in srcs, srcs
-    assert "hphjax/aero/forces.py" in p["by_file"]
+    assert "hphjax/model/aero/bemt.py:section_forces" in srcs, srcs
+    assert "hphjax/model/aero/forces.py:element_kinematics" in srcs, srcs
+    assert "hphjax/model/aero/forces.py" in p["by_file"]
     assert abs(sum(p["by_file"].values()) - 1.0) < 1e-9
     assert abs(sum(o["share"] for o in p["ops"]) - 1.0) < 1e-9  # every op: all of the time
     # the top-k view is a prefix of the full list, by time
@@ -184,7 +185,7 @@ def test_step_profile_attributes_the_step_to_its_functions(sim):
 HLO_TINY = """HloModule m
 
 FileNames
-1 "/site/hphjax/aero/forces.py"
+1 "/site/hphjax/model/aero/forces.py"
 
 FunctionNames
 1 "element_kinematics"
@@ -208,9 +209,9 @@ def test_hlo_sources_reads_frames_and_falls_back_to_operands():
     (like the dots XLA's CPU passes make) carries no metadata, gets its operands' sources;
     the parameter has none."""
     src = bench._hlo_sources(HLO_TINY)
-    assert src["neg.1"] == {"sources": ["hphjax/aero/forces.py:element_kinematics"],
+    assert src["neg.1"] == {"sources": ["hphjax/model/aero/forces.py:element_kinematics"],
                             "scope": "neg", "sources_from": "self"}
-    assert src["dot.9"]["sources"] == ["hphjax/aero/forces.py:element_kinematics"]
+    assert src["dot.9"]["sources"] == ["hphjax/model/aero/forces.py:element_kinematics"]
     assert src["dot.9"]["sources_from"] == "operands"
     assert src["p"]["sources"] == [] and src["p"]["sources_from"] == "none"
 

@@ -17,8 +17,8 @@ import pytest
 import scipy.linalg
 from scipy.optimize import curve_fit
 
-from hphjax import aero, model, rollout
-from hphjax._mjx import mjx
+from hphjax.model import aero, model, rollout
+from hphjax.model._mjx import mjx
 from hphjax.vehicle import config
 
 OMEGA = 20.0 * 2 * math.pi / 60  # rad/s, the test-stand speed (Gamera's 20 RPM)

@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from hphjax import aero, design, model
+from hphjax.model import aero, design, model
 from hphjax.vehicle import config
 from hphjax.vehicle.config import ConfigError
 

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from hphjax import cli, model, performance, rider
+from hphjax import cli, performance
+from hphjax.model import model, rider
 from hphjax.vehicle import config
 
 ROOT = Path(__file__).resolve().parents[1]

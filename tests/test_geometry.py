@@ -23,7 +23,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hphjax import aero, model
+from hphjax.model import aero, model
 from hphjax.vehicle import config
 from hphjax.vehicle.config import ConfigError
 from hphjax.verification import richardson

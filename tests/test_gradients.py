@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from hphjax import gradients as G
-from hphjax import linearize, rollout
+from hphjax import linearize
+from hphjax.model import rollout
 from hphjax.vehicle import config
 
 VARY = "dihedral_deg,pitch_scale"

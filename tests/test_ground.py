@@ -1,4 +1,4 @@
-"""Smooth penalty ground (hphjax.ground_contact): force law, rest penetration, friction,
+"""Smooth penalty ground (hphjax.model.ground_contact): force law, rest penetration, friction,
 gradients through contact against finite differences, and flights that stay above the
 ground untouched by it (the ``shapes.TINY`` start from rest; the full-size thesis baseline
 in the ``regression`` tier)."""
@@ -14,8 +14,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from hphjax import ground_contact, model, rollout
-from hphjax._mjx import mjx
+from hphjax.model import ground_contact, model, rollout
+from hphjax.model._mjx import mjx
 from hphjax.vehicle import config
 
 # The drop tests use a small Gamera (2 elements per blade: same 5 contact points, cheaper)

@@ -22,7 +22,8 @@ import numpy as np
 import pytest
 from shapes import TINY, cli_sets
 
-from hphjax import api, excitation, identification, orbit, rollout, stability, sweep, sysid
+from hphjax import excitation, identification, orbit, stability, sweep, sysid
+from hphjax.model import api, rollout
 from hphjax.sweep.grid import _apply_values
 from hphjax.vehicle import config
 

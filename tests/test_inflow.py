@@ -12,8 +12,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hphjax import aero, model, rollout
-from hphjax.aero import inflow_dynamic
+from hphjax.model import aero, model, rollout
+from hphjax.model.aero import inflow_dynamic
 from hphjax.vehicle import config
 
 # package vs numpy formula: same arithmetic, different order (round-off only)

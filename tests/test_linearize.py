@@ -10,7 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hphjax import linearize, orbit, rollout
+from hphjax import linearize, orbit
+from hphjax.model import rollout
 from hphjax.vehicle import config
 
 # float64 central differences of a smooth 75-step map: truncation + round-off ~1e-7
@@ -122,11 +123,11 @@ def test_baseline_verdict_matches_thesis():
 def test_quaternion_integration_gradient_at_rest():
     """integrate_qpos == MuJoCo C's mj_integratePos, with the right gradient at omega = 0.
 
-    MJX's own quat_integrate has a zero gradient for |omega| < 1e-8 (see hphjax.integrate).
+    MJX's own quat_integrate has a zero gradient for |omega| < 1e-8 (see hphjax.model.integrate).
     """
     import mujoco
 
-    from hphjax.integrate import integrate_qpos
+    from hphjax.model.integrate import integrate_qpos
 
     m = mujoco.MjModel.from_xml_string(
         "<mujoco><worldbody><body><freejoint/><geom size='.1'/>"

@@ -26,7 +26,8 @@ from hypothesis import strategies as st
 from shapes import TINY, cli_sets
 
 import hphjax.cli.mission
-from hphjax import cli, mission, model, pilot, rider, rollout
+from hphjax import cli, mission
+from hphjax.model import model, pilot, rider, rollout
 from hphjax.vehicle import config
 
 DUR = 4.0  # s: spin-up, settling onto the ground, liftoff, climb

@@ -28,7 +28,8 @@ def test_the_table_covers_the_promised_places():
     names = [m.name for m in MC.MUTATIONS]
     assert len(names) >= 13 and len(set(names)) == len(names)
     files = {m.file for m in MC.MUTATIONS}
-    for f in ("hphjax/aero/bemt.py", "hphjax/aero/ground.py", "hphjax/powerplant.py",
+    for f in ("hphjax/model/aero/bemt.py", "hphjax/model/aero/ground.py",
+              "hphjax/model/powerplant.py",
               "hphjax/orbit.py", "hphjax/sysid.py", "hphjax/excitation.py",
               "hphjax/sweep/store.py", "hphjax/vehicle/config.py", "hphjax/sweep/grid.py"):
         assert f in files, f
@@ -63,5 +64,5 @@ def test_tier_order_and_summary_parsing():
     assert MC.classify(None, out)[2] == "timeout"
     coll = "ERROR tests/test_x.py\n!!! Interrupted: 1 error during collection !!!"
     assert MC.classify(2, coll) == (False, "tests/test_x.py", "collection error")
-    assert MC.module_name("hphjax/aero/bemt.py") == "hphjax.aero.bemt"
+    assert MC.module_name("hphjax/model/aero/bemt.py") == "hphjax.model.aero.bemt"
     assert MC.module_name("hphjax/sweep/__init__.py") == "hphjax.sweep"

@@ -19,7 +19,8 @@ import pytest
 from shapes import TINY, cli_sets
 
 import hphjax
-from hphjax import cli, hover, orbit, rollout, sweep
+from hphjax import cli, orbit, sweep
+from hphjax.model import hover, rollout
 from hphjax.vehicle import config
 
 AGREE_TOL = 1e-10  # the same orbit to Newton's tolerance (1e-12) through every path

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hphjax import aero, model
+from hphjax.model import aero, model
 from hphjax.vehicle import config, polars
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -8,8 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from hphjax import rollout
-from hphjax._mjx import mjx
+from hphjax.model import rollout
+from hphjax.model._mjx import mjx
 from hphjax.vehicle import config
 
 # Same MJCF, same applied forces, float64: MJX and C differ only by floating-point order of
@@ -114,7 +114,7 @@ def test_vmap_grid_compiles_once_and_matches_loop(short_sim):
 def test_default_design_reproduces_compiled_model(short_sim):
     """design.apply at the described values writes what MuJoCo compiled from the MJCF."""
     sim, _ = short_sim
-    from hphjax import design as design_lib
+    from hphjax.model import design as design_lib
 
     mx0 = sim.built.mjx_model
     mx = design_lib.apply(mx0, sim.index, sim.default_design())
@@ -141,8 +141,8 @@ def test_timestep_convergence():
 def test_perturbed_mass_moves_com_and_rotor_mass(short_sim):
     """A traced element-mass scaling gives the same model as the rebuilt MJCF."""
     sim, _ = short_sim
-    from hphjax import design as design_lib
-    from hphjax import model
+    from hphjax.model import design as design_lib
+    from hphjax.model import model
 
     d = sim.default_design()
     d = d.replace(mass_scale=d.mass_scale.at[0].set(1.1), inertia_scale=d.inertia_scale.at[1]

@@ -30,7 +30,8 @@ import pytest
 from shapes import TINY, cli_sets
 
 from hphjax import cli as cli_mod
-from hphjax import plots_sweep, rollout, sweep
+from hphjax import plots_sweep, sweep
+from hphjax.model import rollout
 from hphjax.vehicle import config
 from hphjax.vehicle.config import ConfigError
 

@@ -3,7 +3,7 @@ with hphjax's BEMT, and the committed results.
 
 References: Leishman's closed-form annulus inflow (Principles of Helicopter Aerodynamics, 2nd
 ed., eq. 3.59; thesis eq. 2.50) for the numpy solver in the small-angle limit; hphjax's BEMT
-(`hphjax.aero.hover_loads`) at the same discretisation; the tip Reynolds numbers the thesis
+(`hphjax.model.aero.hover_loads`) at the same discretisation; the tip Reynolds numbers the thesis
 states (sec. 3.4.2).
 """
 

@@ -80,11 +80,11 @@ class _Parser(argparse.ArgumentParser):
 
 
 def setup_jax(float64: bool = True, start_backend: bool = True) -> None:
-    """Persistent compilation cache and precision for CLI runs (`hphjax.api.configure`);
+    """Persistent compilation cache and precision for CLI runs (`hphjax.model.api.configure`);
     a ``JAX_PLATFORMS`` this machine lacks is a one-line `ConfigError` (before ``--out``
     is created: call this first). ``start_backend=False`` leaves the backend unstarted
     (``jax.distributed.initialize`` must come before it)."""
-    from hphjax.api import configure
+    from hphjax.model.api import configure
 
     configure(float64)
     if not start_backend:
@@ -219,7 +219,7 @@ def require_hover_trim(sim, design, label: str, key: str, result: dict, doing: s
     when it has no hover trim. ``doing``: the progress line while it trims."""
     import jax
 
-    from hphjax import hover
+    from hphjax.model import hover
 
     free = "height" if sim.index.carrier_free else "none"
     progress(doing)
@@ -240,7 +240,8 @@ def check_initial_trim(sim, design, result: dict | None = None) -> None:
 
 
 def cmd_simulate(args) -> dict:
-    from hphjax import plots, results, rollout, summary
+    from hphjax import plots, results, summary
+    from hphjax.model import rollout
     from hphjax.vehicle import config as config_lib
 
     if args.duration is not None:
@@ -330,7 +331,7 @@ def cmd_performance(args) -> dict:
 
 
 def cmd_export_mjcf(args) -> dict:
-    from hphjax import model
+    from hphjax.model import model
 
     v = load_vehicle(args)
     xml = model.to_xml(v)

@@ -5,7 +5,7 @@
     hphjax mission --preset atlas --rider rider.toml --find-power --out runs/mission
     hphjax mission --preset gamera_ii --drive pid --out runs/mission_pid  # thesis drive
 
-The pilot is on board (`hphjax.rider.on_board`): ``rider.mass`` (or ``--pilot-mass``) must be
+The pilot is on board (`hphjax.model.rider.on_board`): ``rider.mass`` (or ``--pilot-mass``) must be
 stated; a preset without one (the thesis's carriers) is refused with one line. The flight
 drifts from the pilot's centre-of-gravity offset ``rider.cg_offset``; the drift (the greatest
 distance of the measured point from the start) is reported beside the ``[record]`` of the
@@ -111,7 +111,7 @@ def cmd_mission(args) -> dict:
     import numpy as np
 
     from hphjax import results
-    from hphjax import rider as rider_lib
+    from hphjax.model import rider as rider_lib
 
     _check_args(args)
     sets = []
@@ -134,7 +134,8 @@ def cmd_mission(args) -> dict:
     setup_jax(not args.float32)
     import jax
 
-    from hphjax import mission, plots_mission, rollout
+    from hphjax import mission, plots_mission
+    from hphjax.model import rollout
     from hphjax.vehicle import config as config_lib
 
     rules = mission.PrizeRules(

@@ -5,7 +5,7 @@ EGL) or OSMesa (``MUJOCO_GL=osmesa``). ``MUJOCO_GL`` picks the backend; unset, E
 first and then OSMesa. Debian packages: ``libegl1 libgl1-mesa-dri`` (EGL) or ``libosmesa6``
 (OSMesa); PyOpenGL comes with the ``mujoco`` wheel's dependencies.
 
-The picture uses a render-only copy of the vehicle's MJCF (`hphjax.model.build_spec`) with a
+The picture uses a render-only copy of the vehicle's MJCF (`hphjax.model.model.build_spec`) with a
 larger, checkered ground plane so that drift is visible; the generalized coordinates are the
 simulator's (same nq), so ``trajectory.npz`` (``qpos`` (S, nq), ``time`` (S,)) from
 ``hphjax simulate`` replays directly. The camera looks at the vehicle's centre of mass from
@@ -93,7 +93,7 @@ def render_model(v):
     """A render-only MjModel of vehicle ``v``: the simulator's MJCF + a large checkered floor."""
     import mujoco
 
-    from hphjax import model
+    from hphjax.model import model
 
     spec, _ = model.build_spec(v)
     tex = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
@@ -243,7 +243,7 @@ def _load(args):
 # fixed output names under --out (never derived from the vehicle's name or other user text)
 PICTURE = "vehicle.png"
 ANIMATION = "flight"  # + .gif / .mp4
-MAX_WIDTH, MAX_HEIGHT = 1280, 960  # the offscreen buffer of `hphjax.model.build_spec`
+MAX_WIDTH, MAX_HEIGHT = 1280, 960  # the offscreen buffer of `hphjax.model.model.build_spec`
 
 
 def _check_args(args) -> None:

@@ -83,7 +83,8 @@ def cmd_stability(args) -> dict:
     import jax
 
     from hphjax import identification as identify
-    from hphjax import linearize, plots, results, rollout, stability, summary
+    from hphjax import linearize, plots, results, stability, summary
+    from hphjax.model import rollout
 
     sim = rollout.make_simulator(v)
     design = sim.default_design()

@@ -51,7 +51,7 @@ def params_names() -> str:
 
 def _host_devices(n: int | None) -> None:
     """Split the CPU into ``n`` XLA devices (before the backend starts; None: one per core)."""
-    from hphjax.api import split_host_devices
+    from hphjax.model.api import split_host_devices
 
     split_host_devices(n)
 

@@ -1,4 +1,4 @@
-"""``hphjax.hover``: the hover equilibrium of a vehicle (`hphjax.trim`), per rotor thrust,
+"""``hphjax.model.hover``: the hover equilibrium of a vehicle (`hphjax.trim`), per rotor thrust,
 torque, power, CT, CP, FM and kG; the lift/weight curve over the free variable."""
 
 from __future__ import annotations
@@ -39,8 +39,9 @@ def cmd_trim(args) -> dict:
     out_dir = results.check_out_dir(args.out)
     import jax
 
-    from hphjax import hover as trim
-    from hphjax import plots, rollout
+    from hphjax import plots
+    from hphjax.model import hover as trim
+    from hphjax.model import rollout
 
     sim = rollout.make_simulator(v)
     progress(f"{v.name}: trimming ({free} free), compiling ...")

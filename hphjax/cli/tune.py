@@ -104,7 +104,7 @@ def _setup(args):
     setup_jax(not args.float32)
     results.check_out_dir(args.out)
     from hphjax import gradients as G
-    from hphjax import rollout
+    from hphjax.model import rollout
 
     sim = rollout.make_simulator(v)
     try:

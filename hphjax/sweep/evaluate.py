@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from hphjax import excitation, identification, orbit, stability, sysid
-from hphjax.api import shard_batch
+from hphjax.model.api import shard_batch
 from hphjax.sweep.grid import Grid, _apply_values, _split_name, validate
 from hphjax.sweep.options import Analysis, check_analysis
 from hphjax.vehicle.errors import ConfigError

@@ -14,8 +14,8 @@ import jax
 import numpy as np
 
 from hphjax import results as results_lib
-from hphjax import rollout
-from hphjax._mjx import mjx
+from hphjax.model import rollout
+from hphjax.model._mjx import mjx
 from hphjax.results import dumps
 from hphjax.sweep.evaluate import MIN_BATCH, cell_bytes, default_batch, make_evaluator
 from hphjax.sweep.grid import Grid, validate

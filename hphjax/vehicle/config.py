@@ -5,7 +5,7 @@ converted to radians by the builder. Every value is validated with an error that
 field and its allowed range (`ConfigError`).
 
 Data flow: TOML (package preset or user file) -> ``dict`` -> `Vehicle` (this module) ->
-`hphjax.model.build` (MJCF, MuJoCo, MJX) -> `hphjax.design.Design` (traced values).
+`hphjax.model.model.build` (MJCF, MuJoCo, MJX) -> `hphjax.model.design.Design` (traced values).
 """
 
 from __future__ import annotations
@@ -235,7 +235,8 @@ class Powerplant:
     kd: float = 0.0  # N m s^2/rad
     torque_limit: float | None = None  # N m per rotor; None = unlimited, as in the thesis
     # pid: the speed loop above (the thesis mode) | rider: a human on one crank driving every
-    # driven rotor ([rider], [pilot]; hphjax.rider), rotor speed an outcome of the power balance
+    # driven rotor ([rider], [pilot]; hphjax.model.rider), rotor speed an outcome of the power
+    # balance
     mode: str = "pid"
 
 
@@ -245,7 +246,7 @@ PILOT_LAWS = ("profile", "hold")
 
 @dataclass(frozen=True, kw_only=True)
 class Rider:
-    """Human powerplant (``powerplant.mode = "rider"``; `hphjax.rider`, eqs. R1-R8)."""
+    """Human powerplant (``powerplant.mode = "rider"``; `hphjax.model.rider`, eqs. R1-R8)."""
 
     dataset: str = "first_class"  # power-duration curve of AeroSandbox power_human (Wilson)
     power_60s: float | None = None  # W, rescales the curve to this 60 s power; None: dataset's
@@ -255,7 +256,7 @@ class Rider:
     gear_ratio: float | None = None  # rotor / crank speed; None: rotor rpm / cadence_rpm
     efficiency: float = 0.95  # drivetrain (chain + shafts)
     crank_inertia: float = 1.0  # kg m^2 at the crank (legs, cranks, chainring)
-    # the rider's body on board (`hphjax.rider.on_board`: every mission run adds it to the
+    # the rider's body on board (`hphjax.model.rider.on_board`: every mission run adds it to the
     # carrier). mass None: not stated, and `hphjax mission` refuses to fly (no silent zero);
     # 0: nobody aboard beyond carrier.mass (a carrier mass that already holds the pilot)
     mass: float | None = None  # kg
@@ -271,7 +272,7 @@ class Rider:
 
 @dataclass(frozen=True, kw_only=True)
 class Pilot:
-    """Power command of the rider (`hphjax.pilot`, eqs. P1-P4)."""
+    """Power command of the rider (`hphjax.model.pilot`, eqs. P1-P4)."""
 
     law: str = "hold"  # profile (climb power, then hold power) | hold (PI on height error)
     climb_power: float = 1100.0  # W (profile)
@@ -309,9 +310,9 @@ class Aero:
     (2.51-2.53); beyond the thesis ``momentum``: the climb-consistent annulus inflow of
     Leishman eq. 3.131 with each element's own axial velocity (= ``local`` at zero climb), and
     ``pitt_peters``: 1-state dynamic inflow per rotor, m_a dnu/dt + 2 rho A nu |Vc + nu| = T
-    with m_a = 8/3 rho R^3 (Pitt & Peters 1981; `hphjax.aero.inflow_dynamic`), its state
+    with m_a = 8/3 rho R^3 (Pitt & Peters 1981; `hphjax.model.aero.inflow_dynamic`), its state
     carried in the rollout. ``ground_effect_mode`` says how kG enters each (see
-    `hphjax.aero.ground`).
+    `hphjax.model.aero.ground`).
     """
 
     # uniform (2.49) | local (2.50) | tiploss (2.51-2.53) | momentum (climb-consistent) |
@@ -319,7 +320,7 @@ class Aero:
     inflow: str = "local"
     iterations: int = 12  # fixed-point iterations of the uniform and tip-loss models
     momentum_tip_loss: bool = False  # momentum model: iterate Prandtl's F (2.51-2.53)
-    # atlas | cheeseman_bennett | hayden | none | table (hphjax.aero.ground)
+    # atlas | cheeseman_bennett | hayden | none | table (hphjax.model.aero.ground)
     ground_effect: str = "atlas"
     ground_effect_mode: str = "scale_inflow"  # scale_inflow (thesis 2.55) | momentum
     ge_z_over_r: tuple[float, ...] = ()  # user kG curve, with ground_effect = "table"
@@ -337,7 +338,7 @@ class Aero:
 class Ground:
     """Smooth penalty ground contact computed in JAX (differentiable; no MJX constraint solver).
 
-    `hphjax.ground_contact`: contact points at the carrier's COM and at each rotor hub;
+    `hphjax.model.ground_contact`: contact points at the carrier's COM and at each rotor hub;
     normal force k s softplus(d/s) plus a damper c d' gated by sigmoid(d/s), smoothly clamped
     at >= 0 (no pulling); smooth Coulomb friction mu N tanh(|v_t| / v_eps). On by default;
     ``enabled = false`` reproduces the thesis, which had no ground and let the vehicle fall
@@ -377,7 +378,7 @@ class Initial:
     # rotor speeds at t = 0 as a fraction of each rotor's commanded / nominal speed
     # (0: from rest, as in the thesis)
     rotor_speed_fraction: float = 0.0
-    # start on the hover trim (hphjax.hover, free height for a free carrier): height, rotor
+    # start on the hover trim (hphjax.model.hover, free height for a free carrier): height, rotor
     # speeds and PID integrals at their equilibrium, no spin-up transient; roll, pitch,
     # velocity and rates above act as a perturbation on top (height and
     # rotor_speed_fraction are replaced by the trim's)

@@ -1,7 +1,7 @@
 """The one design-parameter table: every named parameter a sweep, a gradient, a tuning run
 or the CLI can vary, and the one function that writes its values into a `Design`.
 
-Each row of `TABLE` says: the user name (``dihedral_deg``), the `hphjax.design.Design` leaf
+Each row of `TABLE` says: the user name (``dihedral_deg``), the `hphjax.model.design.Design` leaf
 it writes (and the component of a vector leaf), which rotors an "every rotor" form touches
 (``carrier`` = carrier-mounted rotors, ``driven`` = rotors whose motor acts, ``all``), the
 unit and the SI factor, the bounds (user units), the vehicle-config key (for the TOML a
@@ -13,7 +13,7 @@ an initial condition (then the hover orbit, and its multipliers, do not depend o
 A `Param` is one selected parameter: a row plus an optional rotor (``pitch_scale.2``) and
 the rotor indices it writes, resolved once from the vehicle (`parse`). `set_values` writes a
 vector of values (user units, traced) into a design: the single setter behind the sweep's
-grid, the gradients, the tuner and `hphjax.hover`.
+grid, the gradients, the tuner and `hphjax.model.hover`.
 
 Two selections that write the same entries of one leaf (``dihedral_deg.0`` beside
 ``dihedral_deg``) are refused: the later one would silently overwrite the earlier.

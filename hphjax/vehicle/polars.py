@@ -9,7 +9,7 @@ airfoil database; NACA 4-digit sections from their analytical equation), and sto
 the package as ``hphjax/data/polars/<name>.json`` with their provenance.
 
 The tables are the format of `hphjax.vehicle.config.AirfoilTable` (``cl``, ``cd`` of shape
-(len(reynolds), len(alpha_deg))), interpolated bilinearly by `hphjax.aero.bemt` (clamped at
+(len(reynolds), len(alpha_deg))), interpolated bilinearly by `hphjax.model.aero.bemt` (clamped at
 the Reynolds edges; an angle outside ``alpha_deg`` is stalled: no lift, flat-plate drag).
 
 NeuralFoil and AeroSandbox are needed only to (re)build a table (`build_table`, `build`,
@@ -19,7 +19,7 @@ NeuralFoil and AeroSandbox are needed only to (re)build a table (`build_table`, 
 The thesis's inflow models (eq. 2.50, 2.53 and the ``momentum`` model) are closed forms of
 the *linear* lift curve, Cl = cl_alpha (alpha - alpha0); with a table they cannot read it and
 take the airfoil's ``cl_alpha`` and zero-lift angle ``alpha0_deg`` instead (evaluated at the
-pitch from zero lift, theta - alpha0: `hphjax.aero.bemt`). `airfoil_config` therefore also
+pitch from zero lift, theta - alpha0: `hphjax.model.aero.bemt`). `airfoil_config` therefore also
 returns the table's fitted lift slope and zero-lift angle (`linear_fit`); a cambered section
 (E387 alpha0 = -3.6 deg, the DAE sections -5.8 to -6.7 deg) lifts at zero pitch, which the
 closed forms with alpha0 = 0 miss. The ``uniform`` and ``pitt_peters`` inflow models iterate
@@ -189,7 +189,7 @@ def interpolate(t: dict[str, Any], alpha_deg: np.ndarray,
                 reynolds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Bilinear (alpha, Re) interpolation of a table, clamped at its edges, in numpy.
 
-    The same rule as `hphjax.aero.bemt._interp_table`, written separately. Args: (n,) arrays.
+    The same rule as `hphjax.model.aero.bemt._interp_table`, written separately. Args: (n,) arrays.
     Returns: cl, cd (n,).
     """
     a_tab = np.asarray(t["alpha_deg"], float)
@@ -246,7 +246,7 @@ def with_polar(data: dict, name: str, reynolds: float | None = None) -> dict:
     """A raw vehicle dict (`hphjax.vehicle.config.load_dict`) with every rotor on the stored table.
 
     The table goes into ``rotor_template.airfoil`` and each ``rotors`` entry's airfoil
-    (every rotor must share one table: `hphjax.aero.element_props`).
+    (every rotor must share one table: `hphjax.model.aero.element_props`).
     """
     af = airfoil_config(name, reynolds)
     out = dict(data)

@@ -8,7 +8,7 @@ contact points and enters ``xfrc_applied`` next to the BEMT loads.
 Contact points (nc = 1 + nr [+ nr n_blades]):
   - the carrier COM ``xipos[carrier]`` (follows the traced ``carrier_z``),
   - each rotor hub (the hub joint's anchor on the carrier frame, ``xpos[rotor_i]``),
-  - optionally each blade tip (`hphjax.model.Index` ``tip_body`` / ``tip_local``: the point
+  - optionally each blade tip (`hphjax.model.model.Index` ``tip_body`` / ``tip_local``: the point
     r = R of the blade's outermost body, the hub for a rigid blade).
 The COM and hub points act on the carrier body, the tips on the body that carries them.
 
@@ -44,9 +44,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax import vec3
-from hphjax._mjx import mjx
-from hphjax.model import Index
+from hphjax.model import vec3
+from hphjax.model._mjx import mjx
+from hphjax.model.model import Index
 from hphjax.vehicle.config import Vehicle
 
 CLAMP_EPS = 0.1  # eps of the no-pull smooth max N = S eps softplus((1 + D/S) / eps)

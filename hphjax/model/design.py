@@ -3,7 +3,7 @@
 `Design` is a pytree of jax arrays (the only thing `vmap` and `grad` touch). `apply` writes it
 into the `mjx.Model` fields and the per-element aero inputs inside jit, so one compiled
 rollout serves a whole grid. Structure (rotor count, elements per blade, ...) stays in the
-static `hphjax.model.Index`; changing it rebuilds the model.
+static `hphjax.model.model.Index`; changing it rebuilds the model.
 
 Note on derived model constants: MJX has no ``mj_setConst``; fields MuJoCo derives at compile
 time from masses (``body_invweight0``, ``dof_invweight0``) keep their compiled values. They
@@ -22,9 +22,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax import rider as rider_lib
-from hphjax._mjx import mjx
-from hphjax.model import Index, mount_pose, rotor_mass_properties
+from hphjax.model import rider as rider_lib
+from hphjax.model._mjx import mjx
+from hphjax.model.model import Index, mount_pose, rotor_mass_properties
 from hphjax.vehicle.config import Vehicle, rotor_rpm
 
 
@@ -52,7 +52,7 @@ class Design:
       omega0: (nr,) rad/s initial rotor speeds (None: 0, from rest).
       stiffness_scale: (nr,) multiplies the stiffness of every blade spring of a rotor
         (hinge K_beta, elastic joints; None: 1).
-      rider: `hphjax.rider.RiderParams`, the rider, drivetrain and pilot values of
+      rider: `hphjax.model.rider.RiderParams`, the rider, drivetrain and pilot values of
         ``powerplant.mode = "rider"`` (None: the PID speed drive, the thesis mode).
     """
 
@@ -70,7 +70,7 @@ class Design:
     omega0: jax.Array | None = None
     stiffness_scale: jax.Array | None = None
     pid_integral0: jax.Array | None = None
-    rider: typing.Any = None  # hphjax.rider.RiderParams | None
+    rider: typing.Any = None  # hphjax.model.rider.RiderParams | None
 
     def replace(self, **kw) -> Design:
         return dataclasses.replace(self, **kw)

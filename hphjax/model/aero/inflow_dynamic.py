@@ -18,7 +18,7 @@ Around a steady state with the thrust held fixed the linear time constant is
 tau_lin = m_a / (4 rho A nu) = 2 R / (3 pi nu) at Vc = 0 (V_m varies with nu too); with the
 blade-element thrust T(nu), which falls as nu grows, tau_lin = m_a / (4 rho A nu - dT/dnu).
 nu is the rotor's OGE-equivalent uniform inflow; each element gets kG nu (see
-`hphjax.aero.bemt._pitt_peters_inflow` for which thrust drives nu in each ground-effect
+`hphjax.model.aero.bemt._pitt_peters_inflow` for which thrust drives nu in each ground-effect
 mode). In-plane (edgewise) hub velocity is not in V_m: HPH hover has advance ratio ~ 0.
 
 Integration (`update`): V_m is frozen over a step and the linear tau-form is advanced

@@ -5,7 +5,7 @@ Thesis sec. 2.4 (eq. 2.35-2.55), after Leishman, Principles of Helicopter Aerody
 pure JAX. Frames: the element frame has x along the element's direction of travel (leading
 edge), z along the rotor axis (up, away from the ground), y = z x x (spanwise).
 
-Kinematics of an element (given by `hphjax.aero.forces` from the MJX state):
+Kinematics of an element (given by `hphjax.model.aero.forces` from the MJX state):
   UT  (2.37) velocity of the element along x (positive when it moves leading edge first),
   UR  spanwise velocity (enters only the magnitude, 2.38),
   Vn  velocity of the element along z, i.e. the local climb velocity Vc of eq. 2.36,
@@ -38,7 +38,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from hphjax.aero.ground import ground_factor
+from hphjax.model.aero.ground import ground_factor
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,7 +53,7 @@ class AeroOptions:
     ge_z_over_r: tuple[float, ...] = ()
     ge_kg: tuple[float, ...] = ()
     ge_min_height_ratio: float = 0.02
-    ge_cb_floor: float = 0.1  # cheeseman_bennett floor (`hphjax.aero.ground`)
+    ge_cb_floor: float = 0.1  # cheeseman_bennett floor (`hphjax.model.aero.ground`)
     rho: float = 1.225
     nu: float = 1.5236e-5
 
@@ -78,7 +78,7 @@ class ElementProps:
     # (ne,) rad, the section's zero-lift angle (Cl = cl_alpha (alpha - alpha0)); None: 0
     alpha0: jax.Array | None = None
     # pitt_peters only: (ne,) m/s, the dynamic-inflow state of the element's rotor (the
-    # rotor's OGE-equivalent uniform inflow nu, `hphjax.aero.inflow_dynamic`), set per step by
+    # rotor's OGE-equivalent uniform inflow nu, `hphjax.model.aero.inflow_dynamic`), set per step by
     # the rollout; None: the state's quasi-steady value is solved instead
     inflow_state: jax.Array | None = None
 
@@ -279,7 +279,7 @@ def momentum_inflow(props: ElementProps, theta, Vn, omega_r, kg, opts: AeroOptio
     eq. 2.50 (F = 1) or 2.53 (with tip loss). Vc is the element's own axial velocity Vn (climb
     positive), so UP already contains it: the caller must not add Vn again. Tip loss
     (``opts.momentum_tip_loss``): F = F(lambda) (2.51-2.52) by ``opts.iterations`` fixed-point
-    iterations. Ground effect (`hphjax.aero.ground`): ``momentum`` mode replaces F by
+    iterations. Ground effect (`hphjax.model.aero.ground`): ``momentum`` mode replaces F by
     F / kG^2; ``scale_inflow`` (2.55) scales the induced part, UP = Vc + kG (UP_OGE - Vc).
 
     Validity: the normal working state (climb, hover, slow descent). In descent faster than
@@ -318,9 +318,9 @@ def _rotor_mean(x, rotor, n_rotors):
 def _pitt_peters_inflow(props, theta, UT, UR, Vn, kg, rotor, n_rotors, opts):
     """Element induced velocity (ne,) of the 1-state Pitt-Peters model and per-rotor drivers.
 
-    The rotor's state nu (OGE-equivalent uniform inflow, `hphjax.aero.inflow_dynamic`) gives
+    The rotor's state nu (OGE-equivalent uniform inflow, `hphjax.model.aero.inflow_dynamic`) gives
     vi = kG nu at each element (like the uniform model). The thrust that drives nu depends on
-    how kG enters (`hphjax.aero.ground`): ``momentum``: the rotor's actual thrust (then the
+    how kG enters (`hphjax.model.aero.ground`): ``momentum``: the rotor's actual thrust (then the
     steady state is T = 2 rho A nu |Vc + nu| with vi = kG nu, momentum-consistent);
     ``scale_inflow`` (2.55): the thrust the rotor would give out of ground effect,
     T_OGE(nu) (the state is the OGE inflow, and kG scales it). Without a state

@@ -8,7 +8,7 @@ MJX facts used here (MJX documentation and source, mjx/_src/support.py):
   ``xipos``; a force F at p adds the torque (p - xipos) x F.
 - An element's site is fixed in its body: world position xpos_b + M_b s and axes M_b L, with
   M_b = ``d.xmat[b]`` and (s, L) the placement the site was built with (``site_pos``,
-  ``site_quat``; `hphjax.model.Index` ``el_local_pos``, ``el_local_mat``): MuJoCo's site
+  ``site_quat``; `hphjax.model.model.Index` ``el_local_pos``, ``el_local_mat``): MuJoCo's site
   kinematics, mj_kinematics. Designs never move the sites within their bodies, so
   everything per element is a fixed linear map of a few numbers per body (`ElementMaps`):
   the element-frame velocities, spin rate and height from each element body's velocity and
@@ -26,10 +26,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax import vec3
-from hphjax._mjx import mjx
-from hphjax.aero.bemt import AeroOptions, ElementProps, element_forces
-from hphjax.model import Index
+from hphjax.model import vec3
+from hphjax.model._mjx import mjx
+from hphjax.model.aero.bemt import AeroOptions, ElementProps, element_forces
+from hphjax.model.model import Index
 from hphjax.vehicle.config import Vehicle
 
 

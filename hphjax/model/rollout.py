@@ -6,9 +6,9 @@ current state (like MuJoCo C's ``mj_step1`` / ``mj_step2``):
     fwd_position -> fwd_velocity -> BEMT loads + ground + PID -> fwd_actuation
     -> fwd_acceleration -> qacc = qacc_smooth (no constraints in the flight model) -> Euler
 
-The ground is a smooth penalty force computed in JAX (`hphjax.ground_contact`), added to
+The ground is a smooth penalty force computed in JAX (`hphjax.model.ground_contact`), added to
 ``xfrc_applied`` with the aero loads (``ground.enabled``). With ``aero.inflow =
-"pitt_peters"`` the rotors' dynamic-inflow state (`hphjax.aero.inflow_dynamic`) is carried
+"pitt_peters"`` the rotors' dynamic-inflow state (`hphjax.model.aero.inflow_dynamic`) is carried
 in `SimState.inflow` and advanced once per step after the loads.
 
 Everything is a pure function of (model, design, state); `Simulator` only bundles the static
@@ -25,15 +25,15 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from hphjax import aero, ground_contact, pilot, powerplant, rider
-from hphjax import design as design_lib
-from hphjax import hover as trim_lib
-from hphjax._mjx import mjx
-from hphjax.aero import inflow_dynamic
-from hphjax.aero.bemt import AeroOptions, ElementProps
-from hphjax.design import Design
-from hphjax.integrate import integrate_qpos
-from hphjax.model import Built, build
+from hphjax.model import aero, ground_contact, pilot, powerplant, rider
+from hphjax.model import design as design_lib
+from hphjax.model import hover as trim_lib
+from hphjax.model._mjx import mjx
+from hphjax.model.aero import inflow_dynamic
+from hphjax.model.aero.bemt import AeroOptions, ElementProps
+from hphjax.model.design import Design
+from hphjax.model.integrate import integrate_qpos
+from hphjax.model.model import Built, build
 from hphjax.vehicle.config import Vehicle
 
 
@@ -61,7 +61,7 @@ class Trajectory:
     power (S, nr) W shaft power; torque_peak (S, nr) N m largest |drive torque| of the
     steps since the previous sample; qpos (S, nq); qvel (S, nv); finite (S,) bool;
     rider: None (PID drive) or, with ``powerplant.mode = "rider"``, a dict of (S,) arrays
-    (`hphjax.powerplant.rider_observe`; ``to_numpy`` names them ``rider_<key>``).
+    (`hphjax.model.powerplant.rider_observe`; ``to_numpy`` names them ``rider_<key>``).
     """
 
     time: jax.Array
@@ -195,7 +195,7 @@ class Simulator:
         its centre of mass (MuJoCo ``xfrc_applied``), e.g. a designed excitation
         (`hphjax.excitation`); None: none.
         """
-        if self.pilot is not None:  # the human powerplant (hphjax.powerplant.rider_step)
+        if self.pilot is not None:  # the human powerplant (hphjax.model.powerplant.rider_step)
             if wrench is not None:
                 raise NotImplementedError("an external wrench with powerplant.mode = rider")
             return powerplant.rider_step(self, mx, props, design, st)
@@ -250,7 +250,7 @@ class Simulator:
 
         Args:
           design: traced design values (with ``initial.trim``: started on its hover trim,
-            `hphjax.hover`, the design's attitude, velocity and rates on top).
+            `hphjax.model.hover`, the design's attitude, velocity and rates on top).
           n_steps: number of steps (static; default from the vehicle's sim.duration).
           sample_every: output decimation (static; default from sim.sample_dt).
           checkpoint: wrap each sample block in ``jax.checkpoint`` (memory for gradients).

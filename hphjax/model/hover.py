@@ -42,11 +42,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax import aero, ground_contact
-from hphjax._mjx import mjx
-from hphjax.aero import inflow_dynamic
-from hphjax.aero.ground import ground_factor
-from hphjax.design import Design
+from hphjax.model import aero, ground_contact
+from hphjax.model._mjx import mjx
+from hphjax.model.aero import inflow_dynamic
+from hphjax.model.aero.ground import ground_factor
+from hphjax.model.design import Design
 from hphjax.vehicle.config import ConfigError
 
 FREE = ("height", "collective", "rpm", "none")
@@ -241,7 +241,7 @@ def trim(sim, design: Design, free: str = "height", *, n_grid: int = 48, n_bisec
     """Hover equilibrium of one design with ``free`` the unknown (pure; jit / vmap).
 
     Args:
-      sim: the vehicle's `hphjax.rollout.Simulator`.
+      sim: the vehicle's `hphjax.model.rollout.Simulator`.
       design: the design (its attitude, velocity and rates are ignored: hover is level and
         at rest; the heading is kept).
       free: ``height`` | ``collective`` | ``rpm`` | ``none`` (fixed carriers: only

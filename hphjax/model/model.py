@@ -34,12 +34,12 @@ parent rotor; the parent's hub may then be undriven (``driven = false``).
 Why rigid rotors are single bodies carrying element *sites*: a welded blade adds nothing to
 the dynamics but costs MJX kinematics and COM work every step; one body per rotor keeps nbody
 at 6 for the quadrotor. Sites give MuJoCo's own world position and frame of every element.
-The force function (`hphjax.aero.forces`) never assumes rigidity: it reads each element's
+The force function (`hphjax.model.aero.forces`) never assumes rigidity: it reads each element's
 body from the index (``el_body``), so hinged and elastic blades reuse it unchanged.
 
 Mass properties of every rotor body (hub, blade or element body) are computed here from the
 element masses and inertias (explicit ``inertial``; MuJoCo's geom inertia is off), and again
-in JAX by `hphjax.design.apply` so that traced mass/inertia scalings update them exactly.
+in JAX by `hphjax.model.design.apply` so that traced mass/inertia scalings update them exactly.
 Undriven rotors keep a placeholder motor with gear 0 so that ``Index.actuator`` stays one
 actuator per rotor; ``Index.driven`` says which ones act.
 """
@@ -52,7 +52,7 @@ import math
 import mujoco
 import numpy as np
 
-from hphjax._mjx import mjx
+from hphjax.model._mjx import mjx
 from hphjax.vehicle.config import ConfigError, Rotor, Vehicle, rotor_parent, validate
 
 
@@ -151,7 +151,7 @@ def dihedral_quat_np(arm: np.ndarray, dihedral: float) -> np.ndarray:
 
 def euler_quat_np(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """(roll, pitch, yaw) z-y-x Euler angles, rad -> quaternion (w, x, y, z); numpy twin of
-    `hphjax.design.euler_to_quat`."""
+    `hphjax.model.design.euler_to_quat`."""
     r, p, y = roll / 2, pitch / 2, yaw / 2
     cr, sr, cp, sp, cy, sy = (math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y),
                               math.sin(y))

@@ -15,14 +15,14 @@ Two laws (``pilot.law``):
 
 Both then pass the power-rate limit r (a rider cannot step his effort),
         P_cmd(t + dt) = P_cmd(t) + clip(P_dem - P_cmd(t), -r dt, r dt)                   (P3)
-and the rider's envelope (`hphjax.rider.envelope`, eq. R4: the power-duration limit over the
+and the rider's envelope (`hphjax.model.rider.envelope`, eq. R4: the power-duration limit over the
 elapsed flight through the W' balance),
         P* = clip(P_cmd, 0, P_env(W_bal))                                                (P4)
 The command kept for the next step is P* itself: the rate limit acts on what the rider
 delivers, so an exhausted rider cannot jump back up when W' recovers.
 
 The height the pilot sees is the hub-plane height (the carrier frame origin), from a delay
-line of ``round(tau_d / dt)`` steps (static) carried in `hphjax.rider.RiderState.delay`.
+line of ``round(tau_d / dt)`` steps (static) carried in `hphjax.model.rider.RiderState.delay`.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from hphjax.rider import RiderParams
+from hphjax.model.rider import RiderParams
 
 LAWS = ("profile", "hold")
 

@@ -7,8 +7,8 @@ optionally saturated at +-torque_limit (then the integrator is frozen while satu
 conditional-integration anti-windup). The thesis's drive had unlimited
 torque. Shaft power is P = Q_drive Omega.
 
-Rider mode (`rider_step`): the pilot (`hphjax.pilot`, P1-P4) asks for a power inside the
-rider's envelope, the rider turns it into a crank torque (`hphjax.rider`, R4-R6), and the
+Rider mode (`rider_step`): the pilot (`hphjax.model.pilot`, P1-P4) asks for a power inside the
+rider's envelope, the rider turns it into a crank torque (`hphjax.model.rider`, R4-R6), and the
 shaft torques Q_i are the constraint torques of the rigid transmission Omega_i = G_i w_c
 (R7-R8), solved with the multibody equations every step; rotor speed is an outcome. The
 constraint is linear in qvel with constant coefficients, so explicit Euler keeps it to round-
@@ -27,11 +27,11 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from hphjax import aero, ground_contact, pilot, rider
-from hphjax._mjx import mjx
-from hphjax._mjx import smooth as mjx_smooth  # solve_m (not re-exported by mjx)
-from hphjax.aero import inflow_dynamic
-from hphjax.integrate import integrate_qpos
+from hphjax.model import aero, ground_contact, pilot, rider
+from hphjax.model._mjx import mjx
+from hphjax.model._mjx import smooth as mjx_smooth  # solve_m (not re-exported by mjx)
+from hphjax.model.aero import inflow_dynamic
+from hphjax.model.integrate import integrate_qpos
 from hphjax.vehicle.config import ConfigError, Vehicle
 
 

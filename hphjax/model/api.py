@@ -13,8 +13,8 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from hphjax.design import Design
-from hphjax.rollout import Simulator, Trajectory, make_simulator
+from hphjax.model.design import Design
+from hphjax.model.rollout import Simulator, Trajectory, make_simulator
 from hphjax.vehicle import config
 
 

@@ -178,7 +178,8 @@ def scale_level(p: RiderParams, p60) -> RiderParams:
 
 
 class RiderState(NamedTuple):
-    """Rider/drivetrain/pilot state carried in `hphjax.rollout.SimState.rider` (scalars ())."""
+    """Rider/drivetrain/pilot state carried in `hphjax.model.rollout.SimState.rider`
+    (scalars ())."""
 
     crank_omega: jax.Array  # () rad/s crank speed w_c
     wbal: jax.Array  # () J W' balance (R3)
@@ -273,7 +274,8 @@ def rider_inertia(mass: float) -> tuple[float, float, float]:
 
 
 def _carrier_inertia(v) -> tuple[float, float, float]:
-    """The carrier's principal inertia as `hphjax.model.build` sets it (None: uniform arms)."""
+    """The carrier's principal inertia as `hphjax.model.model.build` sets it (None: uniform
+    arms)."""
     c = v.carrier
     if c.inertia is not None:
         return tuple(float(x) for x in c.inertia)

@@ -1,7 +1,7 @@
 """Row-wise 3-vector algebra on stacks (n, 3) / (n, 3, 3), written out for XLA's CPU backend.
 
-One home for the small kernels of the per-step loads (`hphjax.aero.forces`,
-`hphjax.ground_contact`). Measured on the 2-core CPU, side by side (README, Performance):
+One home for the small kernels of the per-step loads (`hphjax.model.aero.forces`,
+`hphjax.model.ground_contact`). Measured on the 2-core CPU, side by side (README, Performance):
 ``jnp.sum(a * b, -1)`` over the 3-axis became a library reduction that took 12 % of the
 step (written out: `dot`), and ``jnp.cross`` moves the vector axis to the front and back,
 transposes XLA fused with the force tail into the step's largest kernel (9 % of it; written
