@@ -126,7 +126,7 @@ def hover_power(name: str, sets: list[str], heights: dict[str, float],
 def _flight_summary(m: dict, tr, c: float) -> dict:
     """Mission figures (Python scalars) plus the rotor speed and the rider's power while
     aloft (the measured point, ``c`` below the hub, above 5 cm)."""
-    from hphjax import mission
+    from hphjax.analysis import mission
 
     res = mission.to_python(m)
     omega = np.asarray(tr.omega)
@@ -172,7 +172,7 @@ def flights(name: str, sets: list[str], record_h: float, profile: tuple | None) 
     import jax
     import jax.numpy as jnp
 
-    from hphjax import mission
+    from hphjax.analysis import mission
     from hphjax.model import rollout
 
     v, board = _vehicle(name, sets)

@@ -34,7 +34,7 @@ import numpy as np  # noqa: E402
 from jax.sharding import Mesh  # noqa: E402
 from jax.sharding import PartitionSpec as P  # noqa: E402
 
-from hphjax import sysid  # noqa: E402
+from hphjax.analysis import sysid  # noqa: E402
 
 log = logging.getLogger("gpu_eig_check")
 XLA_MAX_BATCH = 4096

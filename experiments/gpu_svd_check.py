@@ -37,7 +37,7 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from hphjax import sysid  # noqa: E402
+from hphjax.analysis import sysid  # noqa: E402
 
 M, L, I_ROWS, N, T = 4, 9, 6, 3, 600
 

@@ -11,7 +11,7 @@ as ``hphjax.sweep.run`` builds it (one device step of 4,096 cells), timed in par
    the designed-excitation records): compile (``lower().compile()``), then one run.
 2. ``experiment``: the excitation records alone (``excitation.experiment`` vmapped over the
    cells), compile and one run: the share of the records in stage 1.
-3. ``identify_excited`` (`hphjax.identification`) on the first SUBSET cells (default 256)
+3. ``identify_excited`` (`hphjax.analysis.identification`) on the first SUBSET cells (default 256)
    of stage 1's records, as the sweep calls it (each stage a ``lax.map`` over the cells):
    first call (compiles) and second call; its factorisation stage alone (second call).
 4. The same with each stage ``vmap``-ped over the cells instead (``identification._per_cell``
@@ -52,7 +52,8 @@ def main(out: str, subset: int = 256, npt: int = 64, extra: list[str] | None = N
     import jax.numpy as jnp
     import numpy as np
 
-    from hphjax import excitation, identification, sweep
+    from hphjax import sweep
+    from hphjax.analysis import excitation, identification
     from hphjax.model import rollout
 
     res: dict = {"device": jax.devices()[0].device_kind, "jax": jax.__version__,

@@ -106,7 +106,7 @@ def fd_floquet(args) -> dict:
     jax = _setup_jax()
 
     from hphjax import gradients as G
-    from hphjax import orbit
+    from hphjax.analysis import orbit
     from hphjax.model import rollout
     from hphjax.vehicle import config
 
@@ -194,7 +194,7 @@ def fd_sysid(args) -> dict:
     jax = _setup_jax()
 
     from hphjax import gradients as G
-    from hphjax import sysid
+    from hphjax.analysis import sysid
     from hphjax.model import rollout
     from hphjax.vehicle import config
 
@@ -366,7 +366,7 @@ def child(cfg: dict) -> dict:
     import jax.numpy as jnp
 
     from hphjax import gradients as G
-    from hphjax import orbit
+    from hphjax.analysis import orbit
     from hphjax.model import rollout
     from hphjax.vehicle import config
 

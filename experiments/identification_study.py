@@ -4,12 +4,12 @@ Per cell of each study, one sweep (`hphjax.sweep`, ``Analysis(excite=True, floqu
 gives side by side
 - the thesis method: N4SID order 3 of the free response after the start perturbation
   (drive torques -> velocity, displacement, rates, from 5 s; ``rho_id``, ``sigma_id``);
-- the designed excitation (`hphjax.excitation`: PRBS on the carrier force/moments from the
+- the designed excitation (`hphjax.analysis.excitation`: PRBS on the carrier force/moments from the
   level hover trim, each record flown with +u and -u and the odd part of the response
   kept, sampled once per rotor period) identified by
-  `hphjax.identification.identify_excited` (order by held-out error, leave-one-record-out
+  `hphjax.analysis.identification.identify_excited` (order by held-out error, leave-one-record-out
   band, verdict stable / unstable / uncertain; ``*_xid``);
-- the exact Floquet exponents of the hover orbit (`hphjax.orbit`; ``sigma_fl``).
+- the exact Floquet exponents of the hover orbit (`hphjax.analysis.orbit`; ``sigma_fl``).
 
 Studies: ``gamera_dihedral`` (thesis fig. 4.14: Gamera, rotor dihedral -5..5 deg) and
 ``map2d`` (Gamera dihedral x carrier_z_m, n x n), both with 8 records of 30 periods (with
@@ -196,7 +196,7 @@ def metrics(a: dict, thesis_verdict: np.ndarray | None = None) -> dict:
 
 def reidentify(ev, a: dict, opts, batch: int | None = None) -> dict:
     """`identify_excited` of the stored records again (other options or batch sizes)."""
-    from hphjax import identification
+    from hphjax.analysis import identification
 
     u = np.asarray(a["exc_u"]).reshape((-1,) + a["exc_u"].shape[-3:])
     y = np.asarray(a["exc_y"]).reshape((-1,) + a["exc_y"].shape[-3:])
@@ -288,8 +288,8 @@ def run_study(name: str, args, out: Path) -> dict:
 
 
 def floquet_codes(names) -> np.ndarray:
-    """Stored Floquet verdict names -> `hphjax.orbit.VERDICTS` codes (3: anything else)."""
-    from hphjax.orbit import VERDICTS
+    """Stored Floquet verdict names -> `hphjax.analysis.orbit.VERDICTS` codes (3: anything else)."""
+    from hphjax.analysis.orbit import VERDICTS
 
     return np.array([VERDICTS.index(c) if c in VERDICTS else 3 for c in names])
 
@@ -341,7 +341,7 @@ def direct_study(name: str, args, out: Path) -> dict:
     import jax
     import jax.numpy as jnp
 
-    from hphjax import excitation, identification, orbit
+    from hphjax.analysis import excitation, identification, orbit
     from hphjax.sweep.grid import _apply_values
     from hphjax.vehicle import config
 
@@ -454,7 +454,7 @@ def noise_seeds(args, a: dict, opts, reid, done: dict) -> dict:
 
 
 def reidentify_arrays(u, y, dt, opts, batch=None) -> dict:
-    from hphjax import identification
+    from hphjax.analysis import identification
 
     b = len(u) if batch is None else batch
     parts = [{k: np.asarray(v) for k, v in
@@ -473,7 +473,7 @@ def _sim(v):
 def phase_check(a, an, meta) -> dict:
     """Stroboscopic sampling at another phase needs q > 1 records; here: the identified
     exponents of the middle cell against the exact ones (mode matching)."""
-    from hphjax import stability
+    from hphjax.analysis import stability
 
     s = np.asarray(a["s_xid"]).reshape(-1, a["s_xid"].shape[-1])
     m = np.asarray(a["s_xid_match"]).reshape(s.shape)
@@ -550,7 +550,7 @@ def checks(args) -> dict:
     import jax
     import jax.numpy as jnp
 
-    from hphjax import excitation, identification, orbit
+    from hphjax.analysis import excitation, identification, orbit
     from hphjax.model import rollout
     from hphjax.sweep.grid import _apply_values
     from hphjax.vehicle import config

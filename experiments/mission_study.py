@@ -118,7 +118,8 @@ def main(argv=None) -> dict:
     import jax.numpy as jnp
     import optax
 
-    from hphjax import cli, mission, plots_mission
+    from hphjax import cli, plots_mission
+    from hphjax.analysis import mission
     from hphjax.model import rollout
     from hphjax.vehicle import config
 

@@ -17,7 +17,7 @@ Chapter 4.2, the two parameter studies:
 Each study runs on the thesis's 11-point grid and on a fine grid (default 101 points). Per
 cell: N4SID of order 3 on the thesis's data (u = drive torques of the driven rotors, y =
 carrier velocity, displacement and body rates, from 5 s), its eigenvalues, and the exact
-Floquet multipliers of the hover orbit (`hphjax.orbit`, Newton shooting + jacfwd of the
+Floquet multipliers of the hover orbit (`hphjax.analysis.orbit`, Newton shooting + jacfwd of the
 period map). The identification is repeated with 1e-12 relative data noise (``--id-repeats``)
 to show how much of the identified radius is round-off. Identified |z| is per sample
 (dt = 0.05 s); the Floquet radius is shown per period and as the per-sample equivalent

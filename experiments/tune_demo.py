@@ -12,7 +12,7 @@ Steps:
      normalised units (1.5 deg, 0.03 pitch scale) decaying by 0.9 per iteration,
   2. a 2-D grid sweep (dihedral x pitch_scale, exact Floquet per cell, warm-start
      continuation along a snake) and its best feasible cell,
-  3. checks of the tuned TOML: `hphjax.linearize.floquet` from another start (a 60 s
+  3. checks of the tuned TOML: `hphjax.analysis.linearize.floquet` from another start (a 60 s
      settle from rest at 2 m instead of the trim) and a 50 s time response of the start
      and tuned designs from rest with 1 deg initial roll.
 Writes summary.json, summary.md, grid.npz, grid.png and the tune/ folder into --out.
@@ -78,8 +78,9 @@ def main(argv=None) -> int:
     import jax
 
     from hphjax import gradients as G
-    from hphjax import linearize, plots
+    from hphjax import plots
     from hphjax import tuning as tune
+    from hphjax.analysis import linearize
     from hphjax.model import rollout
     from hphjax.vehicle import config
 
@@ -213,7 +214,7 @@ def main(argv=None) -> int:
         d0 = s.default_design()
         d0 = d0.replace(attitude=d0.attitude.at[0].set(np.radians(1.0)))
         tr = jax.jit(s.rollout)(d0).to_numpy()
-        from hphjax import summary
+        from hphjax.analysis import summary
 
         sm = summary.summarize(tr)
         responses[label] = {k: sm[k] for k in ("steady_height_m", "max_roll_deg",

@@ -1,5 +1,5 @@
 """Verification (thesis sec. 3.4.1, Table 3.1): discretisation error of elements, time step
-and Floquet multipliers by Richardson extrapolation and the GCI (`hphjax.verification`).
+and Floquet multipliers by Richardson extrapolation and the GCI (`hphjax.analysis.verification`).
 
 Three studies, each a ladder of solutions and `richardson` on its triples (Roache 1998;
 Celik et al. 2008: apparent order p, extrapolated value, GCI_fine = 1.25 e_a / (r^p - 1)):
@@ -69,13 +69,13 @@ def parse(argv=None) -> argparse.Namespace:
 
 
 def _rich(values, ratio) -> dict:
-    from hphjax.verification import richardson
+    from hphjax.analysis.verification import richardson
 
     return richardson(values, ratio)._asdict()
 
 
 def _ladder(values, ratio) -> list[dict]:
-    from hphjax.verification import ladder
+    from hphjax.analysis.verification import ladder
 
     return [r._asdict() for r in ladder(values, ratio)]
 

@@ -2,13 +2,19 @@
 
 __version__: str
 
+from hphjax.analysis.excitation import Excitation as Excitation
+from hphjax.analysis.excitation import experiment as excite
+from hphjax.analysis.identification import IdentifyOptions as IdentifyOptions
+from hphjax.analysis.identification import identify as identify
+from hphjax.analysis.identification import identify_excited as identify_excited
+from hphjax.analysis.orbit import VERDICTS as VERDICTS
+from hphjax.analysis.orbit import FloquetResult as FloquetResult
+from hphjax.analysis.orbit import floquet as floquet
+from hphjax.analysis.orbit import period_steps as period_steps
+from hphjax.analysis.stability import match_exponents as match_exponents
+from hphjax.analysis.stability import spectral_radius as spectral_radius
 from hphjax.cli.sweep import ProgressBar as ProgressBar
-from hphjax.excitation import Excitation as Excitation
-from hphjax.excitation import experiment as excite
 from hphjax.gradients import sensitivity as sensitivity
-from hphjax.identification import IdentifyOptions as IdentifyOptions
-from hphjax.identification import identify as identify
-from hphjax.identification import identify_excited as identify_excited
 from hphjax.model.api import configure as configure
 from hphjax.model.api import simulate as simulate
 from hphjax.model.api import simulator as simulator
@@ -19,12 +25,6 @@ from hphjax.model.hover import trimmed_design as trimmed_design
 from hphjax.model.rollout import Simulator as Simulator
 from hphjax.model.rollout import Trajectory as Trajectory
 from hphjax.model.rollout import make_simulator as make_simulator
-from hphjax.orbit import VERDICTS as VERDICTS
-from hphjax.orbit import FloquetResult as FloquetResult
-from hphjax.orbit import floquet as floquet
-from hphjax.orbit import period_steps as period_steps
-from hphjax.stability import match_exponents as match_exponents
-from hphjax.stability import spectral_radius as spectral_radius
 from hphjax.sweep import Analysis as Analysis
 from hphjax.sweep import load as load_sweep
 from hphjax.sweep import make_grid as make_grid

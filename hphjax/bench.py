@@ -322,8 +322,8 @@ def map_stages(sim, grid_specs: Sequence[str], analysis=None, batch: int | None 
     stage 1), identification split into ``id_hankel`` (detrend, scale, block Hankel),
     ``id_qr`` (the LQ factor), ``id_svd`` (SVD of L32), ``id_realise`` (least squares to
     A, B, C, D), ``eig`` (eigenvalues of A, sort, radius); with ``analysis.floquet``
-    ``orbit_solve`` (trim + damped Newton, `hphjax.orbit.solve`) and ``monodromy``
-    (`hphjax.orbit.floquet_at`: jacfwd through one period, multipliers); ``host_transfer``
+    ``orbit_solve`` (trim + damped Newton, `hphjax.analysis.orbit.solve`) and ``monodromy``
+    (`hphjax.analysis.orbit.floquet_at`: jacfwd through one period, multipliers); ``host_transfer``
     (``jax.device_get`` of every output) and ``store`` (the sweep's atomic chunk write).
     Identification runs on one device as the sweep does, batched as ``id_forms``:
     ``map`` (``lax.map``, the CPU sweep) and/or ``vmap`` (the fused GPU sweep).
@@ -336,7 +336,8 @@ def map_stages(sim, grid_specs: Sequence[str], analysis=None, batch: int | None 
     import jax
     import jax.numpy as jnp
 
-    from hphjax import orbit, sweep, sysid
+    from hphjax import sweep
+    from hphjax.analysis import orbit, sysid
     from hphjax.sweep.store import _atomic_write_npz
 
     analysis = sweep.Analysis(thumb_samples=0) if analysis is None else analysis
@@ -553,7 +554,8 @@ def grad_cost(sim, cells: int = 2, params: str = "dihedral_deg", newton_iters: i
     import jax
     import jax.numpy as jnp
 
-    from hphjax import gradients, orbit
+    from hphjax import gradients
+    from hphjax.analysis import orbit
 
     ps = gradients.parse_params(params, sim.vehicle)
     base = sim.default_design()

@@ -10,11 +10,11 @@ forward and reverse derivatives):
   wraps each sample block in ``jax.checkpoint`` (``checkpoint=True``), so memory grows
   with the number of samples, not of steps (see ``experiments/grad_memory.py``).
 * **Exact Floquet path**: the periodic hover orbit x*(p) and its multipliers
-  mu = eig(M(x*, p)) from `hphjax.orbit.floquet` (the one orbit solver: from the hover trim,
-  damped Newton, differentiated by the implicit function theorem). `floquet_grad_fn` takes
+  mu = eig(M(x*, p)) from `hphjax.analysis.orbit.floquet` (the one orbit solver: from the hover
+  trim, damped Newton, differentiated by the implicit function theorem). `floquet_grad_fn` takes
   forward-mode derivatives through it (a handful of design parameters against 28 state
   tangents), so memory is that of the forward pass; ``jax.grad`` through
-  `hphjax.orbit.floquet` gives the same numbers in reverse mode.
+  `hphjax.analysis.orbit.floquet` gives the same numbers in reverse mode.
 
 Design parameters are named at the user edge by the one table, `hphjax.vehicle.params` (re-exported
 here: `PARAMS`, `parse_params`, `get_values`, `set_values`, `config_overrides`). An "every
@@ -22,7 +22,7 @@ rotor" parameter *sets* every target rotor's value (like ``rotors.all.x=v``).
 
 Outputs (dict of arrays, all differentiable): ``abs_z`` (n,) eigenvalue magnitudes sorted
 descending (a complex pair appears twice), ``radius`` (max |z|), ``smooth_radius``
-(log-sum-exp, `hphjax.stability.smooth_spectral_radius`), ``thrust`` (N, total), ``power``
+(log-sum-exp, `hphjax.analysis.stability.smooth_spectral_radius`), ``thrust`` (N, total), ``power``
 (W, total shaft power), ``hover_z`` (m, carrier height), ``weight`` (N) and, on the
 Floquet path, ``residual`` (orbit residual; its derivative means nothing) and
 ``monodromy`` (the reduced monodromy matrix).
@@ -43,9 +43,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax import orbit as orbit_lib
-from hphjax import stability
-from hphjax import sysid as sysid_lib
+from hphjax.analysis import orbit as orbit_lib
+from hphjax.analysis import stability
+from hphjax.analysis import sysid as sysid_lib
 from hphjax.model.design import Design
 from hphjax.model.rollout import Simulator
 from hphjax.vehicle import params as params_lib
@@ -101,7 +101,7 @@ CLUSTER_RTOL = stability.CLUSTER_RTOL
 
 def _radius_outputs(z: jax.Array, temperature: float) -> dict:
     """Sorted |z| with cluster-averaged derivatives, max and smooth max
-    (`hphjax.stability.magnitudes`)."""
+    (`hphjax.analysis.stability.magnitudes`)."""
     m = stability.magnitudes(z, temperature)
     return dict(abs_z=m["abs"], radius=m["radius"], smooth_radius=m["smooth"])
 
@@ -240,7 +240,7 @@ def initial_state(sim: Simulator, design: Design) -> jax.Array:
 
 
 def floquet_outputs(fl: orbit_lib.FloquetResult) -> dict:
-    """The gradient API's output dict of a `hphjax.orbit.FloquetResult`."""
+    """The gradient API's output dict of a `hphjax.analysis.orbit.FloquetResult`."""
     return dict(abs_z=fl.abs_mu, radius=fl.radius, smooth_radius=fl.smooth_radius,
                 thrust=fl.thrust, power=fl.power, hover_z=fl.hover_z, weight=fl.weight,
                 residual=fl.residual, monodromy=fl.monodromy)
@@ -250,7 +250,7 @@ def floquet_fn(sim: Simulator, params: Sequence[Param], steps: int, newton_iters
                temperature: float = 0.01, settle_periods: int = 0) -> Callable:
     """(theta, base[, x0]) -> (outputs, x*): the Floquet path, values only (pure).
 
-    `hphjax.orbit.floquet` of ``set_values(base, params, theta)``: the orbit from the hover
+    `hphjax.analysis.orbit.floquet` of ``set_values(base, params, theta)``: the orbit from the hover
     trim (or from ``x0``, e.g. the previous design's orbit: a warm start), damped Newton.
     """
     params = tuple(params)
@@ -270,8 +270,8 @@ def floquet_grad_fn(sim: Simulator, params: Sequence[Param], steps: int,
                     settle_periods: int = 0) -> Callable:
     """(theta, base[, x0]) -> (outputs, jacobian, x*): the Floquet path with derivatives.
 
-    Forward mode (``jax.jvp`` per parameter, one pass) through `hphjax.orbit.floquet`, whose
-    orbit is differentiated by the implicit function theorem: dx*/dp = -(dr/dx)^+ dr/dp on
+    Forward mode (``jax.jvp`` per parameter, one pass) through `hphjax.analysis.orbit.floquet`,
+    whose orbit is differentiated by the implicit function theorem: dx*/dp = -(dr/dx)^+ dr/dp on
     the reduced state, then the monodromy's directional derivative at the moved orbit.
     Pure: jit and vmap over (theta, base, x0). Jacobian leaves have a trailing P axis (user
     units of the parameters).
@@ -318,7 +318,7 @@ def cluster_starts(abs_z: np.ndarray, rtol: float = CLUSTER_RTOL) -> list[int]:
 
 def mode_labels(sim: Simulator, M_red: np.ndarray, starts: Sequence[int]) -> list[str]:
     """A short name per cluster: the two reduced-state components of largest eigenvector
-    weight (in the tangent units of `hphjax.orbit`: m, rad, m/s, rad/s, PID states)."""
+    weight (in the tangent units of `hphjax.analysis.orbit`: m, rad, m/s, rad/s, PID states)."""
     names = orbit_lib.names_reduced(sim)[0]
     w, V = np.linalg.eig(np.asarray(M_red))
     order = np.argsort(-np.abs(w), kind="stable")

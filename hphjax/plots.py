@@ -134,7 +134,7 @@ def rotor_response(tr: dict, path: Path, names=None, title: str = "") -> PlotPat
 
     The torque panel draws the sampled torque and, where ``tr`` has ``torque_peak``, the
     largest |drive torque| of the steps within each sample interval (dashed, as steps), and
-    marks the overall peak: the number `hphjax.summary.summarize` reports as
+    marks the overall peak: the number `hphjax.analysis.summary.summarize` reports as
     ``peak_torque_Nm``. ``plotted``: ``peak_torque_Nm`` and its time, read from the lines.
     """
     t = tr["time"]

@@ -21,7 +21,7 @@ def mission_figure(time: np.ndarray, point: np.ndarray, power: dict[str, np.ndar
     """Write a 2 x 2 figure and return its path.
 
     Args:
-      time: (S,) s. point: (S, 3) m, the point under the cockpit (`hphjax.mission`, M1).
+      time: (S,) s. point: (S, 3) m, the point under the cockpit (`hphjax.analysis.mission`, M1).
       power: label -> (S,) W curves (e.g. rider power, command, envelope, shaft power).
       height, duration, box: the prize limits (m, s, m side of the square centred at the
         start). liftoff: s, when the flight began (draws liftoff + duration), None: 0.

@@ -13,7 +13,7 @@ import tomllib
 from importlib import resources
 from typing import Any
 
-from hphjax.verdicts import (
+from hphjax.analysis.verdicts import (
     DIVERGED,
     FLOQUET_VERDICT,
     LEFT_BOX,

@@ -37,7 +37,7 @@ import numpy as np
 import optax
 
 from hphjax import gradients as G
-from hphjax import orbit as orbit_lib
+from hphjax.analysis import orbit as orbit_lib
 from hphjax.model.design import Design
 from hphjax.model.rollout import Simulator
 from hphjax.vehicle import params as params_lib

@@ -492,7 +492,7 @@ def test_ground_effect_choice_reaches_the_force_function():
 def test_performance_labels_the_height_and_reports_oge_beside_ige():
     """z/R = 2 is in ground effect (kG < 1); the *_oge values equal a run with kG = 1, the
     figure of merit is ideal (OGE momentum) power / shaft power, and kG P_ideal beside it."""
-    from hphjax import performance
+    from hphjax.analysis import performance
 
     v = config.load("test_stand")
     res = performance.hover_performance(v, height_ratio=2.0)

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hphjax import excitation, orbit
+from hphjax.analysis import excitation, orbit
 from hphjax.vehicle import config
 
 

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from shapes import cli_sets
 
-from hphjax import cli, performance, plots, plots_sweep, report_text, summary
+from hphjax import cli, plots, plots_sweep, report_text
+from hphjax.analysis import performance, summary
 from hphjax.cli import free_folder
 from hphjax.vehicle import config
 

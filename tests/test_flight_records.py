@@ -17,7 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from hphjax import cli, performance
+from hphjax import cli
+from hphjax.analysis import performance
 from hphjax.model import model, rider
 from hphjax.vehicle import config
 

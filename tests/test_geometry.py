@@ -7,7 +7,7 @@ References, each independent of `hphjax.vehicle.config.resolve_geometry`:
 - the BEMT itself: the target-Cl twist gives that Cl at every element, the ideal twist a
   uniform inflow (Leishman, Principles of Helicopter Aerodynamics, 2nd ed., eq. 3.66);
 - the Da Vinci III tip-propeller pitch list (preset, computed by hand for alpha = 3 deg);
-- Richardson extrapolation over the element count (`hphjax.verification`): order ~2 of the
+- Richardson extrapolation over the element count (`hphjax.analysis.verification`): order ~2 of the
   midpoint rule the elements are.
 All loads of all rotors come from one `hover_loads` call on one vehicle (one compile).
 """
@@ -23,10 +23,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from hphjax.analysis.verification import richardson
 from hphjax.model import aero, model
 from hphjax.vehicle import config
 from hphjax.vehicle.config import ConfigError
-from hphjax.verification import richardson
 
 X0, C_ROOT, TAPER, TH75, TWIST = 0.15, 0.2, 0.5, 7.0, -8.0  # the test blade
 RPM, R = 200.0, 1.0

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from hphjax import gradients as G
-from hphjax import linearize
+from hphjax.analysis import linearize
 from hphjax.model import rollout
 from hphjax.vehicle import config
 

@@ -22,7 +22,8 @@ import numpy as np
 import pytest
 from shapes import TINY, cli_sets
 
-from hphjax import excitation, identification, orbit, stability, sweep, sysid
+from hphjax import sweep
+from hphjax.analysis import excitation, identification, orbit, stability, sysid
 from hphjax.model import api, rollout
 from hphjax.sweep.grid import _apply_values
 from hphjax.vehicle import config

@@ -549,7 +549,7 @@ def test_tip_speed_stays_below_the_speed_of_sound():
     msg = _load_error("rotors.2.rpm=600")
     assert msg.startswith("rotors[2].rpm=600.0 is invalid: allowed <= 503.9 RPM"), msg
     config.load("gamera", overrides=["powerplant.rpm=500"])
-    from hphjax import performance
+    from hphjax.analysis import performance
 
     with pytest.raises(ConfigError, match=r"^rpm=600\.0 is invalid: allowed 0 < rpm <= "
                                           r"503\.9 \(a tip speed"):

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hphjax import linearize, orbit
+from hphjax.analysis import linearize, orbit
 from hphjax.model import rollout
 from hphjax.vehicle import config
 

@@ -26,7 +26,8 @@ from hypothesis import strategies as st
 from shapes import TINY, cli_sets
 
 import hphjax.cli.mission
-from hphjax import cli, mission
+from hphjax import cli
+from hphjax.analysis import mission
 from hphjax.model import model, pilot, rider, rollout
 from hphjax.vehicle import config
 

@@ -29,8 +29,8 @@ def test_the_table_covers_the_promised_places():
     assert len(names) >= 13 and len(set(names)) == len(names)
     files = {m.file for m in MC.MUTATIONS}
     for f in ("hphjax/model/aero/bemt.py", "hphjax/model/aero/ground.py",
-              "hphjax/model/powerplant.py",
-              "hphjax/orbit.py", "hphjax/sysid.py", "hphjax/excitation.py",
+              "hphjax/model/powerplant.py", "hphjax/analysis/orbit.py",
+              "hphjax/analysis/sysid.py", "hphjax/analysis/excitation.py",
               "hphjax/sweep/store.py", "hphjax/vehicle/config.py", "hphjax/sweep/grid.py"):
         assert f in files, f
 

@@ -19,7 +19,8 @@ import pytest
 from shapes import TINY, cli_sets
 
 import hphjax
-from hphjax import cli, orbit, sweep
+from hphjax import cli, sweep
+from hphjax.analysis import orbit
 from hphjax.model import hover, rollout
 from hphjax.vehicle import config
 

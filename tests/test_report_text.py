@@ -7,8 +7,8 @@ from __future__ import annotations
 import math
 
 from hphjax import report_text
-from hphjax.identification import VERDICTS_ID
-from hphjax.orbit import VERDICTS
+from hphjax.analysis.identification import VERDICTS_ID
+from hphjax.analysis.orbit import VERDICTS
 from hphjax.sweep import FLOQUET_VERDICT, STATUS
 
 RAW_FIELDS = ("identified_excited", "sigma_xid_per_s", "sigma_xid_band_per_s", "order_xid",
@@ -116,8 +116,8 @@ def test_sweep_text_uses_dims_and_counts_designed_verdicts():
 
 def test_the_vocabularies_it_reads_are_the_verdicts_homes():
     """The decided verdicts and the status legend come from the verdict vocabularies: the
-    exact ones (`hphjax.orbit.VERDICTS`, the sweep's copy) and the designed ones share the two
-    deciding words; every status has its legend line."""
+    exact ones (`hphjax.analysis.orbit.VERDICTS`, the sweep's copy) and the designed ones share the
+    two deciding words; every status has its legend line."""
     assert tuple(FLOQUET_VERDICT.values()) == VERDICTS
     assert set(report_text.DECIDED) == set(VERDICTS) & set(VERDICTS_ID) == {"stable", "unstable"}
     assert set(report_text.STATUS_WORDS) == set(STATUS.values())

@@ -1,4 +1,4 @@
-"""Tests for hphjax.stability: eigenvalue derivatives against finite differences, the
+"""Tests for hphjax.analysis.stability: eigenvalue derivatives against finite differences, the
 smooth spectral radius, the z -> s map, and the mode table of a known continuous system."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from hphjax import stability
-from hphjax.sysid import StateSpace
+from hphjax.analysis import stability
+from hphjax.analysis.sysid import StateSpace
 
 # Central differences, step 1e-6, on analytic functions of the matrix entries (distinct
 # eigenvalues): truncation ~h^2 |f'''| ~ 1e-12, round-off ~1e-16 / h = 1e-10. Measured

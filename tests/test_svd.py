@@ -1,4 +1,4 @@
-"""Tests for the one-sided Jacobi SVD that ``hphjax.sysid`` uses for L32 off the CPU.
+"""Tests for the one-sided Jacobi SVD that ``hphjax.analysis.sysid`` uses for L32 off the CPU.
 
 On the CPU ``sysid._svd`` is LAPACK's; these tests call the Jacobi function directly and
 compare it with LAPACK (numpy) on random matrices and on the L32 blocks of the thesis
@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hphjax import sysid
+from hphjax.analysis import sysid
 
 M, L, I_ROWS, N = 4, 9, 6, 3  # inputs, outputs, block rows, order: L32 is 54 x 78
 

@@ -1,4 +1,5 @@
-"""Tests for hphjax.sysid: N4SID on known random MIMO systems, against nfoursid, vmap, grad.
+"""Tests for hphjax.analysis.sysid: N4SID on known random MIMO systems, against nfoursid, vmap,
+grad.
 
 Reference systems are built in modal form with eigenvalues placed explicitly (real ones
 and complex pairs), every mode's input and output directions normalised to unit length,
@@ -19,8 +20,8 @@ import pytest
 from scipy.optimize import linear_sum_assignment
 from scipy.stats import ortho_group
 
-from hphjax import stability
-from hphjax.sysid import StateSpace, is_valid, min_samples, n4sid, select_order
+from hphjax.analysis import stability
+from hphjax.analysis.sysid import StateSpace, is_valid, min_samples, n4sid, select_order
 
 M, L = 2, 3  # inputs, outputs
 T = 1500  # samples per record

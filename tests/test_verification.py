@@ -1,4 +1,4 @@
-"""`hphjax.verification.richardson` against analytic sequences f(h) = f0 + c h^p (exact for
+"""`hphjax.analysis.verification.richardson` against analytic sequences f(h) = f0 + c h^p (exact for
 Richardson extrapolation: the order, the extrapolated value and the GCI follow in closed
 form), for constant and non-constant refinement ratios."""
 
@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from hphjax.verification import FS, ladder, richardson
+from hphjax.analysis.verification import FS, ladder, richardson
 
 TOL = 1e-9  # the fixed point of (R1) converges to 1e-14; the rest is round-off of f
 

@@ -139,7 +139,7 @@ def add_excitation_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--excite", action="store_true",
                    help="also identify from a designed excitation (PRBS carrier force and "
                         "moments from the hover trim, sampled once per rotor period; "
-                        "hphjax.excitation): order by held-out error, a band, a three-way "
+                        "hphjax.analysis.excitation): order by held-out error, a band, a three-way "
                         "verdict, each mode beside the nearest exact Floquet exponent")
     p.add_argument("--exc-amplitude", type=float, default=1e-8,
                    help="excitation amplitude, a fraction of the weight (forces) / weight x "
@@ -172,7 +172,7 @@ EXCITATION_FLAGS = {"exc_amplitude": "--exc-amplitude", "exc_periods": "--exc-pe
                     "amplitude": "--exc-amplitude",
                     "periods": "--exc-periods", "records": "--exc-records",
                     "samples_per_period": "--exc-samples-per-period", "hold": "--exc-hold"}
-"""Flag of each `hphjax.sweep.Analysis` / `hphjax.excitation.Excitation` field."""
+"""Flag of each `hphjax.sweep.Analysis` / `hphjax.analysis.excitation.Excitation` field."""
 
 
 def flag_error(err: ConfigError, flags: dict[str, str]) -> ConfigError:
@@ -240,7 +240,8 @@ def check_initial_trim(sim, design, result: dict | None = None) -> None:
 
 
 def cmd_simulate(args) -> dict:
-    from hphjax import plots, results, summary
+    from hphjax import plots, results
+    from hphjax.analysis import summary
     from hphjax.model import rollout
     from hphjax.vehicle import config as config_lib
 
@@ -289,7 +290,7 @@ def cmd_simulate(args) -> dict:
 
 
 def cmd_performance(args) -> dict:
-    from hphjax import performance
+    from hphjax.analysis import performance
 
     sets = list(args.set)
     if args.elements is not None:

@@ -134,7 +134,8 @@ def cmd_mission(args) -> dict:
     setup_jax(not args.float32)
     import jax
 
-    from hphjax import mission, plots_mission
+    from hphjax import plots_mission
+    from hphjax.analysis import mission
     from hphjax.model import rollout
     from hphjax.vehicle import config as config_lib
 

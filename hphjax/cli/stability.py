@@ -82,8 +82,9 @@ def cmd_stability(args) -> dict:
     results_lib.check_out_dir(args.out)
     import jax
 
-    from hphjax import identification as identify
-    from hphjax import linearize, plots, results, stability, summary
+    from hphjax import plots, results
+    from hphjax.analysis import identification as identify
+    from hphjax.analysis import linearize, stability, summary
     from hphjax.model import rollout
 
     sim = rollout.make_simulator(v)
@@ -180,8 +181,8 @@ def excited(sim, design, args, floquet_mu) -> dict:
     """Designed-excitation identification of the design, modes beside the exact exponents."""
     import jax
 
-    from hphjax import excitation, orbit, stability
-    from hphjax import identification as idn
+    from hphjax.analysis import excitation, orbit, stability
+    from hphjax.analysis import identification as idn
 
     an = _analysis(args)
     exc, opts = an.excitation(), an.identify_options()

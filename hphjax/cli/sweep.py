@@ -18,6 +18,7 @@ import time
 import warnings
 from pathlib import Path
 
+from hphjax.analysis.verdicts import DIVERGED, STATUS
 from hphjax.cli import (
     EXCITATION_FLAGS,
     EXIT_DIVERGED,
@@ -34,7 +35,6 @@ from hphjax.cli import (
 from hphjax.cli.stability import EXCITATION_DESTS
 from hphjax.results import CLAIM_TIMEOUT_S
 from hphjax.vehicle.config import ConfigError
-from hphjax.verdicts import DIVERGED, STATUS
 
 CLAIM_TIMEOUT_TEXT = f"{CLAIM_TIMEOUT_S / 3600:g} h"
 

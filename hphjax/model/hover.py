@@ -25,7 +25,7 @@ is not meaningful: use the orbit for derivatives).
 Loads are averaged over ``n_phase`` blade azimuths of one blade passage (a two-bladed rotor's
 loads repeat every half revolution; at a level disc they do not vary at all). Blades sit at
 their spring reference (no coning): for hinged or elastic blades the trim is the rigid-blade
-equilibrium, and `hphjax.orbit` refines it to the periodic orbit.
+equilibrium, and `hphjax.analysis.orbit` refines it to the periodic orbit.
 
 Per rotor the result carries thrust, torque, power and the hover coefficients (Leishman,
 Principles of Helicopter Aerodynamics, eq. 2.21, 2.29, 2.44): CT = T / (rho A (Omega R)^2),

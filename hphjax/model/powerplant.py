@@ -12,9 +12,10 @@ rider's envelope, the rider turns it into a crank torque (`hphjax.model.rider`, 
 shaft torques Q_i are the constraint torques of the rigid transmission Omega_i = G_i w_c
 (R7-R8), solved with the multibody equations every step; rotor speed is an outcome. The
 constraint is linear in qvel with constant coefficients, so explicit Euler keeps it to round-
-off. Each step also books the energy flows (midpoint-rule powers; `hphjax.mission.energy_balance`
-closes the budget). Joint damping (Euler's implicit damping) would break the exactness of the
-constraint solve: `rider_init` refuses it (the rigid-rotor presets have none).
+off. Each step also books the energy flows (midpoint-rule powers;
+`hphjax.analysis.mission.energy_balance` closes the budget). Joint damping (Euler's implicit
+damping) would break the exactness of the constraint solve: `rider_init` refuses it (the rigid-rotor
+presets have none).
 """
 
 from __future__ import annotations

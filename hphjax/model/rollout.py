@@ -193,7 +193,7 @@ class Simulator:
 
         ``wrench``: (6,) external force (N) and moment (N m) on the carrier, world frame at
         its centre of mass (MuJoCo ``xfrc_applied``), e.g. a designed excitation
-        (`hphjax.excitation`); None: none.
+        (`hphjax.analysis.excitation`); None: none.
         """
         if self.pilot is not None:  # the human powerplant (hphjax.model.powerplant.rider_step)
             if wrench is not None:
@@ -256,10 +256,10 @@ class Simulator:
           checkpoint: wrap each sample block in ``jax.checkpoint`` (memory for gradients).
           excitation: None, or (n_steps // sample_every, 6 + nr) traced inputs held over each
             sample block: carrier force (N) and moment (N m), world frame, then offsets of the
-            rotors' speed commands (rad/s). Built by `hphjax.excitation`.
+            rotors' speed commands (rad/s). Built by `hphjax.analysis.excitation`.
           state0: None, or a packed state (`pack`, e.g. the periodic orbit's
-            x* from `hphjax.orbit.solve`) to start from instead of the design's initial state
-            (no trim then).
+            x* from `hphjax.analysis.orbit.solve`) to start from instead of the design's initial
+            state (no trim then).
         """
         n_steps = self.n_steps if n_steps is None else n_steps
         every = self.sample_every if sample_every is None else sample_every

@@ -42,7 +42,7 @@ process p evaluates chunks k with k % P == p on its own devices and writes their
 the shared OUT folder; process 0 writes the manifest and assembles the results once every
 chunk file is present.
 
-Per-cell status (``STATUS``, from `hphjax.verdicts`): ok, diverged (NaN/inf or runaway
+Per-cell status (``STATUS``, from `hphjax.analysis.verdicts`): ok, diverged (NaN/inf or runaway
 speed/rate), left the 10 m box (the Sikorsky box, centred on the start), not identified
 (N4SID returned NaN). A bad cell
 stays in its own vmap lane: its NaNs are replaced before identification and never reach
@@ -50,6 +50,7 @@ another cell.
 """
 
 # the private helpers too: tests and other modules use them as ``sweep._name``
+from hphjax.analysis.verdicts import DIVERGED, FLOQUET_VERDICT, LEFT_BOX, NOT_IDENTIFIED, OK, STATUS
 from hphjax.sweep.evaluate import (  # noqa: F401
     MIN_BATCH,
     Evaluator,
@@ -98,7 +99,6 @@ from hphjax.sweep.store import (  # noqa: F401
     store_hash,
     summary,
 )
-from hphjax.verdicts import DIVERGED, FLOQUET_VERDICT, LEFT_BOX, NOT_IDENTIFIED, OK, STATUS
 
 __all__ = [
     "PARAMETERS", "Axis", "Grid", "make_grid", "parse_axis", "validate",

@@ -18,12 +18,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax import excitation, identification, orbit, stability, sysid
+from hphjax.analysis import excitation, identification, orbit, stability, sysid
+from hphjax.analysis.verdicts import DIVERGED, LEFT_BOX, NOT_IDENTIFIED, OK
 from hphjax.model.api import shard_batch
 from hphjax.sweep.grid import Grid, _apply_values, _split_name, validate
 from hphjax.sweep.options import Analysis, check_analysis
 from hphjax.vehicle.errors import ConfigError
-from hphjax.verdicts import DIVERGED, LEFT_BOX, NOT_IDENTIFIED, OK
 
 # Smallest vmap width per device: XLA compiles a batch of 1 differently on a multi-device
 # mesh (round-off differs at 1e-14, which N4SID amplifies); from 2 up the cells are
@@ -32,7 +32,7 @@ MIN_BATCH = 2
 
 
 def floquet_steps(sim, design, override: int | None = None) -> int:
-    """Steps of one common rotor period: `hphjax.orbit.period_steps` (the one rule)."""
+    """Steps of one common rotor period: `hphjax.analysis.orbit.period_steps` (the one rule)."""
     return orbit.period_steps(sim, design, override)
 
 

@@ -8,8 +8,8 @@ import math
 
 import numpy as np
 
-from hphjax.excitation import Excitation
-from hphjax.identification import IdentifyOptions, lifted_inputs, min_record_samples
+from hphjax.analysis.excitation import Excitation
+from hphjax.analysis.identification import IdentifyOptions, lifted_inputs, min_record_samples
 from hphjax.vehicle.errors import ConfigError
 
 
@@ -25,7 +25,7 @@ class Analysis:
       the thesis) also counts as having left the box (``below_ground``).
     runaway_speed, runaway_rate: m/s and rad/s above which a cell counts as diverged.
     thumb_samples: samples of the stored thumbnail time responses (0: none).
-    floquet: also the exact Floquet multipliers of the hover orbit (`hphjax.orbit.floquet`,
+    floquet: also the exact Floquet multipliers of the hover orbit (`hphjax.analysis.orbit.floquet`,
       the one orbit solver): each cell's orbit starts from its hover trim (the multipliers
       belong to the orbit, not to the initial condition).
     floquet_settle: s simulated before Newton (0, the default: Newton from the trim; > 0:
@@ -33,15 +33,15 @@ class Analysis:
       ``floquet_start_height``); floquet_newton: the most Newton iterations;
     floquet_start_height: m, carrier height a settle starts from (None: the design's; a
       fixed carrier, the test stand, always keeps its height);
-    floquet_steps: steps per period (None: `hphjax.orbit.period_steps`);
+    floquet_steps: steps per period (None: `hphjax.analysis.orbit.period_steps`);
     floquet_residual_tol: orbit residual above which the cell's verdict is "no-trim".
     id_repeats, id_noise: identify each cell's data again ``id_repeats`` times with the
       data multiplied by (1 + id_noise * N(0, 1)) (fixed draws): ``rho_id_repeats`` and
       ``rho_id_spread`` (max - min, the original included) measure how much of the
       identified spectral radius is round-off.
-    excite: also identify each cell from a designed excitation (`hphjax.excitation`, from
+    excite: also identify each cell from a designed excitation (`hphjax.analysis.excitation`, from
       the cell's level hover trim; the thesis's free-response identification above stays,
-      side by side): fields ``*_xid`` (`hphjax.identification.identify_excited`) and the
+      side by side): fields ``*_xid`` (`hphjax.analysis.identification.identify_excited`) and the
       records ``exc_u``, ``exc_y``; with ``floquet`` also ``s_xid_match``, the nearest exact
       exponent to each identified one. exc_channels, exc_signal, exc_amplitude,
       exc_periods, exc_records, exc_samples_per_period, exc_hold, exc_seed, exc_paired,
@@ -92,7 +92,7 @@ class Analysis:
         return d
 
     def excitation(self):
-        """The designed experiment (`hphjax.excitation.Excitation`) of these options."""
+        """The designed experiment (`hphjax.analysis.excitation.Excitation`) of these options."""
         return Excitation(channels=tuple(self.exc_channels), signal=self.exc_signal,
                           amplitude=float(self.exc_amplitude), periods=int(self.exc_periods),
                           records=int(self.exc_records),
@@ -102,7 +102,7 @@ class Analysis:
                           start=str(self.exc_start))
 
     def identify_options(self):
-        """`hphjax.identification.IdentifyOptions` of these options."""
+        """`hphjax.analysis.identification.IdentifyOptions` of these options."""
         return IdentifyOptions(max_order=int(self.xid_max_order), cv_tol=float(self.xid_cv_tol),
                                noise=float(self.xid_noise),
                                samples_per_period=int(self.exc_samples_per_period),

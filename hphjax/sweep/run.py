@@ -14,6 +14,7 @@ import jax
 import numpy as np
 
 from hphjax import results as results_lib
+from hphjax.analysis.verdicts import FLOQUET_VERDICT, STATUS
 from hphjax.model import rollout
 from hphjax.model._mjx import mjx
 from hphjax.results import dumps
@@ -42,7 +43,6 @@ from hphjax.sweep.store import (
 )
 from hphjax.vehicle import config as config_lib
 from hphjax.vehicle.config import ConfigError
-from hphjax.verdicts import FLOQUET_VERDICT, STATUS
 
 
 def _process_info() -> tuple[int, int]:

@@ -44,11 +44,11 @@ from typing import Any
 
 import numpy as np
 
-from hphjax.identification import VERDICTS_ID
+from hphjax.analysis.identification import VERDICTS_ID
+from hphjax.analysis.verdicts import STATUS
 from hphjax.results import CLAIM_TIMEOUT_S, dumps
 from hphjax.sweep.grid import Grid
 from hphjax.vehicle.config import ConfigError
-from hphjax.verdicts import STATUS
 
 FORMAT = "hphjax-sweep/1"
 STORE_HASH = "store_hash"  # the array in every chunk file that binds it to its manifest

@@ -510,8 +510,8 @@ MAX_PERIOD_STEPS = 20_000  # Floquet: time steps in one period of the hover orbi
 
 def check_floquet(v: Vehicle) -> None:
     """Refuse (`ConfigError`) a vehicle whose hover orbit has no finite period for the exact
-    linearisation (`hphjax.linearize.floquet`): every rotor needs a speed > 0, and one period
-    2 pi / (Nb Omega) at most `MAX_PERIOD_STEPS` steps of ``sim.dt``."""
+    linearisation (`hphjax.analysis.linearize.floquet`): every rotor needs a speed > 0, and one
+    period 2 pi / (Nb Omega) at most `MAX_PERIOD_STEPS` steps of ``sim.dt``."""
     for i, r in enumerate(v.rotors):
         rpm = rotor_rpm(v, i)
         path = f"rotors[{i}].rpm" if r.rpm is not None else "powerplant.rpm"

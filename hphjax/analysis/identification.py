@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax import sysid
+from hphjax.analysis import sysid
 
 OUTPUT_NAMES = ["u", "v", "w", "x", "y", "z", "p", "q", "r"]
 
@@ -84,7 +84,7 @@ def identify(tr, dt_sample: float, order: int | None = 3, t_start: float = 5.0,
 
 
 # --------------------------------------------------------------------------------------
-# Identification from a designed excitation (`hphjax.excitation`): order by held-out error,
+# Identification from a designed excitation (`hphjax.analysis.excitation`): order by held-out error,
 # uncertainty by leaving records out, a three-way verdict.
 
 VERDICTS_ID = ("stable", "uncertain", "unstable", "not-identified")
@@ -254,7 +254,7 @@ def identify_excited(u: jax.Array, y: jax.Array, dt: float,
 
     1. (``samples_per_period`` q > 1 and ``stroboscopic``) keep the samples ``phase::q``:
        once per rotor period, where the sampled linearisation is time-invariant with
-       A = the monodromy matrix (`hphjax.excitation` module docstring), dt -> q dt.
+       A = the monodromy matrix (`hphjax.analysis.excitation` module docstring), dt -> q dt.
     2. (``noise``) add sensor noise.
     3. Every order n = 1..max_order is fitted by N4SID (VO&DM Fig. 4.8 as in ``sysid``:
        float64, channels scaled to unit variance, per-record detrending, QR/SVD) on all R
@@ -290,7 +290,7 @@ def identify_excited(u: jax.Array, y: jax.Array, dt: float,
     order use `identified_radius`.
 
     Args:
-      u: ([C,] R, S, m) inputs, y: ([C,] R, S, l) outputs (`hphjax.excitation.experiment`),
+      u: ([C,] R, S, m) inputs, y: ([C,] R, S, l) outputs (`hphjax.analysis.excitation.experiment`),
         R >= 2 records. dt: sample time of u, y (s). opts: `IdentifyOptions`.
 
     Returns: dict (leading C axis when batched) of z_id (K,) complex eigenvalues

@@ -1,6 +1,6 @@
-"""Exact linearisation for reports: the Floquet analysis of `hphjax.orbit` as numpy.
+"""Exact linearisation for reports: the Floquet analysis of `hphjax.analysis.orbit` as numpy.
 
-The orbit solver, the tangent coordinates and the multipliers live in `hphjax.orbit` (the
+The orbit solver, the tangent coordinates and the multipliers live in `hphjax.analysis.orbit` (the
 one home). This module gives the eager, host-side view the ``stability`` command prints: a
 `Floquet` record of numpy arrays with names, a mode table and a verdict string.
 """
@@ -12,7 +12,7 @@ import dataclasses
 import jax
 import numpy as np
 
-from hphjax import orbit
+from hphjax.analysis import orbit
 from hphjax.model.design import Design
 from hphjax.model.rollout import Simulator
 
@@ -94,7 +94,7 @@ def floquet(sim: Simulator, design: Design | None = None, *, start: str = "trim"
             settle_time: float = 0.0, max_iter: int = 8, steps: int | None = None,
             neutral_tol: float = orbit.NEUTRAL_TOL,
             orbit_tol: float = orbit.ORBIT_TOL) -> Floquet:
-    """`hphjax.orbit.floquet` of one design, run (jit) and returned as numpy.
+    """`hphjax.analysis.orbit.floquet` of one design, run (jit) and returned as numpy.
 
     ``start``: ``trim`` (default) or ``initial`` (the design's own initial state, e.g. the
     thesis's start from rest, then ``settle_time`` seconds before Newton).

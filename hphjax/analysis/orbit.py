@@ -49,7 +49,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax import stability, sysid
+from hphjax.analysis import stability, sysid
 from hphjax.model import hover as trim_lib
 from hphjax.model.design import Design
 from hphjax.model.integrate import quat_exp, quat_mul

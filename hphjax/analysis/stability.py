@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax.sysid import StateSpace
+from hphjax.analysis.sysid import StateSpace
 
 __all__ = [
     "discrete_to_continuous",

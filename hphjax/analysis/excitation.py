@@ -7,8 +7,8 @@ sec. 13.3, persistently exciting inputs; Tischler & Remple, "Aircraft and Rotorc
 Identification", ch. 5, multi-input PRBS and multisine inputs):
 
 * **start**: the hover trim of the design, level and at rest (`hphjax.model.hover`), the same start
-  `hphjax.orbit.start_state` uses; the PID loop stays closed, so the identified system is the
-  closed-loop vehicle from the *known* excitation to the outputs (the excitation is
+  `hphjax.analysis.orbit.start_state` uses; the PID loop stays closed, so the identified system is
+  the closed-loop vehicle from the *known* excitation to the outputs (the excitation is
   independent of the outputs; the PID torque is an internal signal, not an input).
 * **inputs**: small persistently exciting signals on ``channels``: an external force
   (``fx fy fz``, N) and moment (``mx my mz``, N m) on the carrier in the world frame at its
@@ -33,7 +33,7 @@ Identification", ch. 5, multi-input PRBS and multisine inputs):
   unstable vehicle's response small (growth e^{sigma P T}); several of them supply the
   Hankel columns (``sysid.n4sid`` with (R, T, k) data).
 * **sampling**: the two-bladed rotors make the vehicle periodic with the blade-passage
-  period T = 2 pi / (Nb Omega) (`hphjax.orbit.period_steps`). Sampled once per period at a
+  period T = 2 pi / (Nb Omega) (`hphjax.analysis.orbit.period_steps`). Sampled once per period at a
   fixed phase with the input held over each period, the linearised system is exactly
   time-invariant, x_{k+1} = M x_k + Gamma u_k with M the monodromy matrix (Floquet theory:
   Johnson, "Helicopter Theory", sec. 15.3.3; Bittanti & Colaneri, "Periodic Systems",
@@ -43,7 +43,7 @@ Identification", ch. 5, multi-input PRBS and multisine inputs):
   reference (or detrending) removes. Different sampling phases give similar matrices
   M_phase = P M P^-1 with the same eigenvalues (`phase` picks one; the tests compare them).
   ``samples_per_period`` > 1 records q samples per period (for the phase check, or for the
-  *lifted* identification, `hphjax.identification.identify_excited` step 3', where few
+  *lifted* identification, `hphjax.analysis.identification.identify_excited` step 3', where few
   periods fit in a record: Da Vinci III, T = 5 s and a growth of 12-65x per period). With
   the input held over q / hold sub-intervals, the period-to-period map from the state at
   k T, the period's inputs U_k and its q output samples Y_k is again exactly LTI (the lifted
@@ -63,7 +63,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax import orbit
+from hphjax.analysis import orbit
 from hphjax.model import hover as trim_lib
 from hphjax.model.design import Design
 from hphjax.vehicle.config import ConfigError, rotor_rpm
@@ -92,7 +92,7 @@ class Excitation:
     without ``paired``, subtract an unexcited record (R + 1 rollouts). outputs: groups of
     `OUTPUTS` (velocities and rates: no pure integrators). start: ``trim`` (every record
     from the level hover trim) or ``orbit`` (from the periodic hover orbit x*,
-    `hphjax.orbit.solve` started at that trim: on a strongly unstable design the trim's
+    `hphjax.analysis.orbit.solve` started at that trim: on a strongly unstable design the trim's
     small offset from the orbit grows by e^{sigma P T} during the records, and the response
     is then linearised about a flight that has left the orbit).
     """
@@ -222,7 +222,7 @@ def signals(exc: Excitation, n_samples: int, dtype=jnp.float64) -> jax.Array:
 
 def start_design(sim, design: Design) -> Design:
     """The design at its level hover trim (attitude, velocity, rates zeroed; heading kept):
-    the start of every record (`hphjax.orbit.start_state` starts there too)."""
+    the start of every record (`hphjax.analysis.orbit.start_state` starts there too)."""
     level = design.replace(attitude=design.attitude * jnp.array([0.0, 0.0, 1.0]),
                            velocity=jnp.zeros_like(design.velocity),
                            rates=jnp.zeros_like(design.rates))
@@ -234,7 +234,7 @@ def start_design(sim, design: Design) -> Design:
 
 def _orbit_start(sim, d0: Design, exc: Excitation, steps: int) -> jax.Array | None:
     """The packed start of every record: the periodic orbit x* of the level-trim design
-    ``d0`` with ``exc.start == "orbit"`` (`hphjax.orbit.solve`), else None (the trim)."""
+    ``d0`` with ``exc.start == "orbit"`` (`hphjax.analysis.orbit.solve`), else None (the trim)."""
     if exc.start != "orbit":
         return None
     return orbit.solve(sim, d0, steps)[0]
@@ -253,13 +253,14 @@ def experiment(sim, design: Design, exc: Excitation, steps: int,
 
     Args:
       sim: the simulator. design: traced design (started at its level hover trim).
-      exc: the experiment. steps: steps per rotor period (static; `hphjax.orbit.period_steps`).
+      exc: the experiment. steps: steps per rotor period (static;
+        `hphjax.analysis.orbit.period_steps`).
       scale: factor on the amplitude (the linearity check runs 0.5 and 2).
       start: a design whose initial state (height, attitude, velocity, rates, rotor speeds,
         PID integrals) is used instead of the design's own trim (e.g. held fixed for a
         derivative: `hphjax.model.hover.trim`'s bisection carries no derivative).
       state0: a packed state to start every record from instead (default with
-        ``exc.start == "orbit"``: `hphjax.orbit.solve`'s periodic orbit x* of the design,
+        ``exc.start == "orbit"``: `hphjax.analysis.orbit.solve`'s periodic orbit x* of the design,
         so the reference flight is periodic; from the trim it departs from the orbit at the
         growth rate, e^{sigma P T} times the trim's offset from it).
 

@@ -848,7 +848,8 @@ def n4sid_orders(
 
     Traceable (jit / vmap / grad): the orders are static, so the caller can score every
     candidate (`prediction_error`) and select one with ``jnp.where``, which is how the
-    batched identification chooses the order per cell (`hphjax.identification.identify_excited`).
+    batched identification chooses the order per cell
+    (`hphjax.analysis.identification.identify_excited`).
 
     Args:
       u: (T, m) or (R, T, m) inputs.  y: (T, l) or (R, T, l) outputs.
