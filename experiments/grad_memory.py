@@ -3,7 +3,7 @@
 Three parts (``--parts``), each written to --out as JSON and a markdown table:
 
 fd_floquet  Gamera (ground off, thesis), exact Floquet path: implicit-function gradients
-            (`hphjax.gradients.floquet_grad_fn`) and jacfwd through the unrolled settle +
+            (`hphjax.optimize.gradients.floquet_grad_fn`) and jacfwd through the unrolled settle +
             Newton iterations against central differences of the whole Floquet pipeline
             (settle 40 periods from rest + 3 Newton steps), per parameter and step size,
             at the baseline and at the unstable all-rotor dihedral -5 deg.
@@ -105,9 +105,9 @@ def _log(msg):
 def fd_floquet(args) -> dict:
     jax = _setup_jax()
 
-    from hphjax import gradients as G
     from hphjax.analysis import orbit
     from hphjax.model import rollout
+    from hphjax.optimize import gradients as G
     from hphjax.vehicle import config
 
     sets = BASE_SETS + (["sim.dt=0.01"] if args.smoke else [])
@@ -193,9 +193,9 @@ def fd_floquet_md(res: dict) -> str:
 def fd_sysid(args) -> dict:
     jax = _setup_jax()
 
-    from hphjax import gradients as G
     from hphjax.analysis import sysid
     from hphjax.model import rollout
+    from hphjax.optimize import gradients as G
     from hphjax.vehicle import config
 
     dur = 10.0 if args.smoke else 50.0
@@ -284,8 +284,8 @@ def scan(args) -> dict:
     jax = _setup_jax()
     import jax.numpy as jnp
 
-    from hphjax import gradients as G
     from hphjax.model import rollout
+    from hphjax.optimize import gradients as G
     from hphjax.vehicle import config
 
     dur = 10.0 if args.smoke else 50.0
@@ -365,9 +365,9 @@ def child(cfg: dict) -> dict:
     jax = _setup_jax()
     import jax.numpy as jnp
 
-    from hphjax import gradients as G
     from hphjax.analysis import orbit
     from hphjax.model import rollout
+    from hphjax.optimize import gradients as G
     from hphjax.vehicle import config
 
     sets = BASE_SETS + cfg.get("sets", [])

@@ -77,11 +77,11 @@ def main(argv=None) -> int:
     cli.setup_jax(True)
     import jax
 
-    from hphjax import gradients as G
     from hphjax import plots
-    from hphjax import tuning as tune
     from hphjax.analysis import linearize
     from hphjax.model import rollout
+    from hphjax.optimize import gradients as G
+    from hphjax.optimize import tuning as tune
     from hphjax.vehicle import config
 
     # ---------------------------------------------------------------- 1. tune (the CLI)

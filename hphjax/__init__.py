@@ -71,9 +71,9 @@ _API = {
     "Analysis": ("hphjax.sweep", "Analysis"),
     "run_sweep": ("hphjax.sweep", "run"),
     "load_sweep": ("hphjax.sweep", "load"),
-    "sensitivity": ("hphjax.gradients", "sensitivity"),
-    "tune": ("hphjax.tuning", "tune"),
-    "Constraints": ("hphjax.tuning", "Constraints"),
+    "sensitivity": ("hphjax.optimize.gradients", "sensitivity"),
+    "tune": ("hphjax.optimize.tuning", "tune"),
+    "Constraints": ("hphjax.optimize.tuning", "Constraints"),
 }
 
 __all__ = sorted(_API)

@@ -14,7 +14,6 @@ from hphjax.analysis.orbit import period_steps as period_steps
 from hphjax.analysis.stability import match_exponents as match_exponents
 from hphjax.analysis.stability import spectral_radius as spectral_radius
 from hphjax.cli.sweep import ProgressBar as ProgressBar
-from hphjax.gradients import sensitivity as sensitivity
 from hphjax.model.api import configure as configure
 from hphjax.model.api import simulate as simulate
 from hphjax.model.api import simulator as simulator
@@ -25,12 +24,13 @@ from hphjax.model.hover import trimmed_design as trimmed_design
 from hphjax.model.rollout import Simulator as Simulator
 from hphjax.model.rollout import Trajectory as Trajectory
 from hphjax.model.rollout import make_simulator as make_simulator
+from hphjax.optimize.gradients import sensitivity as sensitivity
+from hphjax.optimize.tuning import Constraints as Constraints
+from hphjax.optimize.tuning import tune as tune
 from hphjax.sweep import Analysis as Analysis
 from hphjax.sweep import load as load_sweep
 from hphjax.sweep import make_grid as make_grid
 from hphjax.sweep import run as run_sweep
-from hphjax.tuning import Constraints as Constraints
-from hphjax.tuning import tune as tune
 from hphjax.vehicle.config import ConfigError as ConfigError
 from hphjax.vehicle.config import Vehicle as Vehicle
 from hphjax.vehicle.config import load as load_vehicle

@@ -11,7 +11,7 @@ returning a JSON-able dict; `plot_suite` draws the figures.
   jitted function timed with ``block_until_ready`` (rollout + reduction, identification:
   Hankel / QR / SVD / realisation, eigenvalues, orbit solve, monodromy + multipliers, host
   transfer, store), next to the sweep's own `hphjax.sweep.Evaluator.evaluate`.
-* `grad_cost`: the vmapped spectral-radius gradient (`hphjax.gradients.floquet_grad_fn`)
+* `grad_cost`: the vmapped spectral-radius gradient (`hphjax.optimize.gradients.floquet_grad_fn`)
   against the forward evaluation of the same cells: time and XLA temp memory
   (``compiled.memory_analysis()``).
 * `scaling`: cost vs batch, elements per blade (the simulator rebuilt), simulated time and
@@ -546,7 +546,7 @@ def grad_cost(sim, cells: int = 2, params: str = "dihedral_deg", newton_iters: i
 
     Forward: ``vmap(floquet_fn)`` -> max |mu| per cell; gradient: ``vmap(floquet_grad_fn)``
     -> (max |mu|, d max |mu| / d theta) per cell (forward mode + implicit function
-    theorem, `hphjax.gradients`). ``cells`` designs with the parameters spread over
+    theorem, `hphjax.optimize.gradients`). ``cells`` designs with the parameters spread over
     +-``spread`` (user units) around the vehicle's values. Returns per path compile_s,
     run_s, XLA temp/argument/output bytes (``compiled.memory_analysis()``), and the
     ratios gradient / forward.
@@ -554,8 +554,8 @@ def grad_cost(sim, cells: int = 2, params: str = "dihedral_deg", newton_iters: i
     import jax
     import jax.numpy as jnp
 
-    from hphjax import gradients
     from hphjax.analysis import orbit
+    from hphjax.optimize import gradients
 
     ps = gradients.parse_params(params, sim.vehicle)
     base = sim.default_design()

@@ -314,7 +314,7 @@ def tuning_convergence(history: list[dict], param_names, path: Path, title: str 
                        grid=None, units=None) -> PlotPath:
     """Design tuning: objective and spectral radius, constraints, and one panel per parameter.
 
-    ``history``: rows of `hphjax.tuning.TuneResult.history`; ``units``: one unit string per
+    ``history``: rows of `hphjax.optimize.tuning.TuneResult.history`; ``units``: one unit string per
     parameter (for the axis labels: every parameter has its own axis, in its own unit).
     ``grid`` (optional): dict with ``x`` (grid values of the first parameter), ``y``
     (objective) and ``best`` (index) to draw the sweep's curve beside the tuning path.

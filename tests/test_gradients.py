@@ -15,9 +15,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hphjax import gradients as G
 from hphjax.analysis import linearize
 from hphjax.model import rollout
+from hphjax.optimize import gradients as G
 from hphjax.vehicle import config
 
 VARY = "dihedral_deg,pitch_scale"

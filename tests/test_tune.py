@@ -22,8 +22,8 @@ import pytest
 from shapes import TINY, cli_sets
 
 from hphjax import cli
-from hphjax import gradients as G
-from hphjax import tuning as tune
+from hphjax.optimize import gradients as G
+from hphjax.optimize import tuning as tune
 from hphjax.vehicle import config
 
 UNSTABLE = [*TINY, "rotors.all.dihedral_deg=-2"]

@@ -103,8 +103,8 @@ def _setup(args):
         _parse_bounds(args.bounds)  # the text, before any compute
     setup_jax(not args.float32)
     results.check_out_dir(args.out)
-    from hphjax import gradients as G
     from hphjax.model import rollout
+    from hphjax.optimize import gradients as G
 
     sim = rollout.make_simulator(v)
     try:
@@ -149,7 +149,7 @@ def check_start_orbit(summary: dict, start: dict, path: str) -> None:
 def cmd_tune(args) -> dict:
     v, sim, params = _setup(args)
     from hphjax import plots
-    from hphjax import tuning as tune
+    from hphjax.optimize import tuning as tune
 
     user_bounds = _parse_bounds(args.bounds)
     unknown = set(user_bounds) - {p.name for p in params}
@@ -239,8 +239,8 @@ def cmd_sensitivity(args) -> dict:
     if args.vary is None:
         args.vary = DEFAULT_SENSITIVITY_PARAMS[args.path]
     v, sim, params = _setup(args)
-    from hphjax import gradients as G
     from hphjax import plots
+    from hphjax.optimize import gradients as G
 
     progress(f"{v.name}: sensitivities of {len(params)} parameters on the {args.path} path "
              "(compiling ...)")
@@ -322,7 +322,7 @@ def _common(p) -> None:
 
 
 def register(sub) -> None:
-    from hphjax import tuning as tune
+    from hphjax.optimize import tuning as tune
 
     s = sub.add_parser("tune", help="gradient-based design tuning (optax) for stability")
     add_vehicle_args(s)

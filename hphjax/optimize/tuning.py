@@ -16,7 +16,7 @@ Scheme: quadratic exterior penalty, loss = J + mu sum_c max(0, g_c + margin)^2 (
 keeps the penalty's equilibrium inside the feasible set), minimised by ``optax.adam``
 (exponentially decaying step) in normalised coordinates u = (theta - theta_0) / scale
 (`TUNE_SCALES`: a typical step per parameter), projected onto the bounds. Each iteration costs one
-gradient evaluation (`hphjax.gradients.floquet_grad_fn`: the orbit by Newton, warm-started
+gradient evaluation (`hphjax.optimize.gradients.floquet_grad_fn`: the orbit by Newton, warm-started
 from the previous iterate's orbit, implicit-function gradient). An iterate whose orbit does
 not converge (residual above ``orbit_tol``) is re-solved from its own hover trim; if it
 still fails the step is halved.
@@ -36,10 +36,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from hphjax import gradients as G
 from hphjax.analysis import orbit as orbit_lib
 from hphjax.model.design import Design
 from hphjax.model.rollout import Simulator
+from hphjax.optimize import gradients as G
 from hphjax.vehicle import params as params_lib
 
 OBJECTIVES = ("smooth_radius", "radius")
