@@ -102,7 +102,7 @@ def figure(res: dict, out: Path) -> str:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from hphjax.plots import save
+    from hphjax.io.plots import save
 
     c = res["curves"]
     fig, ax = plt.subplots(figsize=(7.2, 4.4))
@@ -149,7 +149,7 @@ def main(argv=None) -> int:
            "set": ["ground.enabled=false", *a.set], "rows": rows, "curves": curves(),
            "total_s": time.perf_counter() - t0}
     res["figure"] = figure(res, out)
-    from hphjax.results import dumps
+    from hphjax.io.results import dumps
 
     (out / "ground_effect_family.json").write_text(dumps(res, indent=1))
     for r in rows:

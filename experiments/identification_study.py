@@ -490,7 +490,7 @@ def figure(name, spec, a, noisy, path: Path) -> Path:
     import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
 
-    from hphjax.plots import save as _save
+    from hphjax.io.plots import save as _save
 
     p = spec["axes"][0][0]
     if len(spec["axes"]) == 1:

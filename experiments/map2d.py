@@ -57,7 +57,8 @@ def main(argv=None) -> int:
 
     configure(True, host_devices=args.host_devices or None)  # None: one device per core
 
-    from hphjax import ProgressBar, plots_sweep, sweep
+    from hphjax import ProgressBar, sweep
+    from hphjax.io import plots_sweep
     from hphjax.vehicle import config
 
     sets = ["ground.enabled=false", "initial.roll_deg=5", *args.set]

@@ -118,8 +118,9 @@ def main(argv=None) -> dict:
     import jax.numpy as jnp
     import optax
 
-    from hphjax import cli, plots_mission
+    from hphjax import cli
     from hphjax.analysis import mission
+    from hphjax.io import plots_mission
     from hphjax.model import rollout
     from hphjax.vehicle import config
 

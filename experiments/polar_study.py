@@ -175,7 +175,7 @@ def figure(res: dict, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from hphjax.plots import save as _save
+    from hphjax.io.plots import save as _save
 
     V = _validation_module()
     fig, axes = plt.subplots(1, len(HEIGHTS), figsize=(6.5 * len(HEIGHTS), 4.8), squeeze=False)

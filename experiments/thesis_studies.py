@@ -223,7 +223,8 @@ def setup(args) -> None:
 
 
 def run_study(name: str, spec: dict, n: int, floquet: bool, args, out: Path) -> dict:
-    from hphjax import ProgressBar, plots_sweep, sweep
+    from hphjax import ProgressBar, sweep
+    from hphjax.io import plots_sweep
     from hphjax.vehicle import config
 
     sets = [*spec["sets"], *args.set]
@@ -314,7 +315,7 @@ def figure(name: str, spec: dict, rows: dict, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from hphjax.plots import save as _save
+    from hphjax.io.plots import save as _save
 
     fl = any("rho_fl" in r for r in rows.values())
     fig, ax = plt.subplots(1, 3 if fl else 1, figsize=(16 if fl else 6, 4.6), squeeze=False)

@@ -77,8 +77,8 @@ def main(argv=None) -> int:
     cli.setup_jax(True)
     import jax
 
-    from hphjax import plots
     from hphjax.analysis import linearize
+    from hphjax.io import plots
     from hphjax.model import rollout
     from hphjax.optimize import gradients as G
     from hphjax.optimize import tuning as tune

@@ -298,7 +298,7 @@ def figure(results: dict, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from hphjax.plots import save as _save
+    from hphjax.io.plots import save as _save
 
     names = list(results)
     ncol = 3

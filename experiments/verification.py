@@ -195,7 +195,7 @@ def figures(res: dict, out: Path) -> list[str]:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from hphjax.plots import save
+    from hphjax.io.plots import save
 
     files = []
     if "elements" in res:
@@ -261,7 +261,7 @@ def main(argv=None) -> int:
             res[part] = fn(a)
             res["seconds"][part] = time.perf_counter() - t0
     res["files"] = figures(res, out)
-    from hphjax.results import dumps
+    from hphjax.io.results import dumps
 
     (out / "verification.json").write_text(dumps(res, indent=1))
     print(json.dumps({k: v for k, v in res.items() if k in ("seconds", "files")}))

@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 from shapes import cli_sets
 
-from hphjax import cli, plots, plots_sweep, report_text
+from hphjax import cli
 from hphjax.analysis import performance, summary
 from hphjax.cli import free_folder
+from hphjax.io import plots, plots_sweep, report_text
 from hphjax.vehicle import config
 
 

@@ -25,7 +25,8 @@ import pytest
 from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
-from hphjax import cli, results
+from hphjax import cli
+from hphjax.io import results
 from hphjax.model import model
 from hphjax.vehicle import config
 from hphjax.vehicle.config import ConfigError

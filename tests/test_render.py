@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hphjax import cli, results
+from hphjax import cli
 from hphjax.cli import render as cli_render
+from hphjax.io import results
 from hphjax.vehicle import config
 
 W, H = 160, 120

@@ -1,4 +1,4 @@
-"""The sweep's per-cell verdict table (`hphjax.report_text.cell_table`) on small synthetic
+"""The sweep's per-cell verdict table (`hphjax.io.report_text.cell_table`) on small synthetic
 rows: column labels with units, grid coordinates only as coordinates, and the agreement
 columns. Pure text, no compute."""
 
@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import math
 
-from hphjax import report_text
 from hphjax.analysis.identification import VERDICTS_ID
 from hphjax.analysis.orbit import VERDICTS
+from hphjax.io import report_text
 from hphjax.sweep import FLOQUET_VERDICT, STATUS
 
 RAW_FIELDS = ("identified_excited", "sigma_xid_per_s", "sigma_xid_band_per_s", "order_xid",

@@ -30,7 +30,8 @@ import pytest
 from shapes import TINY, cli_sets
 
 from hphjax import cli as cli_mod
-from hphjax import plots_sweep, sweep
+from hphjax import sweep
+from hphjax.io import plots_sweep
 from hphjax.model import rollout
 from hphjax.vehicle import config
 from hphjax.vehicle.config import ConfigError
@@ -202,7 +203,7 @@ def test_plots_on_synthetic_results(tmp_path):
 
 
 def test_plots_do_not_import_jax():
-    code = "import sys, hphjax.plots_sweep; assert 'jax' not in sys.modules, 'jax imported'"
+    code = "import sys, hphjax.io.plots_sweep; assert 'jax' not in sys.modules, 'jax imported'"
     r = subprocess.run([sys.executable, "-c", code], env=ENV, capture_output=True, text=True,
                        cwd=ROOT)
     assert r.returncode == 0, r.stderr

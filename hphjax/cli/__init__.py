@@ -240,8 +240,8 @@ def check_initial_trim(sim, design, result: dict | None = None) -> None:
 
 
 def cmd_simulate(args) -> dict:
-    from hphjax import plots, results
     from hphjax.analysis import summary
+    from hphjax.io import plots, results
     from hphjax.model import rollout
     from hphjax.vehicle import config as config_lib
 
@@ -305,18 +305,18 @@ def cmd_performance(args) -> dict:
     if args.no_out:
         args.out = None
     if args.out:
-        from hphjax.results import check_out_dir
+        from hphjax.io.results import check_out_dir
 
         check_out_dir(args.out)  # before any compute
     res = performance.hover_performance(v, rotor=args.rotor, rpm=args.rpm,
                                         height_ratio=args.height_ratio, climb=args.climb)
     if args.out:
-        from hphjax import plots
+        from hphjax.io import plots
         from hphjax.vehicle.config import to_dict
 
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        from hphjax.results import dumps  # strict JSON: non-finite numbers -> null
+        from hphjax.io.results import dumps  # strict JSON: non-finite numbers -> null
 
         (out / "performance.json").write_text(dumps(
             {"result": res, "vehicle": to_dict(v), "argv": sys.argv[1:]}, indent=1))
@@ -355,7 +355,7 @@ def cmd_export_mjcf(args) -> dict:
 
 
 def cmd_presets(args) -> dict:
-    from hphjax import report_text
+    from hphjax.io import report_text
     from hphjax.vehicle import config
 
     names = config.presets()
@@ -421,11 +421,11 @@ EXTRA_MODULES = tuple(m for m in EXTRA_MODULES
 
 def _print(result: dict, as_json: bool, command: str | None = None) -> None:
     if as_json:
-        from hphjax.results import dumps  # strict JSON: non-finite numbers -> null
+        from hphjax.io.results import dumps  # strict JSON: non-finite numbers -> null
 
         sys.stdout.write(dumps(result, indent=2) + "\n")
         return
-    from hphjax import report_text
+    from hphjax.io import report_text
 
     # the text renderers read the JSON form (complex -> {"re", "im"}, numpy -> lists)
     plain = json.loads(json.dumps(result, default=_json_default))
@@ -433,7 +433,7 @@ def _print(result: dict, as_json: bool, command: str | None = None) -> None:
 
 
 def _json_default(x):
-    from hphjax.results import jsonable
+    from hphjax.io.results import jsonable
 
     return jsonable(x)
 

@@ -117,7 +117,7 @@ def cmd_bench(args) -> dict:
     devs = jax.local_devices() if args.sharded else jax.local_devices()[:1]
     check_batch_memory(args, v, devs)
     if args.out:
-        from hphjax.results import check_out_dir
+        from hphjax.io.results import check_out_dir
 
         check_out_dir(args.out)  # before any compute, after the checks
     analysis = sweep.Analysis(thumb_samples=0, floquet=args.map_floquet,
@@ -145,7 +145,7 @@ def cmd_bench(args) -> dict:
     if args.out:
         from pathlib import Path
 
-        from hphjax.results import dumps
+        from hphjax.io.results import dumps
 
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)

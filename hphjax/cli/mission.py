@@ -110,7 +110,7 @@ def _versus_line(rec, cmp: dict) -> str:
 def cmd_mission(args) -> dict:
     import numpy as np
 
-    from hphjax import results
+    from hphjax.io import results
     from hphjax.model import rider as rider_lib
 
     _check_args(args)
@@ -134,8 +134,8 @@ def cmd_mission(args) -> dict:
     setup_jax(not args.float32)
     import jax
 
-    from hphjax import plots_mission
     from hphjax.analysis import mission
+    from hphjax.io import plots_mission
     from hphjax.model import rollout
     from hphjax.vehicle import config as config_lib
 

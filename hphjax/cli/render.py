@@ -217,7 +217,8 @@ def write_animation(frames: list[np.ndarray], path: Path, fps: float,
 
 def _load(args):
     """Vehicle and (optional) trajectory from the arguments."""
-    from hphjax import cli, results
+    from hphjax import cli
+    from hphjax.io import results
     from hphjax.vehicle import config
 
     tr = None
@@ -272,7 +273,8 @@ def _check_args(args) -> None:
 
 
 def cmd_render(args) -> dict:
-    from hphjax import cli, results
+    from hphjax import cli
+    from hphjax.io import results
 
     _check_args(args)
     v, tr = _load(args)

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 
-from hphjax import results as results_lib
 from hphjax.cli import (
     EXCITATION_FLAGS,
     EXIT_DIVERGED,
@@ -24,6 +23,7 @@ from hphjax.cli import (
     progress,
     setup_jax,
 )
+from hphjax.io import results as results_lib
 from hphjax.vehicle import config
 from hphjax.vehicle.config import ConfigError
 
@@ -82,9 +82,9 @@ def cmd_stability(args) -> dict:
     results_lib.check_out_dir(args.out)
     import jax
 
-    from hphjax import plots, results
     from hphjax.analysis import identification as identify
     from hphjax.analysis import linearize, stability, summary
+    from hphjax.io import plots, results
     from hphjax.model import rollout
 
     sim = rollout.make_simulator(v)

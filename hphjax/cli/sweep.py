@@ -33,7 +33,7 @@ from hphjax.cli import (
     setup_jax,
 )
 from hphjax.cli.stability import EXCITATION_DESTS
-from hphjax.results import CLAIM_TIMEOUT_S
+from hphjax.io.results import CLAIM_TIMEOUT_S
 from hphjax.vehicle.config import ConfigError
 
 CLAIM_TIMEOUT_TEXT = f"{CLAIM_TIMEOUT_S / 3600:g} h"
@@ -227,7 +227,7 @@ def cmd_sweep(args) -> dict:
     out = sweep.summary(res)
     out["total_s"] = time.perf_counter() - t0
     if not args.no_plot:
-        from hphjax import plots_sweep
+        from hphjax.io import plots_sweep
 
         out["figures"] = [str(p) for p in plots_sweep.plot_sweep(args.out, res.arrays,
                                                                  res.meta)]
@@ -245,8 +245,9 @@ def check_all_diverged(out: dict) -> None:
 
 
 def cmd_plot(args) -> dict:
-    from hphjax import plots_sweep, sweep
-    from hphjax.results import check_out_dir
+    from hphjax import sweep
+    from hphjax.io import plots_sweep
+    from hphjax.io.results import check_out_dir
 
     if not Path(args.dir).is_dir():
         raise ConfigError(f"DIR={args.dir!r} is invalid: allowed a sweep's --out folder")

@@ -23,7 +23,7 @@ def register(sub) -> None:
 
 
 def cmd_trim(args) -> dict:
-    from hphjax import results
+    from hphjax.io import results
 
     if args.height is not None:
         args.set = [*args.set, f"initial.height={args.height}"]
@@ -39,7 +39,7 @@ def cmd_trim(args) -> dict:
     out_dir = results.check_out_dir(args.out)
     import jax
 
-    from hphjax import plots
+    from hphjax.io import plots
     from hphjax.model import hover as trim
     from hphjax.model import rollout
 

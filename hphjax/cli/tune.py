@@ -97,7 +97,7 @@ def _setup(args):
         from hphjax.vehicle import config
 
         config.check_floquet(v)
-    from hphjax import results
+    from hphjax.io import results
 
     if hasattr(args, "bounds"):
         _parse_bounds(args.bounds)  # the text, before any compute
@@ -148,7 +148,7 @@ def check_start_orbit(summary: dict, start: dict, path: str) -> None:
 
 def cmd_tune(args) -> dict:
     v, sim, params = _setup(args)
-    from hphjax import plots
+    from hphjax.io import plots
     from hphjax.optimize import tuning as tune
 
     user_bounds = _parse_bounds(args.bounds)
@@ -204,7 +204,7 @@ def cmd_tune(args) -> dict:
         "function_evaluations": res.n_function_evals,
         "best_iter": res.best_iter, "seconds": time.perf_counter() - t0,
     }
-    from hphjax.results import dumps  # strict JSON: non-finite numbers -> null
+    from hphjax.io.results import dumps  # strict JSON: non-finite numbers -> null
 
     (out / "path.json").write_text(dumps({"summary": summary, "history": res.history},
                                          indent=1))
@@ -239,7 +239,7 @@ def cmd_sensitivity(args) -> dict:
     if args.vary is None:
         args.vary = DEFAULT_SENSITIVITY_PARAMS[args.path]
     v, sim, params = _setup(args)
-    from hphjax import plots
+    from hphjax.io import plots
     from hphjax.optimize import gradients as G
 
     progress(f"{v.name}: sensitivities of {len(params)} parameters on the {args.path} path "
@@ -251,7 +251,7 @@ def cmd_sensitivity(args) -> dict:
     rep["seconds"] = time.perf_counter() - t0
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    from hphjax.results import dumps  # strict JSON: non-finite numbers -> null
+    from hphjax.io.results import dumps  # strict JSON: non-finite numbers -> null
 
     (out / "sensitivity.json").write_text(dumps(rep, indent=1))
     md = G.sensitivity_markdown(rep)

@@ -13,11 +13,11 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from hphjax import results as results_lib
 from hphjax.analysis.verdicts import FLOQUET_VERDICT, STATUS
+from hphjax.io import results as results_lib
+from hphjax.io.results import dumps
 from hphjax.model import rollout
 from hphjax.model._mjx import mjx
-from hphjax.results import dumps
 from hphjax.sweep.evaluate import MIN_BATCH, cell_bytes, default_batch, make_evaluator
 from hphjax.sweep.grid import Grid, validate
 from hphjax.sweep.options import Analysis, check_analysis

@@ -46,7 +46,7 @@ import numpy as np
 
 from hphjax.analysis.identification import VERDICTS_ID
 from hphjax.analysis.verdicts import STATUS
-from hphjax.results import CLAIM_TIMEOUT_S, dumps
+from hphjax.io.results import CLAIM_TIMEOUT_S, dumps
 from hphjax.sweep.grid import Grid
 from hphjax.vehicle.config import ConfigError
 

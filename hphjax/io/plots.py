@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from hphjax.report_text import MU_FLOOR  # noqa: E402,F401  (|mu| not drawn)
+from hphjax.io.report_text import MU_FLOOR  # noqa: E402,F401  (|mu| not drawn)
 
 #: smallest y-axis span per unit: data varying less are drawn flat with a "motion below" note
 MIN_SPAN = {"m": 1e-3, "m/s": 1e-3, "deg": 1e-3, "rad/s": 1e-4, "RPM": 1e-2, "N m": 1e-2,

@@ -11,7 +11,7 @@ import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 
-from hphjax.plots import save
+from hphjax.io.plots import save
 
 
 def mission_figure(time: np.ndarray, point: np.ndarray, power: dict[str, np.ndarray],

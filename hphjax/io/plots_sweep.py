@@ -17,8 +17,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import TwoSlopeNorm  # noqa: E402
 
-from hphjax.plots import MIN_SPAN, MU_FLOOR, PlotPath  # noqa: E402
-from hphjax.plots import save as _save  # noqa: E402
+from hphjax.io.plots import MIN_SPAN, MU_FLOOR, PlotPath  # noqa: E402
+from hphjax.io.plots import save as _save  # noqa: E402
 
 _STATUS_MARK = {1: ("x", "diverged"), 2: (".", "left 10 m box"), 3: ("s", "not identified")}
 
@@ -184,7 +184,7 @@ def thumbnails(time: np.ndarray, pos: np.ndarray, euler: np.ndarray, labels: lis
 
     time (T,) s; pos (k, T, 3) m, euler (k, T, 3) rad; labels: k strings; ``note``: a line
     under the title (e.g. which cells are shown and which are left out). Axes never span
-    less than `hphjax.plots.MIN_SPAN` (1e-3 m, 1e-3 deg): round-off is drawn flat.
+    less than `hphjax.io.plots.MIN_SPAN` (1e-3 m, 1e-3 deg): round-off is drawn flat.
     ``plotted``: per cell the max z (m), max drift (m) and max |roll|, |pitch| (deg).
     """
     k = len(labels)
@@ -227,7 +227,7 @@ def thumbnails(time: np.ndarray, pos: np.ndarray, euler: np.ndarray, labels: lis
 
 
 def _thumb_floor(ax, unit: str, pos) -> None:
-    """`hphjax.plots.floor_span` with a short note (thumbnails are small)."""
+    """`hphjax.io.plots.floor_span` with a short note (thumbnails are small)."""
     span = MIN_SPAN[unit]
     lines = [ln for ln in ax.get_lines() if not ln.get_label().startswith("_")]
     y = np.concatenate([np.asarray(ln.get_ydata(), float) for ln in lines]) if lines else []
