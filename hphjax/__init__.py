@@ -1,6 +1,6 @@
 """hphjax: differentiable, batched stability analysis of human-powered helicopters.
 
-The public API (the modules behind it are listed in README.md, "Model and assumptions")::
+The public API (the layers behind it are listed in docs/concepts.md, "Model and assumptions")::
 
     import jax, hphjax
 
@@ -37,7 +37,7 @@ import os
 __version__ = "0.1.0"
 
 _API = {
-    "ConfigError": ("hphjax.vehicle.config", "ConfigError"),
+    "ConfigError": ("hphjax.vehicle.errors", "ConfigError"),
     "Vehicle": ("hphjax.vehicle.config", "Vehicle"),
     "load_vehicle": ("hphjax.vehicle.config", "load"),
     "presets": ("hphjax.vehicle.config", "presets"),

@@ -31,10 +31,10 @@ from hphjax.sweep import Analysis as Analysis
 from hphjax.sweep import load as load_sweep
 from hphjax.sweep import make_grid as make_grid
 from hphjax.sweep import run as run_sweep
-from hphjax.vehicle.config import ConfigError as ConfigError
 from hphjax.vehicle.config import Vehicle as Vehicle
 from hphjax.vehicle.config import load as load_vehicle
 from hphjax.vehicle.config import presets as presets
+from hphjax.vehicle.errors import ConfigError as ConfigError
 from hphjax.vehicle.params import TABLE as PARAMETERS
 from hphjax.vehicle.params import get_values as get_values
 from hphjax.vehicle.params import parse as parse_params
