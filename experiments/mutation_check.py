@@ -149,7 +149,7 @@ MUTATIONS: tuple[Mutation, ...] = (
         "resume: a chunk with another sweep's store hash is reused (or -> and)",
         ("tests/test_store.py", "tests/test_sweep.py")),
     Mutation(
-        "config_rpm_bound", "hphjax/vehicle/config.py",
+        "config_rpm_bound", "hphjax/vehicle/validation.py",
         "_check(_finite(pp.rpm) and 0 <= pp.rpm <= 2000,",
         "_check(_finite(pp.rpm) and 0 < pp.rpm <= 2000,",
         "config: powerplant.rpm = 0 (a drop test, rotors at rest) refused",

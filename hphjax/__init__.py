@@ -38,7 +38,7 @@ __version__ = "0.1.0"
 
 _API = {
     "ConfigError": ("hphjax.vehicle.errors", "ConfigError"),
-    "Vehicle": ("hphjax.vehicle.config", "Vehicle"),
+    "Vehicle": ("hphjax.vehicle.schema", "Vehicle"),
     "load_vehicle": ("hphjax.vehicle.config", "load"),
     "presets": ("hphjax.vehicle.config", "presets"),
     "Design": ("hphjax.model.design", "Design"),

@@ -31,7 +31,6 @@ from hphjax.sweep import Analysis as Analysis
 from hphjax.sweep import load as load_sweep
 from hphjax.sweep import make_grid as make_grid
 from hphjax.sweep import run as run_sweep
-from hphjax.vehicle.config import Vehicle as Vehicle
 from hphjax.vehicle.config import load as load_vehicle
 from hphjax.vehicle.config import presets as presets
 from hphjax.vehicle.errors import ConfigError as ConfigError
@@ -39,6 +38,7 @@ from hphjax.vehicle.params import TABLE as PARAMETERS
 from hphjax.vehicle.params import get_values as get_values
 from hphjax.vehicle.params import parse as parse_params
 from hphjax.vehicle.params import set_values as set_values
+from hphjax.vehicle.schema import Vehicle as Vehicle
 
 __all__ = [
     "Analysis", "ConfigError", "Constraints", "Design", "Excitation", "FloquetResult",

@@ -20,7 +20,7 @@ import pytest
 from mujoco import mjx
 
 from hphjax.model import aero, model
-from hphjax.vehicle import config
+from hphjax.vehicle import config, errors
 
 # --------------------------------------------------------------------------- tolerances
 # package vs independent numpy BEMT: the acceptance bound asked for (same discretisation, so
@@ -52,7 +52,7 @@ CHORD = 1.0
 CL_ALPHA = 6.45
 CD0 = 0.01216
 K_POLAR = 0.013
-CD90 = 1.98  # flat-plate broadside drag of the stall model (hphjax.vehicle.config.Airfoil)
+CD90 = 1.98  # flat-plate broadside drag of the stall model (hphjax.vehicle.schema.Airfoil)
 CL_MAX = 1.4  # gamera preset
 OGE = 1e3  # z/R "out of ground effect"
 NO_STALL = "rotors.all.airfoil.cl_max=100.0"  # stall angle 15.5 rad: linear Cl everywhere
@@ -483,7 +483,7 @@ def test_ground_effect_choice_reaches_the_force_function():
                                               "aero.ge_cb_floor=0.25"])
     o = aero.options(v)
     assert (o.ground_effect, o.ge_cb_floor) == ("cheeseman_bennett", 0.25)
-    with pytest.raises(config.ConfigError, match=r"^aero\.ground_effect='cb' is invalid: "
+    with pytest.raises(errors.ConfigError, match=r"^aero\.ground_effect='cb' is invalid: "
                                                  r"allowed atlas \| cheeseman_bennett \| "
                                                  r"hayden \| none \| table$"):
         config.load("test_stand", overrides=['aero.ground_effect="cb"'])

@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 from hphjax.model import aero, design, model
-from hphjax.vehicle import config
-from hphjax.vehicle.config import ConfigError
+from hphjax.vehicle import config, derived, schema
+from hphjax.vehicle.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ROOT / "experiments" / "configs"
@@ -158,8 +158,8 @@ def test_element_bodies_carry_element_masses():
 
 def test_elastic_joint_stiffness_lumps_the_beam():
     """Hencky bar chain: k = EI/dr inside, 2 EI/dr at the root, springs in series."""
-    r = config.Rotor(blade="elastic", n_elements=4, radius=4.0,
-                     elastic=config.Elastic(ei_flap=(100.0, 100.0, 50.0, 50.0)))
+    r = schema.Rotor(blade="elastic", n_elements=4, radius=4.0,
+                     elastic=schema.Elastic(ei_flap=(100.0, 100.0, 50.0, 50.0)))
     k = model.elastic_joint_stiffness(r, "flap")
     np.testing.assert_allclose(k, [200.0, 100.0, 1.0 / (0.5 / 100 + 0.5 / 50), 50.0])
 
@@ -232,7 +232,7 @@ def test_da_vinci_trim_from_the_force_function(preset):
     props = aero.element_props(v, idx)
     opts = aero.options(v)
     main, prop = v.rotors[0], v.rotors[1]
-    om = np.array([2 * math.pi * config.rotor_rpm(v, i) / 60 for i in range(v.n_rotors)])
+    om = np.array([2 * math.pi * derived.rotor_rpm(v, i) / 60 for i in range(v.n_rotors)])
     T, Q, _, _ = aero.hover_loads(props, opts, idx, jnp.asarray(om),
                                   v.initial.height / main.radius)
     Vt = om[0] * main.radius

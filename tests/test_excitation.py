@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from hphjax.analysis import excitation, orbit
-from hphjax.vehicle import config
+from hphjax.vehicle import errors
 
 
 def test_prbs_is_plus_minus_one_held_and_seeded_per_record():
@@ -39,9 +39,9 @@ def test_multisine_has_unit_peak_and_uncorrelated_channels():
 
 
 def test_excitation_checks_are_one_line_errors():
-    with pytest.raises(config.ConfigError, match="channels"):
+    with pytest.raises(errors.ConfigError, match="channels"):
         excitation.Excitation(channels=("thrust",)).check()
-    with pytest.raises(config.ConfigError, match="amplitude"):
+    with pytest.raises(errors.ConfigError, match="amplitude"):
         excitation.Excitation(amplitude=0.5).check()
 
 

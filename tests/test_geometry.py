@@ -1,6 +1,6 @@
-"""Blade geometry by radial stations and laws: `hphjax.vehicle.config.Geometry`.
+"""Blade geometry by radial stations and laws: `hphjax.vehicle.schema.Geometry`.
 
-References, each independent of `hphjax.vehicle.config.resolve_geometry`:
+References, each independent of `hphjax.vehicle.validation.resolve_geometry`:
 - the per-element form of the same blade, computed here from the laws at the element centres
   (a tapered, twisted rotor by stations, by laws and per element gives the same loads);
 - SciPy's PchipInterpolator and CubicSpline(bc_type="natural") for the interpolants;
@@ -25,8 +25,8 @@ from hypothesis import strategies as st
 
 from hphjax.analysis.verification import richardson
 from hphjax.model import aero, model
-from hphjax.vehicle import config
-from hphjax.vehicle.config import ConfigError
+from hphjax.vehicle import config, interpolation, schema
+from hphjax.vehicle.errors import ConfigError
 
 X0, C_ROOT, TAPER, TH75, TWIST = 0.15, 0.2, 0.5, 7.0, -8.0  # the test blade
 RPM, R = 200.0, 1.0
@@ -58,7 +58,7 @@ STATIONS = {"r": XS, "chord": [float(_chord(x)) for x in XS],
 LADDER = (10, 20, 40, 80)
 
 
-def _vehicle() -> config.Vehicle:
+def _vehicle() -> schema.Vehicle:
     x10 = _centres(10)
     rotors = [
         _rotor(0, 10, chord=[float(c) for c in _chord(x10)],
@@ -174,10 +174,10 @@ def test_interpolants_match_scipy():
         xs[0], xs[-1] = 0.0, 1.0
         ys = rng.normal(size=m)
         x = np.linspace(0, 1, 57)
-        np.testing.assert_allclose(config.pchip_interpolate(xs, ys, x),
+        np.testing.assert_allclose(interpolation.pchip_interpolate(xs, ys, x),
                                    PchipInterpolator(xs, ys)(x), rtol=1e-12, atol=1e-12)
         if m >= 3:
-            np.testing.assert_allclose(config.natural_spline_interpolate(xs, ys, x),
+            np.testing.assert_allclose(interpolation.natural_spline_interpolate(xs, ys, x),
                                        CubicSpline(xs, ys, bc_type="natural")(x), rtol=1e-12,
                                        atol=1e-12)
 

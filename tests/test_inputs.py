@@ -28,8 +28,8 @@ from hypothesis import strategies as st
 from hphjax import cli
 from hphjax.io import results
 from hphjax.model import model
-from hphjax.vehicle import config
-from hphjax.vehicle.config import ConfigError
+from hphjax.vehicle import config, schema
+from hphjax.vehicle.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 PRESET_DIR = ROOT / "hphjax" / "presets"  # the shipped presets, one TOML each
@@ -271,9 +271,9 @@ def _numeric_fields(cls: type, prefix: str) -> list[tuple[str, typing.Any]]:
     return out
 
 
-VEHICLE_FIELDS = [(p, t) for p, t in _numeric_fields(config.Vehicle, "")
+VEHICLE_FIELDS = [(p, t) for p, t in _numeric_fields(schema.Vehicle, "")
                   if not p.startswith("rotors")]
-ROTOR_FIELDS = _numeric_fields(config.Rotor, "")
+ROTOR_FIELDS = _numeric_fields(schema.Rotor, "")
 FIELDS = VEHICLE_FIELDS + [(f"rotors.{k}.{p}", t) for p, t in ROTOR_FIELDS
                            for k in ("0", "all")]
 # a value may be refused under a field it feeds (rotor fields: of any rotor, since a tip

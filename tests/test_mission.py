@@ -2,7 +2,7 @@
 
 The coupled flights use the Gamera with ``shapes.TINY``'s blades (3 elements per blade, the
 same blade mass) on the ground at the preset's dt = 5 ms: the explicit contact damper needs
-c dt / m_point < 2 (`hphjax.vehicle.config.Ground`), i.e. dt < 7.5 ms here, so TINY's 20 ms would
+c dt / m_point < 2 (`hphjax.vehicle.schema.Ground`), i.e. dt < 7.5 ms here, so TINY's 20 ms would
 bounce off the ground. The PID path is checked on ``shapes.TINY`` itself."""
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ import hphjax.cli.mission
 from hphjax import cli
 from hphjax.analysis import mission
 from hphjax.model import model, pilot, rider, rollout
-from hphjax.vehicle import config
+from hphjax.vehicle import config, errors
 
 DUR = 4.0  # s: spin-up, settling onto the ground, liftoff, climb
 BLADES = [s for s in TINY if s.startswith("rotors.")]  # TINY's 3 elements per blade
@@ -329,7 +329,7 @@ def test_mission_vmaps_and_differentiates():
     (['powerplant.mode="rider"', 'sim.integrator="rk4"'], "sim.integrator"),
 ])
 def test_config_errors_name_the_field(sets, field):
-    with pytest.raises(config.ConfigError) as err:
+    with pytest.raises(errors.ConfigError) as err:
         config.load(preset="gamera", overrides=sets)
     assert str(err.value).startswith(field) and "\n" not in str(err.value)
 
@@ -364,7 +364,7 @@ def test_mission_needs_the_pilot_on_board(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "rider.mass" in err and "--pilot-mass" in err
     assert not out.exists()
-    with pytest.raises(config.ConfigError, match="rider.mass"):
+    with pytest.raises(errors.ConfigError, match="rider.mass"):
         rider.on_board(config.load(preset="gamera"))
 
 
@@ -545,7 +545,7 @@ def test_rider_mode_refuses_joint_damping():
         "rotors.all.hinge.stiffness=1000"])
     sim = rollout.make_simulator(v)
     d = sim.default_design()
-    with pytest.raises(config.ConfigError, match="joint damping"):
+    with pytest.raises(errors.ConfigError, match="joint damping"):
         sim.init_state(sim.model(d)[0], d)
 
 

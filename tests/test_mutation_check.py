@@ -31,7 +31,7 @@ def test_the_table_covers_the_promised_places():
     for f in ("hphjax/model/aero/bemt.py", "hphjax/model/aero/ground.py",
               "hphjax/model/powerplant.py", "hphjax/analysis/orbit.py",
               "hphjax/analysis/sysid.py", "hphjax/analysis/excitation.py",
-              "hphjax/sweep/store.py", "hphjax/vehicle/config.py", "hphjax/sweep/grid.py"):
+              "hphjax/sweep/store.py", "hphjax/vehicle/validation.py", "hphjax/sweep/grid.py"):
         assert f in files, f
 
 

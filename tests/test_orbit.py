@@ -22,7 +22,7 @@ import hphjax
 from hphjax import cli, sweep
 from hphjax.analysis import orbit
 from hphjax.model import hover, rollout
-from hphjax.vehicle import config
+from hphjax.vehicle import config, errors
 
 AGREE_TOL = 1e-10  # the same orbit to Newton's tolerance (1e-12) through every path
 FD_RTOL = 1e-5  # central differences (h = 1e-4 x reference) of a converged orbit
@@ -206,5 +206,5 @@ def test_one_verdict_vocabulary():
 def test_float32_is_refused_with_a_message(tiny):
     """A float32 design is refused before anything is traced, with a message saying why."""
     d32 = jax.tree.map(lambda a: a.astype(jnp.float32), tiny.design)
-    with pytest.raises(config.ConfigError, match="floquet needs float64"):
+    with pytest.raises(errors.ConfigError, match="floquet needs float64"):
         hphjax.floquet(tiny.sim, d32)

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from hphjax.model import aero, model
-from hphjax.vehicle import config, polars
+from hphjax.vehicle import config, derived, errors, polars, schema
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPECTED = {"e387", "naca0012", "dae11", "dae21", "dae31"}
@@ -43,7 +43,7 @@ def test_stored_tables_have_provenance_and_the_config_shape():
             assert np.asarray(t[key]).shape == (nre, na), (name, key)
         assert np.all(np.diff(t["alpha_deg"]) > 0) and np.all(np.diff(t["reynolds"]) > 0)
         tab = config.airfoil_table(name)
-        assert isinstance(tab, config.AirfoilTable) and len(tab.cl) == nre
+        assert isinstance(tab, schema.AirfoilTable) and len(tab.cl) == nre
 
 
 def test_interpolated_tables_match_neuralfoil_off_the_grid():
@@ -98,7 +98,7 @@ def test_bemt_with_the_linear_parabolic_table_reproduces_the_closed_form(height_
     base = config.load("test_stand", overrides=["rotors.0.pitch_deg=[2,3,4,5,6,7,8,8.5,9,9.5]"])
     af = base.rotors[0].airfoil
     t = polars.linear_parabolic_table(af.cl_alpha, af.cd0, af.k)
-    tab = config.AirfoilTable(alpha_deg=tuple(t["alpha_deg"]), reynolds=tuple(t["reynolds"]),
+    tab = schema.AirfoilTable(alpha_deg=tuple(t["alpha_deg"]), reynolds=tuple(t["reynolds"]),
                               cl=tuple(map(tuple, t["cl"])), cd=tuple(map(tuple, t["cd"])))
     v_tab = dataclasses.replace(base, rotors=(dataclasses.replace(
         base.rotors[0], airfoil=dataclasses.replace(af, table=tab)),))
@@ -140,7 +140,7 @@ def _eq_2_50_numpy(v, height_ratio: float, alpha0_deg: float) -> tuple[float, fl
     r = v.rotors[0]
     af = r.airfoil
     n, R, nb = r.n_elements, r.radius, r.n_blades
-    x = np.asarray(config.element_r(r))
+    x = np.asarray(derived.element_r(r))
     dr = (1.0 - r.root_cutout) * R / n
     theta = np.radians(np.broadcast_to(np.asarray(r.pitch_deg, float), (n,)))
     a0 = math.radians(alpha0_deg)
@@ -169,7 +169,7 @@ def test_closed_form_inflow_of_a_shifted_linear_table_is_eq_2_50_at_theta_minus_
     base = config.load("test_stand", overrides=sets)
     af = base.rotors[0].airfoil
     t = polars.linear_parabolic_table(af.cl_alpha, af.cd0, af.k, alpha0_deg=a0)
-    tab = config.AirfoilTable(alpha_deg=tuple(t["alpha_deg"]), reynolds=tuple(t["reynolds"]),
+    tab = schema.AirfoilTable(alpha_deg=tuple(t["alpha_deg"]), reynolds=tuple(t["reynolds"]),
                               cl=tuple(map(tuple, t["cl"])), cd=tuple(map(tuple, t["cd"])))
     v_tab = dataclasses.replace(base, rotors=(dataclasses.replace(
         base.rotors[0], airfoil=dataclasses.replace(af, table=tab)),))
@@ -247,7 +247,7 @@ def test_polar_by_name_in_the_vehicle_config_is_the_stored_table():
     assert one.rotors[1].airfoil.table == config.airfoil_table("naca0012")
     assert one.rotors[0].airfoil.table is None
     for bad in ('"e388"', "5"):
-        with pytest.raises(config.ConfigError) as err:
+        with pytest.raises(errors.ConfigError) as err:
             config.load("gamera", overrides=[f"rotors.0.airfoil.polar={bad}"])
         msg = str(err.value)
         assert "\n" not in msg and msg.startswith("rotors[0].airfoil.polar=")

@@ -33,7 +33,7 @@ from hphjax import cli as cli_mod
 from hphjax import sweep
 from hphjax.sweep import store
 from hphjax.vehicle import config
-from hphjax.vehicle.config import ConfigError
+from hphjax.vehicle.errors import ConfigError
 
 GRID_B = ["dihedral_deg=-2:2:3", "carrier_z_m=-0.5,0.5"]  # same names, other values
 

@@ -34,7 +34,7 @@ from hphjax import sweep
 from hphjax.io import plots_sweep
 from hphjax.model import rollout
 from hphjax.vehicle import config
-from hphjax.vehicle.config import ConfigError
+from hphjax.vehicle.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT)}

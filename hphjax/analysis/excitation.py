@@ -66,7 +66,8 @@ import numpy as np
 from hphjax.analysis import orbit
 from hphjax.model import hover as trim_lib
 from hphjax.model.design import Design
-from hphjax.vehicle.config import ConfigError, rotor_rpm
+from hphjax.vehicle.derived import rotor_rpm
+from hphjax.vehicle.errors import ConfigError
 
 __all__ = ["CHANNELS", "OUTPUTS", "Excitation", "channel_scale", "experiment",
            "input_matrix", "linearity", "signals"]

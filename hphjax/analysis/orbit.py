@@ -54,7 +54,8 @@ from hphjax.model import hover as trim_lib
 from hphjax.model.design import Design
 from hphjax.model.integrate import quat_exp, quat_mul
 from hphjax.model.rollout import _layout, pack, unpack
-from hphjax.vehicle.config import ConfigError, rotor_rpm
+from hphjax.vehicle.derived import rotor_rpm
+from hphjax.vehicle.errors import ConfigError
 
 VERDICTS = ("stable", "neutral", "unstable", "no-trim")
 """Verdict codes 0..3 of `FloquetResult.verdict`; "no-trim": no periodic orbit was found."""

@@ -23,7 +23,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from hphjax.model import aero, model
-from hphjax.vehicle.config import SPEED_OF_SOUND, ConfigError, Vehicle
+from hphjax.vehicle.checks import SPEED_OF_SOUND
+from hphjax.vehicle.errors import ConfigError
+from hphjax.vehicle.schema import Vehicle
 
 
 def hover_performance(v: Vehicle, rotor: int = 0, rpm: float | None = None,

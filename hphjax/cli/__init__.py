@@ -46,7 +46,8 @@ if Path(sys.argv[0] if sys.argv else "").name in ("hphjax", "-m") and \
         threading.current_thread() is threading.main_thread():
     signal.signal(signal.SIGINT, _quit_while_loading)
 
-from hphjax.vehicle.config import INFLOW_MODELS, ConfigError  # noqa: E402 - after the handler
+from hphjax.vehicle.errors import ConfigError  # noqa: E402 - after the handler
+from hphjax.vehicle.schema import INFLOW_MODELS  # noqa: E402
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2

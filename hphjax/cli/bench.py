@@ -18,7 +18,7 @@ import sys
 
 from hphjax.cli import add_vehicle_args, load_vehicle, progress, setup_jax
 from hphjax.cli.sweep import _host_devices  # one home: the sweep's --host-devices
-from hphjax.vehicle.config import ConfigError
+from hphjax.vehicle.errors import ConfigError
 
 MAX_HOST_DEVICES = 1024
 

@@ -26,7 +26,7 @@ import tomllib
 from pathlib import Path
 
 from hphjax.cli import add_vehicle_args, load_vehicle, progress, setup_jax
-from hphjax.vehicle.config import ConfigError
+from hphjax.vehicle.errors import ConfigError
 
 
 def _rider_overrides(path: str) -> list[str]:

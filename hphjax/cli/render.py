@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hphjax.vehicle.config import ConfigError
+from hphjax.vehicle.errors import ConfigError
 
 BACKENDS = ("egl", "osmesa")
 

@@ -25,7 +25,7 @@ from hphjax.cli import (
 )
 from hphjax.io import results as results_lib
 from hphjax.vehicle import config
-from hphjax.vehicle.config import ConfigError
+from hphjax.vehicle.errors import ConfigError
 
 EXCITATION_DESTS = ("exc_amplitude", "exc_periods", "exc_records", "exc_unpaired",
                     "exc_samples_per_period", "exc_hold", "exc_start", "xid_max_order",

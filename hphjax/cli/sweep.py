@@ -34,7 +34,7 @@ from hphjax.cli import (
 )
 from hphjax.cli.stability import EXCITATION_DESTS
 from hphjax.io.results import CLAIM_TIMEOUT_S
-from hphjax.vehicle.config import ConfigError
+from hphjax.vehicle.errors import ConfigError
 
 CLAIM_TIMEOUT_TEXT = f"{CLAIM_TIMEOUT_S / 3600:g} h"
 

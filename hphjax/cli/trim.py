@@ -6,7 +6,7 @@ from __future__ import annotations
 import time
 
 from hphjax.cli import EXIT_NO_TRIM, Outcome, add_vehicle_args, load_vehicle, progress, setup_jax
-from hphjax.vehicle.config import ConfigError
+from hphjax.vehicle.errors import ConfigError
 
 
 def register(sub) -> None:

@@ -27,7 +27,7 @@ from hphjax.cli import (
 )
 from hphjax.cli.sweep import params_names
 from hphjax.vehicle import params as params_lib
-from hphjax.vehicle.config import ConfigError
+from hphjax.vehicle.errors import ConfigError
 
 DEFAULT_SENSITIVITY_PARAMS = {
     "floquet": "dihedral_deg,carrier_z_m,pitch_scale,mass_scale,inertia_scale",

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from hphjax import __version__
-from hphjax.vehicle.config import ConfigError
+from hphjax.vehicle.errors import ConfigError
 
 CLAIM_TIMEOUT_S = 3600.0
 """s: a sweep chunk's claim file (`hphjax.sweep.store`) whose owner cannot be checked from

@@ -25,7 +25,8 @@ import numpy as np
 from hphjax.model import rider as rider_lib
 from hphjax.model._mjx import mjx
 from hphjax.model.model import Index, mount_pose, rotor_mass_properties
-from hphjax.vehicle.config import Vehicle, rotor_rpm
+from hphjax.vehicle.derived import rotor_rpm
+from hphjax.vehicle.schema import Vehicle
 
 
 @jax.tree_util.register_dataclass

@@ -47,7 +47,7 @@ import numpy as np
 from hphjax.model import vec3
 from hphjax.model._mjx import mjx
 from hphjax.model.model import Index
-from hphjax.vehicle.config import Vehicle
+from hphjax.vehicle.schema import Vehicle
 
 CLAMP_EPS = 0.1  # eps of the no-pull smooth max N = S eps softplus((1 + D/S) / eps)
 MIN_SLIP_VELOCITY = 0.05  # m/s, v_eps of the smooth Coulomb friction (lower bound)

@@ -47,7 +47,7 @@ from hphjax.model._mjx import mjx
 from hphjax.model.aero import inflow_dynamic
 from hphjax.model.aero.ground import ground_factor
 from hphjax.model.design import Design
-from hphjax.vehicle.config import ConfigError
+from hphjax.vehicle.errors import ConfigError
 
 FREE = ("height", "collective", "rpm", "none")
 

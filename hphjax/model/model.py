@@ -53,7 +53,10 @@ import mujoco
 import numpy as np
 
 from hphjax.model._mjx import mjx
-from hphjax.vehicle.config import ConfigError, Rotor, Vehicle, rotor_parent, validate
+from hphjax.vehicle.derived import rotor_parent
+from hphjax.vehicle.errors import ConfigError
+from hphjax.vehicle.schema import Rotor, Vehicle
+from hphjax.vehicle.validation import validate
 
 
 @dataclasses.dataclass(frozen=True)

@@ -33,7 +33,8 @@ from hphjax.model._mjx import mjx
 from hphjax.model._mjx import smooth as mjx_smooth  # solve_m (not re-exported by mjx)
 from hphjax.model.aero import inflow_dynamic
 from hphjax.model.integrate import integrate_qpos
-from hphjax.vehicle.config import ConfigError, Vehicle
+from hphjax.vehicle.errors import ConfigError
+from hphjax.vehicle.schema import Vehicle
 
 
 @dataclasses.dataclass(frozen=True)

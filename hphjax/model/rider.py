@@ -74,9 +74,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax.vehicle.config import ConfigError, rotor_rpm, validate
-
 # (a, b0, b1, b2) of (R1), AeroSandbox aerosandbox/library/power_human.py
+from hphjax.vehicle.derived import rotor_rpm
+from hphjax.vehicle.errors import ConfigError
+from hphjax.vehicle.validation import validate
+
 POWER_HUMAN = {
     "healthy_men": (373.153360, -0.173127, 0.083282, -0.042785),
     "first_class": (502.332185, -0.179030, 0.097926, -0.024855),
@@ -290,7 +292,7 @@ def on_board(v):
 
     Returns (vehicle, summary): the vehicle whose carrier is frame + rider (mass, COM height,
     inertia) with every carrier-mounted hub moved by -G_xy, and a dict of what was added.
-    Raises `hphjax.vehicle.config.ConfigError` where ``rider.mass`` is not stated (None).
+    Raises `hphjax.vehicle.errors.ConfigError` where ``rider.mass`` is not stated (None).
     """
     r = v.rider
     if r.mass is None:

@@ -34,7 +34,7 @@ from hphjax.model.aero.bemt import AeroOptions, ElementProps
 from hphjax.model.design import Design
 from hphjax.model.integrate import integrate_qpos
 from hphjax.model.model import Built, build
-from hphjax.vehicle.config import Vehicle
+from hphjax.vehicle.schema import Vehicle
 
 
 class SimState(NamedTuple):

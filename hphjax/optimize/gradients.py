@@ -49,7 +49,7 @@ from hphjax.analysis import sysid as sysid_lib
 from hphjax.model.design import Design
 from hphjax.model.rollout import Simulator
 from hphjax.vehicle import params as params_lib
-from hphjax.vehicle.config import ConfigError
+from hphjax.vehicle.errors import ConfigError
 
 __all__ = [
     "PARAMS",

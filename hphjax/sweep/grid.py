@@ -14,7 +14,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hphjax.vehicle import params as params_lib
-from hphjax.vehicle.config import ConfigError, rotor_parent
+from hphjax.vehicle.derived import rotor_parent
+from hphjax.vehicle.errors import ConfigError
 
 if TYPE_CHECKING:
     from hphjax.sweep.options import Analysis

@@ -42,7 +42,7 @@ from hphjax.sweep.store import (
     usable_chunk,
 )
 from hphjax.vehicle import config as config_lib
-from hphjax.vehicle.config import ConfigError
+from hphjax.vehicle.errors import ConfigError
 
 
 def _process_info() -> tuple[int, int]:
@@ -65,7 +65,7 @@ def run(v, grid: Grid, out: str | Path, analysis: Analysis = Analysis(), *,  # n
     """Run (or resume) a sweep into ``out`` and return the assembled results.
 
     Args:
-      v: the vehicle (`hphjax.vehicle.config.Vehicle`). Float64 needs ``jax_enable_x64``.
+      v: the vehicle (`hphjax.vehicle.schema.Vehicle`). Float64 needs ``jax_enable_x64``.
       grid: the cells (`make_grid`); validated before anything is built or compiled.
       out: folder of the chunk store (``manifest.json``, ``chunks/``, ``results.npz``).
       analysis: the per-cell options (part of the manifest).

@@ -48,7 +48,7 @@ from hphjax.analysis.identification import VERDICTS_ID
 from hphjax.analysis.verdicts import STATUS
 from hphjax.io.results import CLAIM_TIMEOUT_S, dumps
 from hphjax.sweep.grid import Grid
-from hphjax.vehicle.config import ConfigError
+from hphjax.vehicle.errors import ConfigError
 
 FORMAT = "hphjax-sweep/1"
 STORE_HASH = "store_hash"  # the array in every chunk file that binds it to its manifest

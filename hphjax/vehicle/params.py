@@ -29,7 +29,8 @@ from collections.abc import Sequence
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax.vehicle.config import ConfigError, rotor_parent
+from hphjax.vehicle.derived import rotor_parent
+from hphjax.vehicle.errors import ConfigError
 
 _DEG = math.pi / 180.0
 _RPM = 2.0 * math.pi / 60.0

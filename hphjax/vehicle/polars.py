@@ -8,7 +8,7 @@ network trained on XFoil), from the airfoil coordinates that AeroSandbox ships (
 airfoil database; NACA 4-digit sections from their analytical equation), and stores them in
 the package as ``hphjax/data/polars/<name>.json`` with their provenance.
 
-The tables are the format of `hphjax.vehicle.config.AirfoilTable` (``cl``, ``cd`` of shape
+The tables are the format of `hphjax.vehicle.schema.AirfoilTable` (``cl``, ``cd`` of shape
 (len(reynolds), len(alpha_deg))), interpolated bilinearly by `hphjax.model.aero.bemt` (clamped at
 the Reynolds edges; an angle outside ``alpha_deg`` is stalled: no lift, flat-plate drag).
 
@@ -176,7 +176,7 @@ def save(table: dict[str, Any], folder: Path | None = None) -> Path:
 def load(name: str) -> dict[str, Any]:
     """A stored table (``hphjax/data/polars/<name>.json``) as a dict of lists.
 
-    Raises `hphjax.vehicle.config.ConfigError` (a ValueError) for a name that is not stored.
+    Raises `hphjax.vehicle.errors.ConfigError` (a ValueError) for a name that is not stored.
     """
     if name not in names():
         raise ConfigError(f"polar={name!r} is invalid: allowed {', '.join(names())} (stored "

@@ -30,7 +30,7 @@ from hphjax.model import vec3
 from hphjax.model._mjx import mjx
 from hphjax.model.aero.bemt import AeroOptions, ElementProps, element_forces
 from hphjax.model.model import Index
-from hphjax.vehicle.config import Vehicle
+from hphjax.vehicle.schema import Vehicle
 
 
 def options(v: Vehicle) -> AeroOptions:

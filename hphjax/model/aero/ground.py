@@ -34,7 +34,7 @@ Every curve's argument is clamped below at ``aero.ge_min_height_ratio`` [0.02].
 The functions take the array module ``xp`` (default ``jax.numpy``; ``numpy`` for the plain
 numpy BEMT of `hphjax.bench_peers`), so that both evaluate the same closed forms.
 
-How kG enters (`hphjax.vehicle.config.Aero.ground_effect_mode`):
+How kG enters (`hphjax.vehicle.schema.Aero.ground_effect_mode`):
 - ``scale_inflow`` (thesis eq. 2.55): the out-of-ground-effect inflow is solved first and then
   multiplied by kG: lambda_IGE(r) = kG lambda_OGE(r).
 - ``momentum``: kG enters the momentum balance, dCT = 4 F lambda^2 r dr / kG^2, so that the
