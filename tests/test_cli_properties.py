@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import logging
 import os
 import signal
 import tempfile
@@ -299,6 +300,25 @@ def test_ctrl_c_is_one_line_and_130(swallowed, tmp_path, capsys, monkeypatch):
     out = capsys.readouterr()
     assert out.err == "hphjax: interrupted\n" and out.out == ""
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_the_cli_lines_go_through_its_logger_to_stderr_once(tmp_path, capsys, caplog):
+    """`hphjax.cli.log` carries the CLI's lines; `main` writes each once on stderr with its
+    prefix (progress, error, argparse's error), and a program's own root handlers (here
+    pytest's) do not get them a second time; the logger is left as it was."""
+    caplog.set_level(logging.DEBUG)
+    assert cli.main(["simulate", "--set", "env.rho=inf", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("hphjax: error: env.rho=inf is invalid: ") and err.count("\n") == 1
+    with pytest.raises(SystemExit) as e:
+        cli.main(["simulate", "--bogus"])
+    assert e.value.code == 2
+    assert capsys.readouterr().err == "hphjax: error: unrecognized arguments: --bogus\n"
+    with cli._stderr_logging():
+        cli.progress("compiling ...")
+    assert capsys.readouterr().err == "[hphjax] compiling ...\n"
+    assert not [r for r in caplog.records if r.name == cli.log.name]
+    assert not cli.log.handlers and cli.log.propagate and cli.log.level == logging.NOTSET
 
 
 # --------------------------------------------------------------------------- stale claims

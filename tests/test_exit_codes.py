@@ -1,11 +1,18 @@
 """The outcome exit codes of ``hphjax sweep`` and ``hphjax tune`` (hphjax.cli's docstring):
 3 when every cell of a sweep diverged, or a tuning run's start has no converged orbit; 4 when
 a tuning run's start has no hover trim. The result is still printed (``--json``: on stdout)
-and the store written; one error line on stderr."""
+and the store written; one error line on stderr. Ctrl-C at any moment of a CLI process: 130
+and one line."""
 
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pytest
 from shapes import TINY, cli_sets
@@ -83,3 +90,58 @@ def test_the_epilog_names_the_outcomes_of_sweep_and_tune():
     assert "3 computed: the simulation diverged (sweep: every cell; tune: no converged orbit " \
            "at the start)" in help_text
     assert "4 computed: no hover trim (tune: at the start)" in help_text
+
+
+# --------------------------------------------------------------------------- Ctrl-C
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _wait_for_line(stream, needle: bytes, seen: list[bytes]) -> None:
+    while needle not in (line := stream.readline()):
+        assert line, b"".join(seen).decode()  # the process ended before the line
+        seen.append(line)
+    seen.append(line)
+
+
+@pytest.mark.parametrize("moment", ["importing", "compiling", "finished"])
+def test_ctrl_c_at_any_moment_exits_130_with_one_line(moment, tmp_path):
+    """SIGINT to ``python -m hphjax.cli simulate`` while it imports its modules, inside an
+    XLA compile (a cold cache: the main thread is in C, where no Python handler runs) and
+    just after it printed its result: exit status 130 and the one line (or, where the
+    signal came after the process had ended, its 0), never a traceback, an abort or a
+    crash in the teardown, and at once."""
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    if moment == "compiling":
+        env["HPHJAX_JAX_CACHE"] = str(tmp_path / "cache")
+    argv = [sys.executable, "-m", "hphjax.cli", "simulate", "--preset", "gamera",
+            *cli_sets([*TINY, "sim.duration=2"]), "--json", "--out", str(tmp_path / "out")]
+    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
+                         cwd=ROOT)
+    seen: list[bytes] = []
+    out = b""
+    try:
+        if moment == "importing":
+            time.sleep(0.5)
+        elif moment == "compiling":
+            _wait_for_line(p.stderr, b"compiling", seen)
+        else:
+            out = p.stdout.read(1)
+        p.send_signal(signal.SIGINT)
+        t0 = time.monotonic()
+        rc = p.wait(timeout=60)
+        waited = time.monotonic() - t0
+    finally:
+        p.kill()
+        p.wait()
+    out += p.stdout.read()
+    err = (b"".join(seen) + p.stderr.read()).decode()
+    lines = [ln for ln in err.splitlines() if not ln.startswith("[hphjax]")]
+    assert "Traceback" not in err and "Fatal" not in err, err
+    if moment == "finished":
+        assert json.loads(out)["files"], out  # the result, whole
+        assert rc in (0, 130), (rc, err)
+    else:
+        assert rc == 130, (rc, err)
+    assert lines == (["hphjax: interrupted"] if rc == 130 else []), err
+    assert waited < 5, waited

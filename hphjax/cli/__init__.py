@@ -13,18 +13,27 @@ Exit codes:
        finite identified model
   4    computed, but there is no hover trim (``tune``: at the start design)
   5    computed, but the identification found no model
-  130  interrupted (Ctrl-C / SIGINT): one line; a sweep's store is left resumable
+  130  interrupted (Ctrl-C / SIGINT, at any moment: `hphjax.cli.interrupt`): one line;
+       a sweep's store is left resumable (``--resume``)
 
 With 3, 4 and 5 the result so far is still printed (``--json``: on stdout); a sweep's store
 and a tuning run's files are written.
 """
 
+# ruff: noqa: E402 - the SIGINT handler comes before the imports (`interrupt`)
 from __future__ import annotations
 
+# first: in a process started as the CLI, Ctrl-C from here on is one line and exit 130
+from hphjax.cli import interrupt
+
+interrupt.install()
+
 import argparse
+import contextlib
 import importlib
 import importlib.util
 import json
+import logging
 import os
 import signal
 import sys
@@ -33,28 +42,20 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from hphjax.vehicle.errors import ConfigError
+from hphjax.vehicle.schema import INFLOW_MODELS
 
-def _quit_while_loading(signum, frame) -> None:
-    """Ctrl-C while the CLI's modules load: one line, exit 130 (nothing has started)."""
-    os.write(2, b"hphjax: interrupted\n")
-    os._exit(130)
+log = logging.getLogger(__name__)
+"""The CLI's messages: progress (INFO, ``[hphjax] ...``), errors (ERROR, ``hphjax: error:
+...``). `main` writes them to stderr, one line each (`StderrHandler`)."""
 
-
-# launched as the CLI (console script, or ``python -m`` while runpy imports this package):
-# Ctrl-C during the imports below would otherwise print a traceback
-if Path(sys.argv[0] if sys.argv else "").name in ("hphjax", "-m") and \
-        threading.current_thread() is threading.main_thread():
-    signal.signal(signal.SIGINT, _quit_while_loading)
-
-from hphjax.vehicle.errors import ConfigError  # noqa: E402 - after the handler
-from hphjax.vehicle.schema import INFLOW_MODELS  # noqa: E402
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
 EXIT_NO_TRIM = 4
 EXIT_NOT_IDENTIFIED = 5
-EXIT_INTERRUPTED = 130
+EXIT_INTERRUPTED = interrupt.EXIT_INTERRUPTED
 EXIT_CODES = {EXIT_OK: "ok", EXIT_BAD_INPUT: "bad input (nothing computed)",
               EXIT_DIVERGED: "computed: the simulation diverged (sweep: every cell; tune: "
                              "no converged orbit at the start)",
@@ -76,8 +77,26 @@ class Outcome(Exception):
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit code 2
-        sys.stderr.write(f"hphjax: error: {message}\n")
+        log.error("%s", message)
         raise SystemExit(2)
+
+
+PREFIXES = {logging.INFO: "[hphjax] ", logging.WARNING: "hphjax: warning: ",
+            logging.ERROR: "hphjax: error: "}
+"""The line prefix of each level (`StderrHandler`); a record's ``prefix`` overrides it."""
+
+
+class StderrHandler(logging.Handler):
+    """Each record as one line, its level's prefix in front, on the current ``sys.stderr``
+    (looked up at each record: a caller may have replaced it), flushed."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            prefix = getattr(record, "prefix", PREFIXES.get(record.levelno, "hphjax: "))
+            sys.stderr.write(f"{prefix}{self.format(record)}\n")
+            sys.stderr.flush()
+        except Exception:  # noqa: BLE001 - logging's own convention
+            self.handleError(record)
 
 
 def setup_jax(float64: bool = True, start_backend: bool = True) -> None:
@@ -105,8 +124,7 @@ def setup_jax(float64: bool = True, start_backend: bool = True) -> None:
 def progress(msg: str) -> None:
     """A ``[hphjax]`` line on stderr; a Ctrl-C that a callback swallowed stops the run here."""
     check_interrupt()
-    sys.stderr.write(f"[hphjax] {msg}\n")
-    sys.stderr.flush()
+    log.info("%s", msg)
 
 
 _interrupted = threading.Event()  # set by `_on_sigint`, even where its exception was lost
@@ -545,12 +563,31 @@ def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.Argume
     return sub.choices[command]
 
 
+@contextlib.contextmanager
+def _stderr_logging():
+    """`log` to stderr (`StderrHandler`), INFO and up, not passed on to the root logger's
+    handlers (a program that calls `main` and logs itself sees each line once)."""
+    handler = StderrHandler()
+    level, propagate = log.level, log.propagate
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
+    log.propagate = False
+    try:
+        yield
+    finally:
+        log.removeHandler(handler)
+        log.setLevel(level)
+        log.propagate = propagate
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one command; returns the exit status (the table in this module's docstring)."""
-    interrupted = "hphjax: interrupted\n"
     _interrupted.clear()
-    if threading.current_thread() is threading.main_thread():
-        # also where the process started with SIGINT ignored (a background job)
+    # called from Python code: SIGINT is a KeyboardInterrupt (also where the process started
+    # with SIGINT ignored, a background job); as the CLI process, see `interrupt`
+    own_handler = not interrupt.LAUNCHED and \
+        threading.current_thread() is threading.main_thread()
+    if own_handler:
         signal.signal(signal.SIGINT, _on_sigint)
     prev_hook = sys.unraisablehook
 
@@ -559,33 +596,52 @@ def main(argv: list[str] | None = None) -> int:
             prev_hook(u)
 
     sys.unraisablehook = quiet_interrupt
+    status = None  # an unexpected exception: Python's traceback and exit status
     try:
-        parser = build_parser()
-        args = parser.parse_args(argv)
-        if not getattr(args, "command", None):
-            parser.print_help()
-            return EXIT_BAD_INPUT
-        as_json = getattr(args, "json", False)
-        try:
-            check_common(args, _subparser(parser, args.command))
-            result = args.func(args)
-        except ConfigError as err:
-            sys.stderr.write(f"hphjax: error: {err}\n")
-            return EXIT_BAD_INPUT
-        except Outcome as o:
-            if _interrupted.is_set():
-                raise KeyboardInterrupt from None
-            _print(o.result, as_json, args.command)
-            sys.stderr.write(f"hphjax: error: {o}\n")
-            return o.code
-        if _interrupted.is_set():
-            raise KeyboardInterrupt
-        _print(result, as_json, args.command)
-        return EXIT_OK
-    except KeyboardInterrupt:
-        sys.stderr.write(interrupted)
-        return EXIT_INTERRUPTED
+        with _stderr_logging():
+            try:
+                status = _run(argv)
+            except KeyboardInterrupt:
+                if interrupt.LAUNCHED:  # raised by the code itself: end now, no teardown
+                    interrupt.quit_now()
+                log.error("interrupted", extra={"prefix": "hphjax: "})
+                status = EXIT_INTERRUPTED
+        return status
+    except KeyboardInterrupt:  # between the command's end and the return
+        if interrupt.LAUNCHED:
+            interrupt.quit_now()
+        raise
+    except SystemExit as e:  # argparse: --help, or a bad flag (one line, exit code 2)
+        status = e.code if isinstance(e.code, int) else int(e.code is not None)
+        raise
     finally:
-        sys.unraisablehook = prev_hook
-        if threading.current_thread() is threading.main_thread():
+        interrupt.ending(status)
+        if own_handler:
             signal.signal(signal.SIGINT, signal.default_int_handler)
+        sys.unraisablehook = prev_hook
+
+
+def _run(argv: list[str] | None) -> int:
+    """`main`'s command: parse, check, run, print; `KeyboardInterrupt` passes through."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    as_json = getattr(args, "json", False)
+    try:
+        check_common(args, _subparser(parser, args.command))
+        result = args.func(args)
+    except ConfigError as err:
+        log.error("%s", err)
+        return EXIT_BAD_INPUT
+    except Outcome as o:
+        if _interrupted.is_set():
+            raise KeyboardInterrupt from None
+        _print(o.result, as_json, args.command)
+        log.error("%s", o)
+        return o.code
+    if _interrupted.is_set():
+        raise KeyboardInterrupt
+    _print(result, as_json, args.command)
+    return EXIT_OK
