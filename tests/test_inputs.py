@@ -490,6 +490,40 @@ def test_cli_bad_inputs_exit_2_before_compute(argv, needles, tmp_path, capsys, m
     assert not (tmp_path / "escape").exists() and not (tmp_path.parent / "escape").exists()
 
 
+@pytest.mark.parametrize("argv, needle", [
+    (["--vary", "wingspan"], "--vary: unknown design parameter 'wingspan'"),
+    (["--vary", ""], "--vary: no design parameters given"),
+    (["--vary", "dihedral_deg,,pitch_scale"], "an empty entry between commas"),
+    (["--vary", "dihedral_deg,dihedral_deg"], "design parameters repeated"),
+    (["--vary", "pitch_scale.4"], "'pitch_scale.4': rotor index must be 0..3"),
+    (["--vary", "carrier_z_m.0"], "carrier_z_m is not a per-rotor parameter"),
+    (["--vary", "rpm"], "--vary: rpm: the Floquet path needs a fixed period"),
+    (["--vary", "dihedral_deg", "--bounds", "dihedral_deg=nan:1"], "low nan must be below"),
+    (["--vary", "dihedral_deg", "--bounds", "dihedral_deg=50:60"], "do not meet its allowed"),
+    (["--vary", "dihedral_deg", "--bounds", "=0:1"], "allowed NAME=LOW:HIGH"),
+    (["--vary", "dihedral_deg", "--bounds", "dihedral_deg=0:1", "--bounds",
+      "dihedral_deg=0:2"], "one --bounds per parameter"),
+    (["--vary", "dihedral_deg", "--bounds", "pitch_scale=0:1"], "not in --vary"),
+])
+def test_tune_vary_and_bounds_are_checked_before_jax(argv, needle, tmp_path, capsys,
+                                                      monkeypatch):
+    """``tune --vary`` / ``--bounds``: names, rotor indices, repeats, the Floquet path's
+    fixed period and the bounds, each one line and exit 2 before JAX is set up (so before
+    any model is built or compiled) and before ``--out`` is created."""
+    import hphjax.cli.tune
+
+    def started(*args, **kwargs):
+        raise AssertionError("JAX set up before --vary was checked")
+
+    monkeypatch.setattr(hphjax.cli.tune, "setup_jax", started)
+    out = tmp_path / "out"
+    assert cli.main(["tune", "--preset", "gamera", "--set", "ground.enabled=false", *argv,
+                     "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("hphjax: error: ") and needle in err, err
+    assert not out.exists()
+
+
 def test_cli_bad_inputs_in_the_real_process(tmp_path):
     """The real process: exit 2, one stderr line, no traceback, before JAX compiles."""
     bad = tmp_path / "bad.toml"

@@ -48,12 +48,16 @@ def _parse_bounds(items: list[str]) -> dict[str, tuple[float, float]]:
         name, _, rng = it.partition("=")
         lo, sep, hi = rng.partition(":")
         try:
-            if not sep:
+            if not sep or not name.strip():
                 raise ValueError
-            out[name.strip()] = (float(lo), float(hi))
+            bounds = (float(lo), float(hi))
         except ValueError:
             raise ConfigError(f"--bounds {it!r} is invalid: allowed NAME=LOW:HIGH, e.g. "
                               "dihedral_deg=-10:10") from None
+        if name.strip() in out:
+            raise ConfigError(f"--bounds {it!r} is invalid: allowed one --bounds per "
+                              f"parameter ({name.strip()} is given twice)")
+        out[name.strip()] = bounds
     return out
 
 
@@ -90,30 +94,47 @@ def _check_flags(args) -> None:
             need(name, ok, allowed)
 
 
+def _vary(args, v):
+    """The ``--vary`` parameters of vehicle ``v`` (names, rotor indices, repeats, the
+    Floquet path's fixed period) and, for ``tune``, the ``--bounds`` resolved against them:
+    one-line `ConfigError` s, before any model is built."""
+    from hphjax.optimize import gradients as G
+    from hphjax.optimize import tuning as tune
+
+    try:
+        params = params_lib.parse(args.vary, v)
+        if args.path == "floquet":
+            G._check_floquet_params(params)
+    except ValueError as err:
+        raise ConfigError(f"--vary: {err}") from None
+    if not hasattr(args, "bounds"):
+        return params, None
+    user_bounds = _parse_bounds(args.bounds)
+    unknown = set(user_bounds) - {p.name for p in params}
+    if unknown:
+        raise ConfigError(f"--bounds names {', '.join(sorted(unknown))}, not in --vary")
+    try:
+        return params, tune.resolve_bounds(params, user_bounds)
+    except ValueError as err:
+        raise ConfigError(f"--bounds: {err}") from None
+
+
 def _setup(args):
+    """Vehicle, flags, ``--vary`` / ``--bounds``, the JAX set-up, ``--out``, then the
+    simulator: (vehicle, simulator, parameters, bounds or None)."""
     v = load_vehicle(args)
     _check_flags(args)
     if args.path == "floquet":
         from hphjax.vehicle import config
 
         config.check_floquet(v)
-    from hphjax.io import results
-
-    if hasattr(args, "bounds"):
-        _parse_bounds(args.bounds)  # the text, before any compute
+    params, bounds = _vary(args, v)
     setup_jax(not args.float32)
-    results.check_out_dir(args.out)
+    from hphjax.io import results
     from hphjax.model import rollout
-    from hphjax.optimize import gradients as G
 
-    sim = rollout.make_simulator(v)
-    try:
-        params = G.parse_params(args.vary, v)
-        if args.path == "floquet":
-            G._check_floquet_params(params)
-    except ValueError as err:
-        raise ConfigError(f"--vary: {err}") from None
-    return v, sim, params
+    results.check_out_dir(args.out)
+    return v, rollout.make_simulator(v), params, bounds
 
 
 def _sysid_kw(args) -> dict:
@@ -147,18 +168,10 @@ def check_start_orbit(summary: dict, start: dict, path: str) -> None:
 
 
 def cmd_tune(args) -> dict:
-    v, sim, params = _setup(args)
+    v, sim, params, bounds = _setup(args)
     from hphjax.io import plots
     from hphjax.optimize import tuning as tune
 
-    user_bounds = _parse_bounds(args.bounds)
-    unknown = set(user_bounds) - {p.name for p in params}
-    if unknown:
-        raise ConfigError(f"--bounds names {', '.join(sorted(unknown))}, not in --vary")
-    try:
-        bounds = tune.resolve_bounds(params, user_bounds)
-    except ValueError as err:
-        raise ConfigError(f"--bounds: {err}") from None
     cons = tune.Constraints(min_hover_height=args.min_height, max_power=args.power_budget)
     base = sim.default_design()
     names = [p.name for p in params]
@@ -238,7 +251,7 @@ def cmd_tune(args) -> dict:
 def cmd_sensitivity(args) -> dict:
     if args.vary is None:
         args.vary = DEFAULT_SENSITIVITY_PARAMS[args.path]
-    v, sim, params = _setup(args)
+    v, sim, params, _ = _setup(args)
     from hphjax.io import plots
     from hphjax.optimize import gradients as G
 
