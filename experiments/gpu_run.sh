@@ -33,9 +33,12 @@
 #   experiments/gpu_run.sh OUT [STAGE ...]
 #
 # DEADLINE_S (default 560): the whole run ends by then; a stage gets min(its cap, time left)
-# and is skipped with less than 30 s left. OUT receives log-free results: results.tar.gz
-# (each stage's JSON, stdout, figures and small arrays; rebuilt after every stage), env.json,
-# stages.jsonl (rc and wall time per stage) and the profile figure.
+# and is skipped with less than 30 s left. CAP_<stage>=seconds replaces a stage's cap
+# (CAP_xid64=320). GPU_RUN_WORK (default /tmp/gpu_run): the working folder (a fresh one for a
+# second run on the same machine: a sweep refuses an --out that already holds one). OUT
+# receives log-free results: results.tar.gz (each stage's JSON, stdout, figures and small
+# arrays; rebuilt after every stage), env.json, stages.jsonl (rc and wall time per stage) and
+# the profile figure.
 set -u
 OUT=${1:?usage: gpu_run.sh OUT [STAGE ...]}
 shift
@@ -108,6 +111,8 @@ cmd_of() {  # the stage's command line
 }
 
 cap_of() {  # seconds a stage may take at most (enough for a map of about 2 minutes to end)
+  v="CAP_$1"  # CAP_<stage>=seconds overrides
+  if [ -n "${!v:-}" ]; then echo "${!v}"; return; fi
   case $1 in
     id256) echo 150 ;; fl256) echo 200 ;; xid64) echo 150 ;; f32) echo 65 ;; grad) echo 120 ;;
     cmp4) echo 60 ;; prof) echo 35 ;; f32b) echo 60 ;; f64) echo 60 ;;

@@ -12,10 +12,12 @@ as ``hphjax.sweep.run`` builds it (one device step of 4,096 cells), timed in par
 2. ``experiment``: the excitation records alone (``excitation.experiment`` vmapped over the
    cells), compile and one run: the share of the records in stage 1.
 3. ``identify_excited`` (`hphjax.analysis.identification`) on the first SUBSET cells (default 256)
-   of stage 1's records, as the sweep calls it (each stage a ``lax.map`` over the cells):
-   first call (compiles) and second call; its factorisation stage alone (second call).
-4. The same with each stage ``vmap``-ped over the cells instead (``identification._per_cell``
-   replaced for the run): SUBSET cells (compared with 3.), then XID_VMAP_MORE cells.
+   of stage 1's records, as the sweep calls it (each stage a ``lax.map`` over the cells on
+   the CPU, a ``vmap`` elsewhere): first call (compiles) and second call; its factorisation
+   stage alone (second call).
+4. The same with each stage ``vmap``-ped over the cells on every platform
+   (``identification._per_cell`` replaced for the run; off the CPU the same program as 3.):
+   SUBSET cells (compared with 3.), then XID_VMAP_MORE cells.
 
 Environment: XID_PARTS (default ``stage1,map,vmap``): the parts to run (without
 ``stage1`` the records come from the ``experiment`` program; without ``map`` no 3.);
