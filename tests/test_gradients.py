@@ -10,11 +10,15 @@ Floquet gradient is the tuner's and the sensitivity report's program
 multipliers are pinned by the ``regression`` tier.
 """
 
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from shapes import TINY, cli_sets
 
+from hphjax import cli
 from hphjax.analysis import linearize
 from hphjax.model import rollout
 from hphjax.optimize import gradients as G
@@ -44,7 +48,10 @@ def fq(tiny):
     grad = tiny.jitted(f"gradients.floquet_grad_fn(sim, {VARY}, {steps})",
                        lambda: G.floquet_grad_fn(sim, params, steps))
     th = G.get_values(base, params)
-    rows = [jax.tree.map(np.asarray, grad(th, d)[:2]) for d in (base, low)]
+    # from each design's hover trim, as the default start, passed in: the program that
+    # hphjax sensitivity and tune run (test_cli_sensitivity_report below shares it)
+    start = G.trim_start_fn(sim, params)
+    rows = [jax.tree.map(np.asarray, grad(th, d, start(th, d))[:2]) for d in (base, low)]
     return dict(sim=sim, designs=(base, low), params=params, th=th,
                 outs=[r[0] for r in rows], jacs=[r[1] for r in rows],
                 out=rows[0][0], jac=rows[0][1])
@@ -164,6 +171,29 @@ def test_repeated_pair_gets_the_cluster_mean(fq):
 
 
 # --------------------------------------------------------------------------- sysid path
+
+
+def test_cli_sensitivity_report(fq, tmp_path, capsys):
+    """hphjax sensitivity on TINY (the gradient program of ``fq``, from the hover trim): its
+    files, the output rows, and the gradients equal to ``fq``'s at the baseline."""
+    out = tmp_path / "sens"
+    argv = ["sensitivity", "--preset", "gamera", *cli_sets(TINY), "--vary", VARY,
+            "--settle-periods", "0", "--modes", "3", "--out", str(out), "--json"]
+    assert cli.main(argv) == 0
+    res = json.loads(capsys.readouterr().out)
+    for f in ("sensitivity.json", "sensitivity.md", "sensitivity.csv", "tornado.png"):
+        assert (out / f).is_file(), f
+    names = [r["output"] for r in res["rows"]]
+    assert names[-4:] == ["spectral radius", "thrust (N)", "shaft power (W)",
+                          "hover height (m)"]
+    power = res["rows"][names.index("shaft power (W)")]
+    assert power["elasticity"]["pitch_scale"] > 0.5  # power ~ pitch: d ln P / d ln p ~ 0.9
+    assert "per 1 deg" in (out / "sensitivity.md").read_text()  # dihedral at 0
+    # the CLI's numbers are the gradient path's at the same design
+    radius = res["rows"][names.index("spectral radius")]
+    np.testing.assert_allclose(radius["value"], float(fq["out"]["radius"]), rtol=1e-12)
+    np.testing.assert_allclose([radius["gradient"][p.name] for p in fq["params"]],
+                               np.asarray(fq["jac"]["radius"]), rtol=1e-9, atol=1e-12)
 
 
 @pytest.fixture(scope="module")

@@ -1,12 +1,13 @@
 """Design tuning: the optax loop with constraints through the CLI (tune, sensitivity), the
 vehicle TOML it writes, and the grid helper, on the ``shapes.TINY`` Gamera (orbits from the
-hover trim, parameters dihedral_deg and pitch_scale).
+hover trim, parameters dihedral_deg and pitch_scale). ``hphjax sensitivity`` is checked in
+test_gradients.py, beside the gradient program it shares.
 
 The unstable start is TINY with every rotor at -2 deg dihedral (max |mu| 1.153), given to
 ``hphjax tune`` as one more ``--set``. One CLI run checks both the tuner (the radius falls,
 every iterate converged and feasible) and what the CLI writes: the CLI builds its own
 simulator and jit-compiled functions, so a separate in-process tune would compile the same
-three programs (gradient from the trim, gradient from the previous orbit, values) again.
+programs (the trim start, the gradient, the values) again.
 
 Constraints at TINY's own hover: TINY trims at 3.406 m (the thesis size at 3.686 m), so the
 required hover height is 2.8 m, 18 % below the trim as the 3 m prize height is at the thesis
@@ -118,22 +119,6 @@ def test_grid_floquet_with_continuation(tiny):
     assert out["radius"][0] > 1.0 > out["radius"][1]
     cons = tune.Constraints()
     assert tune.grid_optimum(grid, out, "radius", cons) == 1
-
-
-def test_cli_sensitivity_report(tmp_path, capsys):
-    out = tmp_path / "sens"
-    argv = ["sensitivity", "--preset", "gamera", *cli_sets(TINY), "--vary", VARY,
-            "--settle-periods", str(SETTLE), "--modes", "3", "--out", str(out), "--json"]
-    assert cli.main(argv) == 0
-    res = json.loads(capsys.readouterr().out)
-    for f in ("sensitivity.json", "sensitivity.md", "sensitivity.csv", "tornado.png"):
-        assert (out / f).is_file(), f
-    names = [r["output"] for r in res["rows"]]
-    assert names[-4:] == ["spectral radius", "thrust (N)", "shaft power (W)",
-                          "hover height (m)"]
-    power = res["rows"][names.index("shaft power (W)")]
-    assert power["elasticity"]["pitch_scale"] > 0.5  # power ~ pitch: d ln P / d ln p ~ 0.9
-    assert "per 1 deg" in (out / "sensitivity.md").read_text()  # dihedral at 0
 
 
 @pytest.mark.parametrize("args, field", [

@@ -239,6 +239,16 @@ def initial_state(sim: Simulator, design: Design) -> jax.Array:
     return orbit_lib.start_state(sim, design, "initial")
 
 
+def trim_start_fn(sim: Simulator, params: Sequence[Param]) -> Callable:
+    """Jitted (theta, base) -> packed hover-trim state of ``set_values(base, params, theta)``
+    (`hphjax.analysis.orbit.start_state`): the orbit start that `floquet_fn` and
+    `floquet_grad_fn` take by default, as an argument, so that a cold start (from the trim)
+    and a warm one (a neighbouring orbit) run one compiled program."""
+    params = tuple(params)
+    return jax.jit(lambda theta, base: orbit_lib.start_state(sim, set_values(base, params,
+                                                                              theta)))
+
+
 def floquet_outputs(fl: orbit_lib.FloquetResult) -> dict:
     """The gradient API's output dict of a `hphjax.analysis.orbit.FloquetResult`."""
     return dict(abs_z=fl.abs_mu, radius=fl.radius, smooth_radius=fl.smooth_radius,
@@ -349,7 +359,7 @@ def sensitivity(sim: Simulator, base: Design, params: Sequence[Param], path: str
     if path == "floquet":
         steps = orbit_lib.period_steps(sim, base)
         f = jax.jit(floquet_grad_fn(sim, params, steps, newton_iters, temperature))
-        out, jac, x = f(theta, base)
+        out, jac, x = f(theta, base, trim_start_fn(sim, params)(theta, base))
         starts = cluster_starts(np.asarray(out["abs_z"]))[:n_modes]
         labels = mode_labels(sim, np.asarray(out["monodromy"]), starts)
         extra = {"residual": float(out["residual"]), "period_steps": steps}

@@ -266,15 +266,18 @@ def _evaluator(sim, base, params, path, temperature, settle_periods, newton_iter
                                          settle_periods))
         val = jax.jit(G.floquet_fn(sim, params, steps, newton_iters, temperature,
                                    settle_periods))
+        trim_start = G.trim_start_fn(sim, params)
 
         def run(theta, x_prev, values_only=False):
             th = jnp.asarray(theta)
             # warm: Newton from the previous iterate's orbit; cold: from this design's trim
+            # (computed apart, so that both starts run the same compiled program)
             starts = [] if x_prev is None else [x_prev]
             starts.append(None)
             calls = 0
             for x0 in starts:
                 calls += 1
+                x0 = trim_start(th, base) if x0 is None else x0
                 if values_only:
                     out, x = val(th, base, x0)
                     jac = None
