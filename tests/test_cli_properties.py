@@ -26,7 +26,7 @@ from hphjax import cli
 from hphjax.sweep import store
 
 COMMANDS = ("simulate", "performance", "export-mjcf", "presets", "stability", "sweep", "plot",
-            "trim", "tune", "sensitivity", "render", "bench")
+            "trim", "tune", "sensitivity", "render", "mission", "bench")
 EXAMPLES = 15  # per command
 OUTCOME_CODES = {cli.EXIT_OK, cli.EXIT_BAD_INPUT, cli.EXIT_DIVERGED, cli.EXIT_NO_TRIM,
                  cli.EXIT_NOT_IDENTIFIED}
@@ -43,6 +43,7 @@ def _stop(*args, **kwargs):
 @pytest.fixture(autouse=True)
 def no_compute(monkeypatch):
     import hphjax.cli.bench
+    import hphjax.cli.mission
     import hphjax.cli.render
     import hphjax.cli.stability
     import hphjax.cli.sweep
@@ -50,7 +51,7 @@ def no_compute(monkeypatch):
     import hphjax.cli.tune
 
     for mod in (cli, hphjax.cli.stability, hphjax.cli.sweep, hphjax.cli.trim, hphjax.cli.tune,
-                hphjax.cli.bench):
+                hphjax.cli.bench, hphjax.cli.mission):
         monkeypatch.setattr(mod, "setup_jax", _stop)
     monkeypatch.setattr(hphjax.cli.sweep, "_host_devices", _stop)
     monkeypatch.setattr(hphjax.cli.bench, "_host_devices", _stop)
