@@ -55,7 +55,7 @@ _API = {
     "floquet": ("hphjax.analysis.orbit", "floquet"),
     "FloquetResult": ("hphjax.analysis.orbit", "FloquetResult"),
     "period_steps": ("hphjax.analysis.orbit", "period_steps"),
-    "VERDICTS": ("hphjax.analysis.orbit", "VERDICTS"),
+    "VERDICTS": ("hphjax.analysis.verdicts", "VERDICTS"),
     "identify": ("hphjax.analysis.identification", "identify"),
     "Excitation": ("hphjax.analysis.excitation", "Excitation"),
     "excite": ("hphjax.analysis.excitation", "experiment"),

@@ -7,7 +7,7 @@ from hphjax.analysis.excitation import experiment as excite
 from hphjax.analysis.identification import IdentifyOptions as IdentifyOptions
 from hphjax.analysis.identification import identify as identify
 from hphjax.analysis.identification import identify_excited as identify_excited
-from hphjax.analysis.orbit import VERDICTS as VERDICTS
+from hphjax.analysis.verdicts import VERDICTS as VERDICTS
 from hphjax.analysis.orbit import FloquetResult as FloquetResult
 from hphjax.analysis.orbit import floquet as floquet
 from hphjax.analysis.orbit import period_steps as period_steps

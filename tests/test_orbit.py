@@ -11,6 +11,7 @@ CLI run).
 """
 
 import json
+import math
 
 import jax
 import jax.numpy as jnp
@@ -20,7 +21,7 @@ from shapes import TINY, cli_sets
 
 import hphjax
 from hphjax import cli, sweep
-from hphjax.analysis import orbit
+from hphjax.analysis import orbit, verdicts
 from hphjax.model import hover, rollout
 from hphjax.vehicle import config, errors
 
@@ -197,10 +198,19 @@ def test_grad_of_the_radius_matches_central_differences(tiny):
     assert abs(float(jnp.sum(g.dihedral[1])) - float(jnp.sum(g1.dihedral))) > 1e-6
 
 
-def test_one_verdict_vocabulary():
-    """The sweep's stored verdict codes are the orbit solver's (numpy-only at import, so the
-    sweep keeps its own literal: pinned here)."""
-    assert sweep.FLOQUET_VERDICT == dict(enumerate(orbit.VERDICTS))
+def test_floquet_verdict_rule_on_numpy_and_traced_radii():
+    """`verdicts.floquet_code`, the rule the orbit solver applies inside its program and
+    `linearize.verdict` on numpy multipliers: stable below 1 - NEUTRAL_TOL, unstable above
+    1 + NEUTRAL_TOL, neutral between and for a NaN radius; the same codes for numpy and JAX
+    (jit) inputs, and the stored words of the codes."""
+    tol = orbit.NEUTRAL_TOL
+    radii = [0.5, 1 - 2 * tol, 1 - 0.5 * tol, 1.0, 1 + 0.5 * tol, 1 + 2 * tol, 1.5, math.nan]
+    expected = [0, 0, 1, 1, 1, 2, 2, 1]
+    assert np.asarray(verdicts.floquet_code(np.asarray(radii), tol)).tolist() == expected
+    traced = jax.jit(lambda r: verdicts.floquet_code(r, tol))(jnp.asarray(radii))
+    assert np.asarray(traced).tolist() == expected
+    assert verdicts.VERDICTS == ("stable", "neutral", "unstable", "no-trim")
+    assert sweep.FLOQUET_VERDICT == {0: "stable", 1: "neutral", 2: "unstable", 3: "no-trim"}
 
 
 def test_float32_is_refused_with_a_message(tiny):

@@ -6,8 +6,7 @@ from __future__ import annotations
 
 import math
 
-from hphjax.analysis.identification import VERDICTS_ID
-from hphjax.analysis.orbit import VERDICTS
+from hphjax.analysis.verdicts import VERDICTS, VERDICTS_ID
 from hphjax.io import report_text
 from hphjax.sweep import FLOQUET_VERDICT, STATUS
 
@@ -115,10 +114,11 @@ def test_sweep_text_uses_dims_and_counts_designed_verdicts():
 
 
 def test_the_vocabularies_it_reads_are_the_verdicts_homes():
-    """The decided verdicts and the status legend come from the verdict vocabularies: the
-    exact ones (`hphjax.analysis.orbit.VERDICTS`, the sweep's copy) and the designed ones share the
-    two deciding words; every status has its legend line."""
-    assert tuple(FLOQUET_VERDICT.values()) == VERDICTS
+    """The decided verdicts and the status legend come from the verdict vocabularies
+    (`hphjax.analysis.verdicts`): the exact ones and the designed ones share the two deciding
+    words; every status has its legend line."""
+    assert FLOQUET_VERDICT == dict(enumerate(VERDICTS))
+    assert VERDICTS_ID == ("stable", "uncertain", "unstable", "not-identified")
     assert set(report_text.DECIDED) == set(VERDICTS) & set(VERDICTS_ID) == {"stable", "unstable"}
     assert set(report_text.STATUS_WORDS) == set(STATUS.values())
     assert report_text.agree("stable", "stable") == "yes"

@@ -87,8 +87,6 @@ def identify(tr, dt_sample: float, order: int | None = 3, t_start: float = 5.0,
 # Identification from a designed excitation (`hphjax.analysis.excitation`): order by held-out error,
 # uncertainty by leaving records out, a three-way verdict.
 
-VERDICTS_ID = ("stable", "uncertain", "unstable", "not-identified")
-"""Codes 0..3 of the identified verdict (`identify_excited`)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -297,7 +295,7 @@ def identify_excited(u: jax.Array, y: jax.Array, dt: float,
       (K = max_order, NaN-padded, |z| descending), s_id (K,) ln z / dt (1/s), dominant_id
       (K,) int output index (-1 pad), order_id, order_gap (), cv_error (K,),
       singular_values (l i,), rho_id (), sigma_id () 1/s, sigma_lo, sigma_hi (),
-      verdict_id () int into `VERDICTS_ID`, identified () bool, dt_id () s.
+      verdict_id () int into `hphjax.analysis.verdicts.VERDICTS_ID`, identified () bool, dt_id () s.
     """
     u, y = jnp.asarray(u), jnp.asarray(y)
     batched = u.ndim == 4

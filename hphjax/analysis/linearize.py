@@ -13,6 +13,7 @@ import jax
 import numpy as np
 
 from hphjax.analysis import orbit
+from hphjax.analysis.verdicts import VERDICTS, floquet_code
 from hphjax.model.design import Design
 from hphjax.model.rollout import Simulator
 
@@ -77,10 +78,7 @@ def verdict(mu: np.ndarray, neutral_tol: float = orbit.NEUTRAL_TOL) -> str:
     in the hub plane (the Gamera baseline) nothing restores the attitude, so roll and pitch
     (with the matching steady drift) are exactly neutral directions, |mu| = 1 to round-off.
     """
-    a = np.abs(mu)
-    if np.any(a > 1.0 + neutral_tol):
-        return "unstable"
-    return "stable" if np.all(a < 1.0 - neutral_tol) else "neutral"
+    return VERDICTS[int(floquet_code(np.max(np.abs(mu)), neutral_tol))]
 
 
 def make_maps(sim: Simulator, design: Design, steps: int):

@@ -50,15 +50,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from hphjax.analysis import stability, sysid
+from hphjax.analysis.verdicts import VERDICTS, floquet_code
 from hphjax.model import hover as trim_lib
 from hphjax.model.design import Design
 from hphjax.model.integrate import quat_exp, quat_mul
 from hphjax.model.rollout import _layout, pack, unpack
 from hphjax.vehicle.derived import rotor_rpm
 from hphjax.vehicle.errors import ConfigError
-
-VERDICTS = ("stable", "neutral", "unstable", "no-trim")
-"""Verdict codes 0..3 of `FloquetResult.verdict`; "no-trim": no periodic orbit was found."""
 
 BACKTRACK = (1.0, 0.5, 0.25, 0.125, 0.0625)
 NEUTRAL_TOL = 1e-6
@@ -462,7 +460,7 @@ def floquet_at(sim, design: Design, xs: jax.Array, steps: int, *, residual=None,
     period_ok = jnp.all(jnp.abs(ratio - jnp.round(ratio)) <= 0.01 * ratio)
     rho = jnp.where(period_ok, rho, jnp.nan)
     ok = jnp.isfinite(rho) & jnp.isfinite(res) & (res <= orbit_tol) & period_ok
-    v = jnp.where(rho > 1 + neutral_tol, 2, jnp.where(rho < 1 - neutral_tol, 0, 1))
+    v = floquet_code(rho, neutral_tol)
     mx, _ = sim.model(design)
     weight = jnp.sum(mx.body_mass) * sim.vehicle.env.g
     it = jnp.zeros((), xs.dtype) if iterations is None else iterations

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hphjax.analysis.verdicts import VERDICTS_ID
 from hphjax.cli import (
     EXCITATION_FLAGS,
     EXIT_DIVERGED,
@@ -211,7 +212,7 @@ def excited(sim, design, args, floquet_mu) -> dict:
         "heldout_error_per_order": r["cv_error"].tolist(),
         "least_stable_growth_per_s": float(r["sigma_id"]),
         "band_per_s": [float(r["sigma_lo"]), float(r["sigma_hi"])],
-        "verdict": idn.VERDICTS_ID[int(r["verdict_id"])],
+        "verdict": VERDICTS_ID[int(r["verdict_id"])],
         "spectral_radius_per_period": float(r["rho_id"]),
         "modes": stability.modes_matched(r["s_id"], s_fl, r["dominant_id"],
                                          exc.output_names(sim)),

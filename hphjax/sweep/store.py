@@ -44,8 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from hphjax.analysis.identification import VERDICTS_ID
-from hphjax.analysis.verdicts import STATUS
+from hphjax.analysis.verdicts import STATUS, VERDICTS_ID
 from hphjax.io.results import CLAIM_TIMEOUT_S, dumps
 from hphjax.sweep.grid import Grid
 from hphjax.vehicle.errors import ConfigError
