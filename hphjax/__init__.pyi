@@ -7,12 +7,12 @@ from hphjax.analysis.excitation import experiment as excite
 from hphjax.analysis.identification import IdentifyOptions as IdentifyOptions
 from hphjax.analysis.identification import identify as identify
 from hphjax.analysis.identification import identify_excited as identify_excited
-from hphjax.analysis.verdicts import VERDICTS as VERDICTS
 from hphjax.analysis.orbit import FloquetResult as FloquetResult
 from hphjax.analysis.orbit import floquet as floquet
 from hphjax.analysis.orbit import period_steps as period_steps
 from hphjax.analysis.stability import match_exponents as match_exponents
 from hphjax.analysis.stability import spectral_radius as spectral_radius
+from hphjax.analysis.verdicts import VERDICTS as VERDICTS
 from hphjax.cli.sweep import ProgressBar as ProgressBar
 from hphjax.model.api import configure as configure
 from hphjax.model.api import simulate as simulate
