@@ -161,17 +161,17 @@ MUTATIONS: tuple[Mutation, ...] = (
         "sweep grid cells in meshgrid 'xy' order instead of C ('ij') storage order",
         ("tests/test_sweep.py", "tests/test_store.py")),
     Mutation(
-        "floquet_verdict_threshold", "hphjax/analysis/orbit.py",
-        "v = jnp.where(rho > 1 + neutral_tol, 2,",
-        "v = jnp.where(rho > neutral_tol, 2,",
+        "floquet_verdict_threshold", "hphjax/analysis/verdicts.py",
+        "(radius > 1.0 + neutral_tol)",
+        "(radius > neutral_tol)",
         "Floquet verdict: unstable when rho > tol (a growth-rate threshold) instead of 1 + tol",
         ("tests/test_linearize.py", "tests/test_cli.py", "tests/test_orbit.py")),
     Mutation(
-        "neutral_band_sign", "hphjax/analysis/linearize.py",
-        'return "stable" if np.all(a < 1.0 - neutral_tol) else "neutral"',
-        'return "stable" if np.all(a < 1.0 + neutral_tol) else "neutral"',
+        "neutral_band_sign", "hphjax/analysis/verdicts.py",
+        "(radius < 1.0 - neutral_tol)",
+        "(radius < 1.0 + neutral_tol)",
         "verdict: |mu| = 1 within the tolerance called stable instead of neutral",
-        ("tests/test_linearize.py",)),
+        ("tests/test_linearize.py", "tests/test_orbit.py")),
 )
 
 
