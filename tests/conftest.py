@@ -65,6 +65,18 @@ if os.environ.get("HPHJAX_COMPILE_REPORT"):
             json.dump(_compile_log, f, indent=1, sort_keys=True)
 
 
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """One pytest-xdist work unit per test file (``--dist loadgroup``), or per group of
+    files that share compiled programs: a module's ``XDIST_GROUP`` names its group. The
+    files of a group run on one worker in collection order, so the later ones load the
+    programs the earlier ones compiled from the persistent compilation cache."""
+    for item in items:
+        mod = getattr(item, "module", None)
+        name = getattr(mod, "XDIST_GROUP", None) or getattr(mod, "__name__", item.nodeid)
+        item.add_marker(pytest.mark.xdist_group(name))
+
+
 @pytest.fixture(autouse=True)
 def _float64_every_test():
     """Every test starts in float64: an in-process CLI call with --float32 switches JAX's

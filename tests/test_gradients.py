@@ -24,6 +24,9 @@ from hphjax.model import rollout
 from hphjax.optimize import gradients as G
 from hphjax.vehicle import config
 
+# the trim-start, gradient and values programs of ``fq`` (TINY, VARY) are test_tune.py's
+# tuner programs: both files run on one pytest-xdist worker, this one first (conftest.py)
+XDIST_GROUP = "floquet_gradient"
 VARY = "dihedral_deg,pitch_scale"
 # float64 central differences of a converged Floquet pipeline (h = 1e-4 x reference):
 # truncation ~h^2 |f'''| and the orbit's 1e-12 residual; AD matched to ~1e-7 relative

@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from shapes import TINY
 
 from hphjax.model import rollout
 from hphjax.model._mjx import mjx
@@ -112,16 +113,24 @@ def test_vmap_grid_compiles_once_and_matches_loop(short_sim):
 
 
 def test_default_design_reproduces_compiled_model(short_sim):
-    """design.apply at the described values writes what MuJoCo compiled from the MJCF."""
+    """design.apply and the initial state at the described values write what MuJoCo
+    compiled from the MJCF, into the simulator's model whose design-written values are fixed
+    (`design.put_model`): the free carrier's pose is its joint's qpos0."""
     sim, _ = short_sim
     from hphjax.model import design as design_lib
 
-    mx0 = sim.built.mjx_model
-    mx = design_lib.apply(mx0, sim.index, sim.default_design())
+    m, d = sim.built.mj_model, sim.default_design()
+    mx = design_lib.apply(sim.built.mjx_model, sim.index, d)
+    c = sim.index.carrier_body
+    assert sim.index.carrier_free
     for name in ("body_pos", "body_quat", "body_mass", "body_ipos", "body_inertia",
                  "body_subtreemass"):
-        np.testing.assert_allclose(getattr(mx, name), getattr(mx0, name), atol=1e-12,
-                                   err_msg=name)
+        keep = np.arange(m.nbody) != c if name in ("body_pos", "body_quat") else slice(None)
+        np.testing.assert_allclose(np.asarray(getattr(mx, name))[keep],
+                                   getattr(m, name)[keep], atol=1e-12, err_msg=name)
+    qpos, _ = design_lib.initial_qpos_qvel(mx, sim.index, d)
+    np.testing.assert_allclose(np.asarray(qpos), m.qpos0, atol=1e-12)
+    np.testing.assert_allclose(m.qpos0[:7], [*m.body_pos[c], *m.body_quat[c]], atol=1e-12)
 
 
 @pytest.mark.regression
@@ -154,3 +163,27 @@ def test_perturbed_mass_moves_com_and_rotor_mass(short_sim):
     for name in ("body_mass", "body_inertia", "body_ipos"):
         np.testing.assert_allclose(getattr(mx, name), getattr(m2, name), rtol=1e-12,
                                    atol=1e-12, err_msg=name)
+
+
+# design values given in the vehicle description, each away from TINY's: every one that
+# MuJoCo compiles into the model (hub poses, mass properties, the carrier's COM and its
+# free joint's reference); a PID gain (not a design parameter) is the control that must
+# change the program
+DESIGN_VALUE_SETS = ["rotors.all.dihedral_deg=-2", "carrier.com_z=-0.3",
+                     "rotors.all.mass_scale=1.05", "rotors.all.inertia_scale=1.3",
+                     "initial.height=5"]
+
+
+def test_design_values_in_the_description_do_not_change_the_program():
+    """Vehicles that differ only in design values lower to the same program text (the
+    values reach it as the traced `Design`), so they share one compilation; a structural
+    value (a PID gain) gives another program."""
+    def text(sets):
+        sim = rollout.make_simulator(config.load("gamera", overrides=[*TINY, *sets]))
+        f = jax.jit(lambda d: sim.rollout(d, n_steps=4, sample_every=2))
+        return f.lower(sim.default_design()).as_text()
+
+    ref = text([])
+    for s in DESIGN_VALUE_SETS:
+        assert text([s]) == ref, s
+    assert text(["powerplant.kp=2"]) != ref

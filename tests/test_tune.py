@@ -5,9 +5,10 @@ test_gradients.py, beside the gradient program it shares.
 
 The unstable start is TINY with every rotor at -2 deg dihedral (max |mu| 1.153), given to
 ``hphjax tune`` as one more ``--set``. One CLI run checks both the tuner (the radius falls,
-every iterate converged and feasible) and what the CLI writes: the CLI builds its own
-simulator and jit-compiled functions, so a separate in-process tune would compile the same
-programs (the trim start, the gradient, the values) again.
+every iterate converged and feasible) and what the CLI writes. A dihedral is a design value,
+so the CLI's programs are those of TINY itself, compiled before on this file's worker (the
+trim start and the gradient by test_gradients.py's ``fq`` fixture, the values by the grid
+test here): the CLI loads them from the persistent compilation cache.
 
 Constraints at TINY's own hover: TINY trims at 3.406 m (the thesis size at 3.686 m), so the
 required hover height is 2.8 m, 18 % below the trim as the 3 m prize height is at the thesis
@@ -27,12 +28,27 @@ from hphjax.optimize import gradients as G
 from hphjax.optimize import tuning as tune
 from hphjax.vehicle import config
 
+# runs after test_gradients.py on its worker, whose ``fq`` fixture compiled the programs the
+# tuner runs (conftest.py)
+XDIST_GROUP = "floquet_gradient"
 UNSTABLE = [*TINY, "rotors.all.dihedral_deg=-2"]
 VARY = "dihedral_deg,pitch_scale"
 SETTLE = 0  # the orbit from the hover trim: no settle
 MIN_HOVER_M = 2.8  # 18 % below TINY's 3.406 m trim (module docstring)
 MAX_POWER_W = 700.0  # TINY trims at 480 W
 AGREE_TOL = 1e-10  # the same orbit to Newton's tolerance (1e-12) through every path
+
+
+def test_grid_floquet_with_continuation(tiny):
+    """A two-cell grid on the TINY simulator: -2 deg dihedral diverges, 0 deg is stable,
+    both orbits converged; the optimum is the stable cell."""
+    params = G.parse_params(VARY, tiny.sim.vehicle)
+    grid = np.array([[-2.0, 1.0], [0.0, 1.0]])
+    out = tune.grid_floquet(tiny.sim, tiny.design, params, grid, settle_periods=SETTLE)
+    assert out["radius"].shape == (2,) and np.all(out["residual"] < 1e-9)
+    assert out["radius"][0] > 1.0 > out["radius"][1]
+    cons = tune.Constraints()
+    assert tune.grid_optimum(grid, out, "radius", cons) == 1
 
 
 def test_cli_tune_reduces_the_spectral_radius_and_writes_a_loadable_design(
@@ -107,18 +123,6 @@ def test_bounds_resolution():
     np.testing.assert_allclose(b, [[-6.0, 6.0], [0.1, 3.0]])
     with pytest.raises(ValueError, match="below"):
         tune.resolve_bounds(ps, {"pitch_scale": (2.0, 1.0)})
-
-
-def test_grid_floquet_with_continuation(tiny):
-    """A two-cell grid on the TINY simulator: -2 deg dihedral diverges, 0 deg is stable,
-    both orbits converged; the optimum is the stable cell."""
-    params = G.parse_params(VARY, tiny.sim.vehicle)
-    grid = np.array([[-2.0, 1.0], [0.0, 1.0]])
-    out = tune.grid_floquet(tiny.sim, tiny.design, params, grid, settle_periods=SETTLE)
-    assert out["radius"].shape == (2,) and np.all(out["residual"] < 1e-9)
-    assert out["radius"][0] > 1.0 > out["radius"][1]
-    cons = tune.Constraints()
-    assert tune.grid_optimum(grid, out, "radius", cons) == 1
 
 
 @pytest.mark.parametrize("args, field", [

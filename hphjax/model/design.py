@@ -14,12 +14,14 @@ ground force of this package is computed in JAX and does not read them either.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import typing
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 
 from hphjax.model import rider as rider_lib
@@ -193,6 +195,46 @@ def apply(mx: mjx.Model, index: Index, design: Design) -> mjx.Model:
         k = jnp.asarray(index.spring_stiffness, dt) * design.stiffness_scale[index.spring_rotor]
         out["jnt_stiffness"] = mx.jnt_stiffness.at[index.spring_jnt].set(k)
     return mx.replace(**out)
+
+
+def put_model(m: mujoco.MjModel, index: Index, device: jax.Device | None = None) -> mjx.Model:
+    """The MJX model a simulator's programs read: ``m`` on ``device`` with every value that
+    depends only on the design set to a fixed one, so that vehicles which differ only in
+    design values (a dihedral, a carrier height, element mass or inertia scales, the
+    initial height) compile to the same program and share the compilation cache.
+
+    The fixed values are never read: `apply` writes the hub poses, the mass properties of
+    ``index.mass_body``, the carrier COM height and the subtree masses before any use, and
+    `initial_qpos_qvel` writes a free carrier's position and orientation (MuJoCo's
+    kinematics take a free body's pose from ``qpos``, not from ``body_pos``/``body_quat`` or
+    ``qpos0``; its spring reference ``qpos_spring`` is multiplied by its zero stiffness).
+    ``actuator_acc0`` is read by muscle actuators only; it is fixed where no actuator is a
+    muscle. The MuJoCo C model ``m`` itself is left as compiled.
+    """
+    mc = copy.copy(m)
+    one = np.array([1.0, 0.0, 0.0, 0.0])
+    rb = np.asarray(index.rotor_body)
+    mc.body_pos[rb] = 0.0
+    mc.body_quat[rb] = one
+    bids = rb if index.mass_body is None else np.asarray(index.mass_body)
+    mc.body_mass[bids] = 1.0
+    mc.body_ipos[bids] = 0.0
+    mc.body_inertia[bids] = 1.0
+    mc.body_subtreemass[:] = 0.0
+    c = index.carrier_body
+    mc.body_ipos[c, 2] = 0.0
+    mc.body_pos[c] = 0.0
+    mc.body_quat[c] = one
+    free = np.nonzero(mc.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0]
+    if index.carrier_free and len(free) == 1 and mc.jnt_stiffness[free[0]] == 0.0:
+        a = int(mc.jnt_qposadr[free[0]])
+        mc.qpos0[a:a + 7] = np.concatenate([np.zeros(3), one])
+        mc.qpos_spring[a:a + 7] = mc.qpos0[a:a + 7]
+    muscle = (np.any(mc.actuator_gaintype == mujoco.mjtGain.mjGAIN_MUSCLE)
+              or np.any(mc.actuator_biastype == mujoco.mjtBias.mjBIAS_MUSCLE))
+    if not muscle:
+        mc.actuator_acc0[:] = 1.0
+    return mjx.put_model(mc, device=device, impl="jax")
 
 
 def _subtree_matrix(parent: np.ndarray) -> np.ndarray:

@@ -325,7 +325,9 @@ def make_simulator(v: Vehicle) -> Simulator:
     if not np.any(built.mj_model.dof_damping > 0):
         # No joint damping: Euler's implicit-damping refactorisation of M is a no-op; skip it.
         built.mj_model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
-        built = dataclasses.replace(built, mjx_model=mjx.put_model(built.mj_model, impl="jax"))
+    # the programs read the model with its design-written values fixed (`design.put_model`)
+    built = dataclasses.replace(built, mjx_model=design_lib.put_model(built.mj_model,
+                                                                      built.index))
     opts = aero.options(v)
     return Simulator(built=built, opts=opts, gains=powerplant.gains(v),
                      n_steps=v.n_steps, sample_every=v.sample_every,

@@ -339,10 +339,13 @@ def grid_floquet(sim: Simulator, base: Design, params: Sequence[G.Param],
     thetas = np.asarray(thetas, dtype=float)
     rows = []
     if vmap_batch is None:
-        cell = jax.jit(f)  # base as an argument: the same program as tune's values
+        # base as an argument and the trim start computed apart: cold and warm starts run
+        # one compiled program, tune's values program
+        cell = jax.jit(f)
+        trim_start = G.trim_start_fn(sim, params)
         x_prev = None
         for i, th in enumerate(thetas):
-            o, x = cell(jnp.asarray(th), base, None)
+            o, x = cell(jnp.asarray(th), base, trim_start(jnp.asarray(th), base))
             o = jax.tree.map(np.asarray, o)
             cold_ok = bool(o["residual"] < orbit_tol)
             attempts = 1

@@ -16,8 +16,8 @@ import numpy as np
 from hphjax.analysis.verdicts import FLOQUET_VERDICT, STATUS
 from hphjax.io import results as results_lib
 from hphjax.io.results import dumps
+from hphjax.model import design as design_lib
 from hphjax.model import rollout
-from hphjax.model._mjx import mjx
 from hphjax.sweep.evaluate import MIN_BATCH, cell_bytes, default_batch, make_evaluator
 from hphjax.sweep.grid import Grid, validate
 from hphjax.sweep.options import Analysis, check_analysis
@@ -301,7 +301,7 @@ def _localise(sim):
     leaves = [x for x in jax.tree.leaves(sim.built.mjx_model) if isinstance(x, jax.Array)]
     if all(x.is_fully_addressable for x in leaves):
         return sim
-    mx = mjx.put_model(sim.built.mj_model, device=dev, impl="jax")
+    mx = design_lib.put_model(sim.built.mj_model, sim.index, device=dev)
     return dataclasses.replace(sim, built=dataclasses.replace(sim.built, mjx_model=mx))
 
 
