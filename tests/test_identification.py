@@ -281,21 +281,29 @@ def test_sweep_lifted_identification_of_the_da_vinci_matches_floquet(tmp_path):
 # the TINY Gamera over 8 s: the sweep's free-response identification (order 3, from 1 s)
 # needs 167 samples, TINY's 6 s at 40 ms hold 126
 EXCITED_SETS = [*TINY, "sim.duration=8"]
-# level, +1 deg (stable; in one device step, in other lanes than in the sharded run below)
-# and -4.5 deg (unstable)
-EXCITED_GRID = "dihedral_deg=0,1,-4.5"
+# from a level start and from 5 deg roll; at each, level, +1 deg dihedral (stable; in one
+# device step, in other lanes than in the sharded run below) and -4.5 deg (unstable)
+EXCITED_GRID = ["roll_deg=0,5", "dihedral_deg=0,1,-4.5"]
 
 
 @pytest.fixture(scope="module")
 def excited_sweep(tmp_path_factory):
-    """The TINY Gamera at 0, +1 and -4.5 deg dihedral, `Analysis(excite=True,
-    floquet=True)` with the default experiment, one device, 2 cells per step (the level and
-    +1 deg cells together): (analysis, result)."""
+    """The TINY Gamera at 0, +1 and -4.5 deg dihedral, each from a level start and from
+    5 deg roll, `Analysis(excite=True, floquet=True)` with the default experiment, one
+    device, 2 cells per step (the level start's 0 and +1 deg cells together): (analysis,
+    result)."""
     v = config.load(preset="gamera", overrides=EXCITED_SETS)
     an = sweep.Analysis(t_start=1.0, thumb_samples=0, excite=True, floquet=True)
-    res = sweep.run(v, sweep.make_grid([EXCITED_GRID]), tmp_path_factory.mktemp("xs") / "s",
+    res = sweep.run(v, sweep.make_grid(EXCITED_GRID), tmp_path_factory.mktemp("xs") / "s",
                     an, batch=2)
     return an, res
+
+
+def _level(res) -> dict:
+    """The level start's cells (dihedral 0, +1, -4.5 deg) of the excited sweep's arrays."""
+    shape = tuple(res.meta["shape"])
+    return {k: (v[0] if not k.startswith("coord:") and v.shape[:2] == shape else v)
+            for k, v in res.arrays.items()}
 
 
 def test_sweep_stores_the_excited_identification(excited_sweep):
@@ -309,7 +317,7 @@ def test_sweep_stores_the_excited_identification(excited_sweep):
     records' singular values show 10-12 states, the order-1 fit leaves 50 % held-out error
     and the band straddles zero: verdict "uncertain".)"""
     an, res = excited_sweep
-    a = res.arrays
+    a = _level(res)
     for k in ("sigma_xid", "verdict_xid", "s_xid", "order_xid", "exc_u", "exc_y",
               "s_xid_match"):
         assert k in a
@@ -346,7 +354,7 @@ def test_sweep_excited_identification_does_not_depend_on_sharding(excited_sweep,
     sharded = sweep.load(out)
     assert sharded.meta["timing"]["local_devices"] == 2
     assert "floquet_mu" not in sharded.arrays  # not the same program as the reference
-    ref = {k: v[:2] for k, v in excited_sweep[1].arrays.items()}  # the 0 and +1 deg cells
+    ref = {k: v[:2] for k, v in _level(excited_sweep[1]).items()}  # the 0 and +1 deg cells
     a = {k: v[1:] for k, v in sharded.arrays.items()}
     np.testing.assert_allclose(a["coord:dihedral_deg"], ref["coord:dihedral_deg"], atol=1e-12)
     assert np.all(np.isfinite(a["rho_xid"]))
@@ -354,6 +362,28 @@ def test_sweep_excited_identification_does_not_depend_on_sharding(excited_sweep,
     np.testing.assert_allclose(a["sigma_xid"], ref["sigma_xid"], rtol=0, atol=1e-6)
     np.testing.assert_array_equal(a["order_xid"], ref["order_xid"])
     np.testing.assert_array_equal(a["verdict_xid"], ref["verdict_xid"])
+
+
+def test_sweep_floquet_cells(tiny, excited_sweep):
+    """The sweep's Floquet stage: multipliers per cell; the exact spectrum belongs to the
+    hover orbit, so it does not change along the initial-roll axis, while the thesis's
+    identified one does; and it is the public API's (``hphjax.floquet`` of the same vehicle,
+    the session's TINY program) to Newton's tolerance."""
+    _, res = excited_sweep
+    a = res.arrays
+    assert res.meta["dims"] == ["roll_deg", "dihedral_deg"]
+    assert a["floquet_mu"].shape[:2] == (2, 3) and a["floquet_mu"].dtype == np.complex128
+    np.testing.assert_array_equal(a["floquet_mu"][0], a["floquet_mu"][1])
+    assert np.all(a["rho_id"][0] != a["rho_id"][1])
+    assert np.all(np.isfinite(a["rho_fl"]))
+    v = config.load(preset="gamera", overrides=EXCITED_SETS)
+    dt, dt_sample = v.sim.dt, v.sim.sample_dt
+    assert (dt, dt_sample) == (0.02, 0.04)
+    np.testing.assert_allclose(a["rho_fl_per_sample"],
+                               a["rho_fl"] ** (dt_sample / (res.meta["floquet_steps"] * dt)))
+    assert res.meta["floquet_steps"] == 75  # 2 pi / (2 x 20 rpm) = 1.5 s at dt = 0.02 s
+    ref = np.sort(np.abs(np.asarray(tiny.floquet(tiny.design).multipliers)))[::-1]
+    np.testing.assert_allclose(np.sort(np.abs(a["floquet_mu"][0, 0]))[::-1], ref, atol=1e-10)
 
 
 def _pair_parts(sim, base, raw, N):
@@ -389,7 +419,7 @@ def test_pairs_remove_the_quadratic_mode_of_an_unstable_tiny_gamera(tiny, excite
     which grows at twice the rate and is taken for the least-stable mode, and the even part
     (y(+u) + y(-u)) / 2 - y(0) is that quadratic response: its fitted exponent is about 2x."""
     an, res = excited_sweep
-    a = res.arrays
+    a = _level(res)
     k = int(np.argmin(np.abs(a["coord:dihedral_deg"] + 4.5)))
     assert a["coord:dihedral_deg"][k] == -4.5
     sim, base = tiny.sim, tiny.design

@@ -5,9 +5,9 @@ spectral radius through the implicit-function-theorem orbit against central diff
 On the ``shapes.TINY`` Gamera (the session fixture ``tiny`` shares its compiled programs);
 the thesis-size trim height is pinned by the ``regression`` tier. The sweep's Floquet cells,
 the gradient program's primal outputs and the tuner's orbits are checked against the same
-``hphjax.floquet`` program where those paths run anyway (tests/test_sweep.py
-``test_floquet_cells``, tests/test_gradients.py's IFT gradient test, tests/test_tune.py's
-CLI run).
+``hphjax.floquet`` program where those paths run anyway (tests/test_identification.py
+``test_sweep_floquet_cells``, tests/test_gradients.py's IFT gradient test,
+tests/test_tune.py's CLI run).
 """
 
 import json

@@ -417,26 +417,3 @@ def test_two_processes_jax_distributed(reference, tmp_path):
     assert multi.meta["timing"]["processes"] == 2
     assert multi.meta["chunk_size"] == 4  # 2 cells per device x 2 devices in all
     _assert_same(multi.arrays, res.arrays)
-
-
-def test_floquet_cells(tiny, tmp_path):
-    """--floquet: multipliers per cell; the exact spectrum belongs to the hover orbit, so it
-    does not change along the initial-roll axis, while the identified one does; and it is
-    the public API's (``hphjax.floquet`` of the same vehicle, the session's TINY program) to
-    Newton's tolerance."""
-    v = config.load(preset="gamera", overrides=FLOQUET_SETS)
-    grid = sweep.make_grid(["roll_deg=0,5"])
-    an = sweep.Analysis(t_start=1.0, thumb_samples=0, floquet=True)  # orbits from trim
-    res = sweep.run(v, grid, tmp_path / "fl", an, batch=2)
-    a = res.arrays
-    assert a["floquet_mu"].shape[0] == 2 and a["floquet_mu"].dtype == np.complex128
-    np.testing.assert_array_equal(a["floquet_mu"][0], a["floquet_mu"][1])
-    assert a["rho_id"][0] != a["rho_id"][1]
-    assert np.all(np.isfinite(a["rho_fl"]))
-    dt, dt_sample = v.sim.dt, v.sim.sample_dt
-    assert (dt, dt_sample) == (0.02, 0.04)
-    np.testing.assert_allclose(a["rho_fl_per_sample"],
-                               a["rho_fl"] ** (dt_sample / (res.meta["floquet_steps"] * dt)))
-    assert res.meta["floquet_steps"] == 75  # 2 pi / (2 x 20 rpm) = 1.5 s at dt = 0.02 s
-    ref = np.sort(np.abs(np.asarray(tiny.floquet(tiny.design).multipliers)))[::-1]
-    np.testing.assert_allclose(np.sort(np.abs(a["floquet_mu"][0]))[::-1], ref, atol=1e-10)
