@@ -101,6 +101,7 @@ def hover_power(name: str, sets: list[str], heights: dict[str, float],
     import jax
 
     from hphjax.model import hover, rollout
+    from hphjax.vehicle.units import rad_s_to_rpm
 
     out = {}
     for curve in curves:
@@ -115,8 +116,8 @@ def hover_power(name: str, sets: list[str], heights: dict[str, float],
             row[key] = {"hub_height_m": h, "ok": bool(tr.ok),
                         "pilot_power_W": float(np.sum(tr.power)) / eta,
                         "collective_factor": float(tr.value),
-                        "kG": float(np.min(tr.kg)), "rpm": (np.asarray(tr.omega) * 30 / np.pi
-                                                            ).round(3).tolist()}
+                        "kG": float(np.min(tr.kg)),
+                        "rpm": rad_s_to_rpm(np.asarray(tr.omega)).round(3).tolist()}
         out[curve] = row
         log.info("%s hover (%s): %s", name, curve,
                  {k: round(r["pilot_power_W"], 1) for k, r in row.items()})
@@ -127,11 +128,12 @@ def _flight_summary(m: dict, tr, c: float) -> dict:
     """Mission figures (Python scalars) plus the rotor speed and the rider's power while
     aloft (the measured point, ``c`` below the hub, above 5 cm)."""
     from hphjax.analysis import mission
+    from hphjax.vehicle.units import rad_s_to_rpm
 
     res = mission.to_python(m)
     omega = np.asarray(tr.omega)
     aloft = np.asarray(tr.pos)[:, 2] - c > 0.05
-    res["rotor_rpm_aloft"] = (float(np.mean(np.abs(omega[aloft])) * 30 / np.pi)
+    res["rotor_rpm_aloft"] = (float(rad_s_to_rpm(np.mean(np.abs(omega[aloft]))))
                               if aloft.any() else None)
     if tr.rider is not None:
         p = np.asarray(tr.rider["power"])

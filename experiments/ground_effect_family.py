@@ -56,6 +56,7 @@ def trim_row(vehicle: str, model: str, a, free: str = "height") -> dict:
     import numpy as np
 
     import hphjax
+    from hphjax.vehicle.units import rad_s_to_rpm
 
     sim = hphjax.simulator(vehicle, set=["ground.enabled=false",
                                          f'aero.ground_effect="{model}"', *a.set])
@@ -69,7 +70,7 @@ def trim_row(vehicle: str, model: str, a, free: str = "height") -> dict:
     om = np.asarray(tr.omega)
     row = {"vehicle": vehicle, "ground_effect": model, "free": free, "ok": ok,
            "rpm_factor": float(tr.value) if free == "rpm" and ok else None,
-           "main_rotor_rpm": float(om[main]) * 60 / (2 * np.pi) if ok else None,
+           "main_rotor_rpm": rad_s_to_rpm(float(om[main])) if ok else None,
            "hub_height_m": h if ok else None,
            "z_over_R": h / R[main] if ok else None,
            "kG_hub": float(np.asarray(tr.kg)[main]) if ok else None,

@@ -123,6 +123,7 @@ def main(argv=None) -> dict:
     from hphjax.io import plots_mission
     from hphjax.model import rollout
     from hphjax.vehicle import config
+    from hphjax.vehicle.units import rad_s_to_rpm
 
     cli.setup_jax(True)
     out = Path(a.out or (ROOT / ("runs/mission_smoke" if a.smoke else "experiments/results")))
@@ -180,7 +181,7 @@ def main(argv=None) -> dict:
     arr = tr.to_numpy()
     point = np.asarray(mission.cockpit_point(tr.pos, tr.euler, c))
     res["baseline"]["mean_rotor_rpm_last_10s"] = float(
-        np.mean(arr["omega"][arr["time"] > dur - 10]) * 60 / (2 * np.pi))
+        rad_s_to_rpm(np.mean(arr["omega"][arr["time"] > dur - 10])))
     res["baseline"]["peak_rider_power_W"] = float(arr["rider_power"].max())
     res["baseline"]["rider_power_last_10s_W"] = float(
         np.mean(arr["rider_power"][arr["time"] > dur - 10]))

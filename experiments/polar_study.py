@@ -74,12 +74,13 @@ def _hover_point(pitch: np.ndarray, thrust: np.ndarray, power: np.ndarray,
 def run(args) -> dict:
     from hphjax.model import model
     from hphjax.vehicle import config, polars
+    from hphjax.vehicle.units import rpm_to_rad_s
 
     V = _validation_module()
     stand = config.load(preset="test_stand")
     r = stand.rotors[0]
     af = r.airfoil
-    omega = 2 * math.pi * RPM / 60
+    omega = rpm_to_rad_s(RPM)
     vt = omega * r.radius
     rho = stand.env.rho
     area = math.pi * r.radius**2

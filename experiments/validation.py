@@ -194,11 +194,12 @@ def hphjax_sweep(v, pitches_deg: np.ndarray, rpm: float, z_over_r: float) -> dic
     import jax.numpy as jnp
 
     from hphjax.model import aero, model
+    from hphjax.vehicle.units import rpm_to_rad_s
 
     b = model.build(v)
     props = aero.element_props(v, b.index)
     opts = aero.options(v)
-    omega = 2.0 * math.pi * rpm / 60.0
+    omega = rpm_to_rad_s(rpm)
     ne = int(np.asarray(props.r).shape[0])
 
     @jax.jit
@@ -238,11 +239,12 @@ def _at_ct(ct: list, cp: list, probe: float) -> float | None:
 
 def run_case(name: str, spec: dict, pitches: np.ndarray, n_annuli: int) -> dict:
     from hphjax.vehicle import config, polars
+    from hphjax.vehicle.units import rpm_to_rad_s
 
     v = config.load(preset=spec["preset"])
     r = v.rotors[0]
     af = r.airfoil
-    omega = 2.0 * math.pi * spec["rpm"] / 60.0
+    omega = rpm_to_rad_s(spec["rpm"])
     vt = omega * r.radius
     chord = float(np.mean(np.atleast_1d(r.chord)))
     sigma = r.n_blades * chord / (math.pi * r.radius)

@@ -68,6 +68,7 @@ from hphjax.model import hover as trim_lib
 from hphjax.model.design import Design
 from hphjax.vehicle.derived import rotor_rpm
 from hphjax.vehicle.errors import ConfigError
+from hphjax.vehicle.units import rpm_to_rad_s
 
 __all__ = ["CHANNELS", "OUTPUTS", "Excitation", "channel_scale", "experiment",
            "input_matrix", "linearity", "signals"]
@@ -166,7 +167,7 @@ def channel_scale(sim) -> dict[str, float]:
     weight = float(np.sum(sim.built.mj_model.body_mass) * v.env.g)
     arm = max([float(np.max(sim.index.radius))]
               + [math.hypot(r.position[0], r.position[1]) for r in v.rotors])
-    om = np.array([rotor_rpm(v, i) * math.pi / 30 for i in range(v.n_rotors)])
+    om = np.array([rpm_to_rad_s(rotor_rpm(v, i)) for i in range(v.n_rotors)])
     return {"force": weight, "moment": weight * arm, "omega": om}
 
 

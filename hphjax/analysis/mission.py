@@ -44,6 +44,7 @@ import numpy as np
 
 from hphjax.model._mjx import mjx
 from hphjax.model.rider import RiderParams, scale_level
+from hphjax.model.rotations import euler_to_matrix
 
 CRITERIA = ("height", "duration", "box", "energy")
 
@@ -67,20 +68,10 @@ class PrizeRules:
     aloft_width: float = 0.02
 
 
-def _rotation(euler: jax.Array) -> jax.Array:
-    """z-y-x Euler angles (..., 3) -> rotation matrices (..., 3, 3) body -> world."""
-    r, p, y = euler[..., 0], euler[..., 1], euler[..., 2]
-    cr, sr, cp, sp, cy, sy = jnp.cos(r), jnp.sin(r), jnp.cos(p), jnp.sin(p), jnp.cos(y), jnp.sin(y)
-    row0 = jnp.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1)
-    row1 = jnp.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1)
-    row2 = jnp.stack([-sp, cp * sr, cp * cr], -1)
-    return jnp.stack([row0, row1, row2], -2)
-
-
 def cockpit_point(pos: jax.Array, euler: jax.Array, below_hub) -> jax.Array:
     """(M1): the point under the cockpit (S, 3) m from pos (S, 3), euler (S, 3), c () m."""
     off = jnp.stack([0.0 * below_hub, 0.0 * below_hub, -below_hub]).astype(pos.dtype)
-    return pos + jnp.einsum("sij,j->si", _rotation(euler), off)
+    return pos + jnp.einsum("sij,j->si", euler_to_matrix(jnp.asarray(euler)), off)
 
 
 def _longest_run(flag: jax.Array) -> jax.Array:

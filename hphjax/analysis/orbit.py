@@ -53,10 +53,11 @@ from hphjax.analysis import stability, sysid
 from hphjax.analysis.verdicts import VERDICTS, floquet_code
 from hphjax.model import hover as trim_lib
 from hphjax.model.design import Design
-from hphjax.model.integrate import quat_exp, quat_mul
 from hphjax.model.rollout import _layout, pack, unpack
+from hphjax.model.rotations import quat_exp, quat_log, quat_mul
 from hphjax.vehicle.derived import rotor_rpm
 from hphjax.vehicle.errors import ConfigError
+from hphjax.vehicle.units import rad_s_to_rpm, rpm_to_rad_s
 
 BACKTRACK = (1.0, 0.5, 0.25, 0.125, 0.0625)
 NEUTRAL_TOL = 1e-6
@@ -64,17 +65,6 @@ ORBIT_TOL = 1e-6
 
 
 # --------------------------------------------------------------------------- coordinates
-
-
-def quat_log(q: jax.Array) -> jax.Array:
-    """Unit quaternion (4,) (w, x, y, z) -> rotation vector (3,); smooth at the identity."""
-    q = q * jnp.sign(q[0] + 1e-300)
-    v = q[1:]
-    s2 = jnp.sum(v * v)
-    s = jnp.sqrt(s2 + 1e-300)
-    small = s2 < 1e-12
-    scale = jnp.where(small, 2.0 / q[0], 2.0 * jnp.arctan2(s, q[0]) / jnp.where(small, 1.0, s))
-    return scale * v
 
 
 def tangent_names(sim) -> list[str]:
@@ -136,7 +126,7 @@ def period_steps(sim, design: Design | None = None, override: int | None = None)
             raise ConfigError(f"period steps={override} is invalid: allowed >= 1")
         return int(override)
     v = sim.vehicle
-    om = np.array([rotor_rpm(v, i) * math.pi / 30 for i in range(v.n_rotors)])
+    om = np.array([rpm_to_rad_s(rotor_rpm(v, i)) for i in range(v.n_rotors)])
     if design is not None:
         try:
             om = np.asarray(design.omega_cmd, float)
@@ -144,7 +134,7 @@ def period_steps(sim, design: Design | None = None, override: int | None = None)
             pass  # traced: the vehicle's nominal speeds (see `floquet`)
     nb = np.asarray(sim.index.n_blades, float)
     if not np.all(np.isfinite(om)) or np.any(om <= 0):
-        raise ConfigError(f"rotor speeds {np.round(om * 30 / np.pi, 4).tolist()} rpm: the "
+        raise ConfigError(f"rotor speeds {np.round(rad_s_to_rpm(om), 4).tolist()} rpm: the "
                           "Floquet period needs every rotor speed > 0")
     per = 2 * np.pi / (nb * om) / sim.dt
     longest = float(per.max())

@@ -26,6 +26,7 @@ from hphjax.model import aero, model
 from hphjax.vehicle.checks import SPEED_OF_SOUND
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.schema import Vehicle
+from hphjax.vehicle.units import rad_s_to_rpm, rpm_to_rad_s
 
 
 def hover_performance(v: Vehicle, rotor: int = 0, rpm: float | None = None,
@@ -51,14 +52,14 @@ def hover_performance(v: Vehicle, rotor: int = 0, rpm: float | None = None,
                           "axial climb velocity)")
     rpm = v.powerplant.rpm if rpm is None else rpm
     r = v.rotors[rotor]
-    rpm_max = min(2000.0, SPEED_OF_SOUND / r.radius * 30 / math.pi)
+    rpm_max = min(2000.0, rad_s_to_rpm(SPEED_OF_SOUND / r.radius))
     if not (math.isfinite(rpm) and 0 < rpm <= rpm_max):
         raise ConfigError(f"rpm={rpm} is invalid: allowed 0 < rpm <= {rpm_max:.4g} (a tip "
                           f"speed below the speed of sound, {SPEED_OF_SOUND:g} m/s, for "
                           f"rotors[{rotor}].radius={r.radius:g} m)")
     b = model.build(v)
     props = aero.element_props(v, b.index)
-    omega = 2 * math.pi * rpm / 60
+    omega = rpm_to_rad_s(rpm)
     opts = aero.options(v)
     rho = v.env.rho
     area = math.pi * r.radius**2

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from hphjax.vehicle.units import rad_s_to_rpm
+
 
 def settle_time(t: np.ndarray, y: np.ndarray, rel: float = 0.02, abs_tol: float = 1e-9) -> float:
     """First time after which ``y`` stays within ``rel`` of its final value (any shape (S, ...))."""
@@ -36,7 +38,7 @@ def summarize(tr: dict, tail: float = 0.1) -> dict:
         "steady_thrust_N": np.mean(tr["thrust"][-n:], axis=0).tolist(),
         "total_steady_thrust_N": float(np.mean(tr["thrust"][-n:].sum(1))),
         "total_steady_power_W": float(np.mean(tr["power"][-n:].sum(1))),
-        "steady_rpm": (np.mean(tr["omega"][-n:], axis=0) * 60 / (2 * np.pi)).tolist(),
+        "steady_rpm": rad_s_to_rpm(np.mean(tr["omega"][-n:], axis=0)).tolist(),
         "max_drift_m": float(np.max(horiz)),
         "final_drift_m": float(horiz[-1]),
         "max_roll_deg": float(np.degrees(np.max(np.abs(tr["euler"][:, 0])))),

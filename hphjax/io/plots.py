@@ -23,6 +23,7 @@ import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from hphjax.io.report_text import MU_FLOOR  # noqa: E402,F401  (|mu| not drawn)
+from hphjax.vehicle.units import rad_s_to_rpm  # noqa: E402
 
 #: smallest y-axis span per unit: data varying less are drawn flat with a "motion below" note
 MIN_SPAN = {"m": 1e-3, "m/s": 1e-3, "deg": 1e-3, "rad/s": 1e-4, "RPM": 1e-2, "N m": 1e-2,
@@ -142,7 +143,7 @@ def rotor_response(tr: dict, path: Path, names=None, title: str = "") -> PlotPat
     names = names or [f"rotor {i}" for i in range(nr)]
     fig, ax = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
     series = [(ax[0, 0], tr["torque"], "drive torque (N m)", "N m"),
-              (ax[0, 1], tr["omega"] * 60 / (2 * np.pi), "rotor speed (RPM)", "RPM"),
+              (ax[0, 1], rad_s_to_rpm(tr["omega"]), "rotor speed (RPM)", "RPM"),
               (ax[1, 0], tr["thrust"], "thrust (N)", "N"),
               (ax[1, 1], tr["power"], "shaft power (W)", "W")]
     for a, y, ylabel, unit in series:

@@ -25,8 +25,10 @@ import numpy as np
 from hphjax.model import rider as rider_lib
 from hphjax.model._mjx import mjx
 from hphjax.model.model import Index, mount_pose, rotor_mass_properties
+from hphjax.model.rotations import axis_angle_quat, euler_to_quat
 from hphjax.vehicle.derived import rotor_rpm
 from hphjax.vehicle.schema import Vehicle
+from hphjax.vehicle.units import rpm_to_rad_s
 
 
 @jax.tree_util.register_dataclass
@@ -82,7 +84,7 @@ def default(v: Vehicle, dtype=None) -> Design:
     def f(x):
         return (jnp.asarray(np.asarray(x, dtype=float), dtype=dtype))
     ini = v.initial
-    omega = [rotor_rpm(v, i) * 2 * math.pi / 60 for i in range(v.n_rotors)]
+    omega = [rpm_to_rad_s(rotor_rpm(v, i)) for i in range(v.n_rotors)]
     return Design(
         dihedral=f([math.radians(r.dihedral_deg) for r in v.rotors]),
         rotor_pos=f([mount_pose(v, i)[2] for i in range(v.n_rotors)]),
@@ -122,19 +124,6 @@ BOUNDS = {
 }
 
 
-def _axis_angle_quat(axis: jax.Array, angle: jax.Array) -> jax.Array:
-    h = 0.5 * angle
-    return jnp.concatenate([jnp.cos(h)[..., None], jnp.sin(h)[..., None] * axis], axis=-1)
-
-
-def euler_to_quat(att: jax.Array) -> jax.Array:
-    """(roll, pitch, yaw) z-y-x Euler angles (3,) -> MuJoCo quaternion (w, x, y, z)."""
-    r, p, y = att[0] / 2, att[1] / 2, att[2] / 2
-    cr, sr, cp, sp, cy, sy = jnp.cos(r), jnp.sin(r), jnp.cos(p), jnp.sin(p), jnp.cos(y), jnp.sin(y)
-    return jnp.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                      cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
-
-
 def apply(mx: mjx.Model, index: Index, design: Design) -> mjx.Model:
     """Write the design into the model: hub poses, mass properties, carrier COM and pose,
     blade spring stiffness.
@@ -149,7 +138,7 @@ def apply(mx: mjx.Model, index: Index, design: Design) -> mjx.Model:
     arm = jnp.asarray(index.arm_dir, dt)
     axis = jnp.cross(arm, jnp.array([0.0, 0.0, 1.0], arm.dtype))
     axis = axis / jnp.linalg.norm(axis, axis=-1, keepdims=True)
-    quat = _axis_angle_quat(axis, design.dihedral)
+    quat = axis_angle_quat(axis, design.dihedral)
     rb = index.rotor_body
     parent = (np.full(index.n_rotors, -1) if index.rotor_parent is None
               else np.asarray(index.rotor_parent))

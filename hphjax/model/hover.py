@@ -48,6 +48,7 @@ from hphjax.model.aero import inflow_dynamic
 from hphjax.model.aero.ground import ground_factor
 from hphjax.model.design import Design
 from hphjax.vehicle.errors import ConfigError
+from hphjax.vehicle.units import rad_s_to_rpm
 
 FREE = ("height", "collective", "rpm", "none")
 
@@ -123,7 +124,7 @@ class TrimResult:
                  ("omega", "drive_torque", "aero_torque", "thrust", "power", "ct", "cp", "fm",
                   "kg", "pid_integral")} for i in range(np.asarray(self.omega).shape[0])]
         for r in rows:
-            r["rpm"] = r["omega"] * 60.0 / (2 * math.pi)
+            r["rpm"] = rad_s_to_rpm(r["omega"])
         return {"free": self.free, "ok": bool(self.ok), "value": float(self.value),
                 "height_m": float(self.height), "weight_N": float(self.weight),
                 "thrust_N": float(np.sum(self.thrust)), "power_W": float(np.sum(self.power)),

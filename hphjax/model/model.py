@@ -53,6 +53,7 @@ import mujoco
 import numpy as np
 
 from hphjax.model._mjx import mjx
+from hphjax.model.rotations import axis_angle_quat, euler_to_quat, quat_from_matrix
 from hphjax.vehicle.derived import rotor_parent
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.schema import Rotor, Vehicle
@@ -148,18 +149,7 @@ def dihedral_quat_np(arm: np.ndarray, dihedral: float) -> np.ndarray:
     """Hub orientation for a dihedral angle (rad): rotation about arm x z (outer edge up)."""
     axis = np.cross(arm, [0.0, 0.0, 1.0])
     axis = axis / np.linalg.norm(axis)
-    h = 0.5 * dihedral
-    return np.concatenate([[math.cos(h)], math.sin(h) * axis])
-
-
-def euler_quat_np(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """(roll, pitch, yaw) z-y-x Euler angles, rad -> quaternion (w, x, y, z); numpy twin of
-    `hphjax.model.design.euler_to_quat`."""
-    r, p, y = roll / 2, pitch / 2, yaw / 2
-    cr, sr, cp, sp, cy, sy = (math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y),
-                              math.sin(y))
-    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+    return axis_angle_quat(axis, dihedral)
 
 
 def element_box_inertia(mass: np.ndarray, chord: np.ndarray, span: np.ndarray) -> np.ndarray:
@@ -300,7 +290,7 @@ def mount_pose(v: Vehicle, i: int) -> tuple[int, str, np.ndarray, np.ndarray]:
     x = np.array([1.0, 0.0, 0.0])
     mat_blade = np.stack([x, np.cross(z, x), z], axis=1)  # hub axes in blade axes
     pos = body.to_body @ np.array([rm - body.r0, 0.0, 0.0])
-    quat = _quat_from_mat(body.to_body @ mat_blade)
+    quat = quat_from_matrix(body.to_body @ mat_blade)
     return k, body.name, pos, quat
 
 
@@ -337,8 +327,8 @@ def build_spec(v: Vehicle) -> tuple[mujoco.MjSpec, dict]:
         c_inertia = [c.mass * L**2 / 6.0, c.mass * L**2 / 6.0, c.mass * L**2 / 3.0]
     ini = v.initial
     if c.fixed:
-        quat = euler_quat_np(math.radians(ini.roll_deg), math.radians(ini.pitch_deg),
-                             math.radians(ini.yaw_deg))
+        quat = euler_to_quat(np.array([math.radians(ini.roll_deg), math.radians(ini.pitch_deg),
+                                       math.radians(ini.yaw_deg)]))
         carrier = world.add_body(name="carrier", pos=[0, 0, ini.height], quat=quat.tolist())
         if abs(ini.height) > 1e-6:  # the stand's post (visual); MuJoCo: fromto > mjMINVAL
             world.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER,
@@ -426,7 +416,7 @@ def _add_rotor(parent, bodies: dict, i: int, r: Rotor, pos, quat, info: dict) ->
             half_span = float(np.linalg.norm(tip - root)) / 2 + 0.5 * dr
             hub.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, pos=(0.5 * (root + tip)).tolist(),
                          size=[float(np.mean(chord[sl])) / 2, half_span, 0.02],
-                         quat=_quat_from_mat(emat[b * n]).tolist(),
+                         quat=quat_from_matrix(emat[b * n]).tolist(),
                          rgba=[0.85, 0.85, 0.95, 0.8], contype=0, conaffinity=0)
             psi = 2.0 * math.pi * b / nb
             info["tips"].append((name, _rot_z(psi) @ np.array([r.radius, 0.0, 0.0]), i))
@@ -440,9 +430,9 @@ def _add_rotor(parent, bodies: dict, i: int, r: Rotor, pos, quat, info: dict) ->
             prev = hub
             for k, bb in enumerate(chain):
                 if r.blade == "hinge":
-                    bpos, bquat = rz @ np.array([bb.r0, 0.0, 0.0]), _quat_from_mat(rz)
+                    bpos, bquat = rz @ np.array([bb.r0, 0.0, 0.0]), quat_from_matrix(rz)
                 elif k == 0:
-                    bpos, bquat = rz @ np.array([bb.r0, 0.0, 0.0]), _quat_from_mat(rz)
+                    bpos, bquat = rz @ np.array([bb.r0, 0.0, 0.0]), quat_from_matrix(rz)
                 else:
                     bpos, bquat = np.array([bb.r0 - chain[k - 1].r0, 0.0, 0.0]), np.array(
                         [1.0, 0.0, 0.0, 0.0])
@@ -486,7 +476,7 @@ def _add_rotor(parent, bodies: dict, i: int, r: Rotor, pos, quat, info: dict) ->
                               rgba=[0.85, 0.85, 0.95, 0.8], contype=0, conaffinity=0)
     for j in range(ne):
         site_parent[j].add_site(name=f"e{i}_{j // n}_{j % n}", pos=lpos[j].tolist(),
-                                quat=_quat_from_mat(lmat[j]).tolist(), size=[0.05, 0, 0],
+                                quat=quat_from_matrix(lmat[j]).tolist(), size=[0.05, 0, 0],
                                 rgba=[1, 0.2, 0.2, 1])
     af = r.airfoil
     return {
@@ -527,12 +517,6 @@ def _add_blade_joints(body, r: Rotor, i: int, b: int, k: int, info: dict) -> Non
         info["springs"].append((jn, i, kk))
         if dof == "flap":
             info["flap"].append((jn, i, b, k))
-
-
-def _quat_from_mat(mat: np.ndarray) -> np.ndarray:
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(mat).reshape(-1))
-    return q
 
 
 @dataclasses.dataclass(frozen=True)

@@ -77,6 +77,7 @@ import numpy as np
 # (a, b0, b1, b2) of (R1), AeroSandbox aerosandbox/library/power_human.py
 from hphjax.vehicle.derived import rotor_rpm
 from hphjax.vehicle.errors import ConfigError
+from hphjax.vehicle.units import rpm_to_rad_s
 from hphjax.vehicle.validation import validate
 
 POWER_HUMAN = {
@@ -246,7 +247,7 @@ def default_params(v, dtype=None) -> RiderParams:
     """`RiderParams` from the vehicle's ``[rider]`` and ``[pilot]`` sections."""
     r, pl = v.rider, v.pilot
     cp, wp = fit_cp_model(r.dataset, r.power_60s)
-    w_max = r.cadence_max_rpm * 2 * math.pi / 60
+    w_max = rpm_to_rad_s(r.cadence_max_rpm)
     p_peak = r.peak_power if r.peak_power is not None else \
         float(power_human(6.0, r.dataset)) * (1.0 if r.power_60s is None else
                                               r.power_60s / float(power_human(60.0, r.dataset)))

@@ -34,6 +34,7 @@ from hphjax.model.aero.bemt import AeroOptions, ElementProps
 from hphjax.model.design import Design
 from hphjax.model.integrate import integrate_qpos
 from hphjax.model.model import Built, build
+from hphjax.model.rotations import quat_to_euler
 from hphjax.vehicle.schema import Vehicle
 
 
@@ -86,15 +87,6 @@ class Trajectory:
         for k, val in (self.rider or {}).items():
             out[f"rider_{k}"] = np.asarray(val)
         return out
-
-
-def quat_to_euler(q: jax.Array) -> jax.Array:
-    """MuJoCo quaternion (..., 4) (w, x, y, z) -> (roll, pitch, yaw) z-y-x Euler angles."""
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    roll = jnp.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = jnp.arcsin(jnp.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return jnp.stack([roll, pitch, yaw], axis=-1)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

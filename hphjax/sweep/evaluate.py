@@ -24,6 +24,7 @@ from hphjax.model.api import shard_batch
 from hphjax.sweep.grid import Grid, _apply_values, _split_name, validate
 from hphjax.sweep.options import Analysis, check_analysis
 from hphjax.vehicle.errors import ConfigError
+from hphjax.vehicle.units import rad_s_to_rpm
 
 # Smallest vmap width per device: XLA compiles a batch of 1 differently on a multi-device
 # mesh (round-off differs at 1e-14, which N4SID amplifies); from 2 up the cells are
@@ -98,7 +99,7 @@ class Evaluator:
             max_attitude_deg=jnp.rad2deg(jnp.max(jnp.abs(clean["euler"][:, :2]))),
             max_rate_rad_s=jnp.max(jnp.abs(clean["rates"])),
             peak_torque_Nm=jnp.max(jnp.abs(clean["torque_peak"])),
-            steady_rpm=jnp.mean(clean["omega"][-n:]) * 60 / (2 * math.pi),
+            steady_rpm=rad_s_to_rpm(jnp.mean(clean["omega"][-n:])),
         )
         out = {k: nanif(x) for k, x in fom.items()}
         out.update(finite=finite, runaway=runaway & finite, left_box=jnp.any(outside) & finite,

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 
 from hphjax.vehicle.checks import _finite, _per_element
 from hphjax.vehicle.schema import Airfoil, Rotor, Vehicle
+from hphjax.vehicle.units import rpm_to_rad_s
 
 
 def stall_angle_deg(af: Airfoil, i: int = 0) -> float:
@@ -53,7 +54,7 @@ def design_axial_velocity(v: Vehicle, i: int) -> float:
     k = rotor_parent(v, i)
     if k < 0:
         return 0.0
-    return rotor_rpm(v, k) * 2.0 * math.pi / 60.0 * r.mount_r * v.rotors[k].radius
+    return rpm_to_rad_s(rotor_rpm(v, k)) * r.mount_r * v.rotors[k].radius
 
 
 def _inflow_angles_deg(n_blades: int, radius: float, x: Sequence[float],
@@ -87,7 +88,7 @@ def design_inflow_angles_deg(v: Vehicle, i: int) -> tuple[float, ...]:
     n = r.n_elements
     vax = design_axial_velocity(v, i)
     rpm = rotor_rpm(v, i)
-    om = rpm * 2.0 * math.pi / 60.0 if _finite(rpm) else 0.0
+    om = rpm_to_rad_s(rpm) if _finite(rpm) else 0.0
     chord = _per_element(r.chord, n, f"rotors[{i}].chord")
     pitch = _per_element(r.pitch_deg, n, f"rotors[{i}].pitch_deg")
     cla = _per_element(r.airfoil.cl_alpha, n, f"rotors[{i}].airfoil.cl_alpha")

@@ -31,9 +31,9 @@ import numpy as np
 
 from hphjax.vehicle.derived import rotor_parent
 from hphjax.vehicle.errors import ConfigError
+from hphjax.vehicle.units import RAD_S_PER_RPM
 
 _DEG = math.pi / 180.0
-_RPM = 2.0 * math.pi / 60.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,7 +86,7 @@ TABLE: dict[str, Parameter] = {p.name: p for p in (
               initial_condition=True),
     Parameter("vz_m_s", "velocity", "m/s", 1.0, (-30.0, 30.0), "initial velocity, world z",
               "initial.velocity.2", 0.1, component=2, initial_condition=True),
-    Parameter("rpm", "omega_cmd", "rpm", _RPM, (1.0, 50.0 / _RPM),
+    Parameter("rpm", "omega_cmd", "rpm", RAD_S_PER_RPM, (1.0, 50.0 / RAD_S_PER_RPM),
               "commanded speed of the driven rotors (initial speeds scale with it)", "rpm",
               0.5, per_rotor=True, rotors="driven", changes_period=True),
     Parameter("rotor_spacing_m", "rotor_pos", "m", 1.0, (0.1, 100.0),

@@ -49,6 +49,7 @@ from hphjax.vehicle.schema import (
     Rotor,
     Vehicle,
 )
+from hphjax.vehicle.units import rad_s_to_rpm, rpm_to_rad_s
 
 STATION_RANGES = {  # field: (lo, hi, lo_open, unit) of values at the stations
     "chord": (1e-3, 20.0, False, "m"), "pitch_deg": (-90.0, 90.0, True, "deg, |x| < 90"),
@@ -165,7 +166,7 @@ def _resolve_rotor(v: Vehicle, i: int) -> Rotor:
         _check(vax == 0.0 or (_finite(rpm) and rpm > 0) and _finite(vax), f"{p}.geometry.target_cl",
                g.target_cl, f"with a rotor speed > 0 (the design point's axial velocity "
                f"{vax:g} m/s needs Omega)")
-        om = rpm * 2.0 * math.pi / 60.0 if vax != 0.0 else 1.0
+        om = rpm_to_rad_s(rpm) if vax != 0.0 else 1.0
         # angle of attack for target_cl (eq. 2.41 with the zero-lift angle)
         alpha = [math.degrees(g.target_cl / a) + z for a, z in zip(cla, a0)]
         theta = list(alpha)
@@ -369,7 +370,7 @@ def validate(v: Vehicle) -> Vehicle:
         _validate_rotor_extras(v, i)
         rpm = rotor_rpm(v, i)
         if _finite(rpm) and _finite(r.radius):
-            rpm_max = SPEED_OF_SOUND / r.radius * 60.0 / (2.0 * math.pi)
+            rpm_max = rad_s_to_rpm(SPEED_OF_SOUND / r.radius)
             _check(rpm <= rpm_max, f"{p}.rpm" if r.rpm is not None else "powerplant.rpm", rpm,
                    f"<= {rpm_max:.4g} RPM for {p}.radius={r.radius:g} m: a tip speed Omega R "
                    f"below the speed of sound, {SPEED_OF_SOUND:g} m/s (the BEMT here is "
