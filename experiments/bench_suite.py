@@ -140,7 +140,9 @@ def main(argv=None) -> int:
                     else dst
                 e.setdefault("figures", []).append(str(rel))
         path = out / f"bench_suite_{tag}.json"
-        path.write_text(json.dumps(merged, indent=1))
+        from hphjax.io.results import write_json
+
+        write_json(path, merged)
         return path
 
     path = None

@@ -441,6 +441,7 @@ def main(argv=None) -> dict:
     log.setLevel(logging.INFO)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from hphjax import cli
+    from hphjax.io.results import write_json
     from hphjax.vehicle import config
 
     out = Path(a.out or (ROOT / ("runs/flight_records_smoke" if a.smoke
@@ -453,7 +454,7 @@ def main(argv=None) -> dict:
         result["findings"] = findings(result)
         fig = figure(result["rows"], arrays, out / f"{tag}.png")
         result["figure"] = str(fig.relative_to(ROOT) if fig.is_relative_to(ROOT) else fig)
-        (out / f"{tag}.json").write_text(json.dumps(result, indent=1, default=float))
+        write_json(out / f"{tag}.json", result)
         return result
     cli.setup_jax(True)
     names = a.vehicles or (("gamera_ii",) if a.smoke else VEHICLES)
@@ -492,7 +493,7 @@ def main(argv=None) -> dict:
         result["vehicles"][name] = res
         result["rows"] += res["rows"]
         log.info("%s done in %.0f s", name, res["wall_s"])
-        (out / f"{tag}.partial.json").write_text(json.dumps(result, indent=1, default=float))
+        write_json(out / f"{tag}.partial.json", result)
     result["wall_s"] = time.perf_counter() - t_all
     result["comparable_numbers"] = sum(isinstance(r["ratio"], float) for r in result["rows"])
     result["findings"] = findings(result)
@@ -500,7 +501,7 @@ def main(argv=None) -> dict:
     np.savez_compressed(out / f"{tag}_trajectories.npz", **arrays)
     fig = figure(result["rows"], arrays, out / f"{tag}.png")
     result["figure"] = str(fig.relative_to(ROOT) if fig.is_relative_to(ROOT) else fig)
-    (out / f"{tag}.json").write_text(json.dumps(result, indent=1, default=float))
+    write_json(out / f"{tag}.json", result)
     (out / f"{tag}.partial.json").unlink(missing_ok=True)
     log.info("%d comparable numbers, %.0f s; %s", result["comparable_numbers"],
              result["wall_s"], out)

@@ -86,9 +86,9 @@ def main(argv: list[str] | None = None) -> int:
     ad = np.asarray(out["d_radius_d_dihedral_per_deg"])
     out["fd_check"] = {"h_deg": h, "fd": fd[:k].tolist(), "ad": ad[:k].tolist(),
                        "rel_err": (np.abs(ad[:k] - fd[:k]) / np.abs(fd[:k])).tolist()}
-    od = Path(a.out)
-    od.mkdir(parents=True, exist_ok=True)
-    (od / "floquet_batch.json").write_text(json.dumps(out, indent=2))
+    from hphjax.io.results import write_json
+
+    write_json(Path(a.out) / "floquet_batch.json", out, indent=2)
     print(json.dumps({k: out[k] for k in ("n", "device", "value", "grad", "fd_check")}))
     return 0
 

@@ -21,7 +21,6 @@ to OUT.json as soon as it is measured.
 
 from __future__ import annotations
 
-import json
 import logging
 import sys
 import time
@@ -35,6 +34,7 @@ from jax.sharding import Mesh  # noqa: E402
 from jax.sharding import PartitionSpec as P  # noqa: E402
 
 from hphjax.analysis import sysid  # noqa: E402
+from hphjax.io.results import write_json  # noqa: E402
 
 log = logging.getLogger("gpu_eig_check")
 XLA_MAX_BATCH = 4096
@@ -58,8 +58,7 @@ def main(out: str, sizes: list[tuple[int, int]]) -> None:
     def save(k, d):
         res[k] = d
         log.info("%s %s", k, d)
-        with open(out, "w") as fh:
-            json.dump(res, fh, indent=1)
+        write_json(out, res)
 
     rng = np.random.default_rng(0)
     for n, batch in sizes:

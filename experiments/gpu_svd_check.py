@@ -28,7 +28,6 @@ Every part is written to OUT.json as soon as it is measured.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import jax
@@ -175,8 +174,9 @@ def main(out: str, batch: int = 4096) -> None:
 
 
 def save(out: str, res: dict) -> None:
-    with open(out, "w") as fh:
-        json.dump(res, fh, indent=1)
+    from hphjax.io.results import write_json
+
+    write_json(out, res)
 
 
 if __name__ == "__main__":

@@ -30,7 +30,6 @@ small machine).
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
@@ -56,6 +55,7 @@ def main(out: str, subset: int = 256, npt: int = 64, extra: list[str] | None = N
 
     from hphjax import sweep
     from hphjax.analysis import excitation, identification
+    from hphjax.io.results import write_json
     from hphjax.model import rollout
 
     res: dict = {"device": jax.devices()[0].device_kind, "jax": jax.__version__,
@@ -63,8 +63,7 @@ def main(out: str, subset: int = 256, npt: int = 64, extra: list[str] | None = N
                  + " --excite --thumbs 0"}
 
     def save():
-        with open(out, "w") as fh:
-            json.dump(res, fh, indent=1)
+        write_json(out, res)
 
     def log(k, d):
         res[k] = d

@@ -468,7 +468,9 @@ def main(argv=None) -> int:
         if not args.render:
             res["seconds"] = time.perf_counter() - t0
             res["smoke"] = args.smoke
-            (out / f"{part}.json").write_text(json.dumps(res, indent=1, default=str))
+            from hphjax.io.results import write_json
+
+            write_json(out / f"{part}.json", res)
         text = {"fd_floquet": fd_floquet_md, "fd_sysid": fd_sysid_md, "scan": scan_md,
                 "memory": memory_md}[part](res)
         md.append(f"\n## {part}\n{text}")

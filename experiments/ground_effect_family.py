@@ -150,9 +150,9 @@ def main(argv=None) -> int:
            "set": ["ground.enabled=false", *a.set], "rows": rows, "curves": curves(),
            "total_s": time.perf_counter() - t0}
     res["figure"] = figure(res, out)
-    from hphjax.io.results import dumps
+    from hphjax.io.results import write_json
 
-    (out / "ground_effect_family.json").write_text(dumps(res, indent=1))
+    write_json(out / "ground_effect_family.json", res)
     for r in rows:
         h = "-" if r["hub_height_m"] is None else f"{r['hub_height_m']:.3f} m"
         p = "-" if r["power_W"] is None else f"{r['power_W']:.1f} W"

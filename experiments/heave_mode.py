@@ -25,8 +25,6 @@ Prints a table and writes heave_mode.png and heave_mode.json to --out.
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -228,10 +226,11 @@ def main(argv=None) -> int:
     summary = [{k: v for k, v in r.items() if k not in ("t", "dw", "dz")} for r in results]
     np.savez(out / "heave_mode.npz", **{f"{r['inflow']}_{k}": np.asarray(r[k]) for r in results
                                         for k in ("t", "dw", "dz")})
-    (out / "heave_mode.json").write_text(json.dumps(
-        dict(settle_s=args.settle, window_s=args.window, dv=args.dv, smoke=args.smoke,
-             overrides=args.set, results=summary), indent=2,
-        default=lambda x: None if isinstance(x, float) and math.isnan(x) else str(x)))
+    from hphjax.io.results import write_json
+
+    write_json(out / "heave_mode.json",
+               dict(settle_s=args.settle, window_s=args.window, dv=args.dv, smoke=args.smoke,
+                    overrides=args.set, results=summary), indent=2)
     return 0
 
 

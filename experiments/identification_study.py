@@ -612,6 +612,7 @@ def main(argv=None) -> int:
     setup(args)
     import jax
 
+    from hphjax.io.results import write_json
     from hphjax.sweep.options import check_analysis
 
     try:  # --exc (after setup: hphjax is imported once JAX's devices are configured)
@@ -635,11 +636,11 @@ def main(argv=None) -> int:
         print(f"[identification_study] {name}", file=sys.stderr)
         direct = args.direct and args.exact
         report["studies"][name] = (direct_study if direct else run_study)(name, args, out)
-        path.write_text(json.dumps(report, indent=1, default=str))
+        write_json(path, report)
     if args.checks:
         # checks run separately (the sharded one: two runs of the study) are kept
         report["checks"] = {**report.get("checks", {}), **checks(args)}
-        path.write_text(json.dumps(report, indent=1, default=str))
+        write_json(path, report)
     for name, st in report["studies"].items():
         print(name, json.dumps(st["metrics"]), "noise:", json.dumps(st["noise"]["metrics"]))
     if "checks" in report:

@@ -94,7 +94,9 @@ def main(argv=None) -> int:
     if args.floquet:
         report["rho_fl_range"] = [float(np.nanmin(a["rho_fl"])), float(np.nanmax(a["rho_fl"]))]
         report["stable_fraction_floquet"] = float(np.mean(a["floquet_verdict"] == 0))
-    (out / "map2d.json").write_text(json.dumps(report, indent=1))
+    from hphjax.io.results import write_json
+
+    write_json(out / "map2d.json", report)
     print(json.dumps({k: report[k] for k in ("n_cells", "device", "local_devices", "wall_s",
                                              "cells_per_s", "sim_steps_per_s", "status",
                                              "rho_id_range")}, indent=1))

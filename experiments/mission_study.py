@@ -36,7 +36,6 @@ Steps (each a JSON entry in the result):
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -105,7 +104,9 @@ def pid_check(rev: str, out: Path) -> dict:
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(wt)], cwd=ROOT,
                        capture_output=True)
-    (out / "mission_pid_check.json").write_text(json.dumps(res, indent=1))
+    from hphjax.io.results import write_json
+
+    write_json(out / "mission_pid_check.json", res)
     print(f"[mission] PID baseline vs {rev}: bit-identical {res['bit_identical']}",
           file=sys.stderr)
     return res
@@ -121,6 +122,7 @@ def main(argv=None) -> dict:
     from hphjax import cli
     from hphjax.analysis import mission
     from hphjax.io import plots_mission
+    from hphjax.io.results import write_json
     from hphjax.model import rollout
     from hphjax.vehicle import config
     from hphjax.vehicle.units import rad_s_to_rpm
@@ -301,7 +303,7 @@ def main(argv=None) -> dict:
     res["timing_total_s"] = time.perf_counter() - t_all
     res["device"] = str(jax.devices()[0])
     f = out / f"{tag}_study.json"
-    f.write_text(json.dumps(res, indent=1, default=float))
+    write_json(f, res)
     print(f"[mission] wrote {f}; tune best {best}", file=sys.stderr)
     return res
 

@@ -247,7 +247,9 @@ def main(argv=None) -> int:
                                                                    else ""),
                 "provenance": {n: polars.load(n)["provenance"] for n in args.polars}})
     path = out / "polar_study.json"
-    path.write_text(json.dumps(res, indent=1) + "\n")
+    from hphjax.io.results import write_json
+
+    write_json(path, res)
     print(f"wrote {path} and {fig}")
     return 0
 

@@ -194,8 +194,9 @@ def main(argv=None) -> int:
             rows = run_quickstart(a.timeout, scratch)
             machine = os.environ.get("HPHJAX_MACHINE", f"cpu{os.cpu_count()}")
             out = Path(a.out) / f"quickstart_times_{machine}.json"
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps(dict(machine=machine, rows=rows), indent=1) + "\n")
+            from hphjax.io.results import write_json
+
+            write_json(out, dict(machine=machine, rows=rows))
             print(f"wrote {out}")
             for r in rows:
                 print(f"{r['wall_s']:8.1f} s wall {r['cpu_s']:8.1f} s CPU  rc {r['rc']}  "

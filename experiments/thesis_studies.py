@@ -367,13 +367,15 @@ def figure(name: str, spec: dict, rows: dict, path: Path) -> Path:
 
 
 def main(argv=None) -> int:
+    from hphjax.io.results import write_json
+
     args = parse(argv)
     if args.rederive:
         path = Path(args.out) / "chapter4.json"
         ch4 = json.loads(path.read_text())
         for c in ch4["cases"].values():
             derive_agreement(c)
-        path.write_text(json.dumps(ch4, indent=1))
+        write_json(path, ch4)
         print(f"rederived {path}")
         return 0
     setup(args)
@@ -397,10 +399,10 @@ def main(argv=None) -> int:
         report["studies"][name] = {"thesis_figure": spec["figure"], "thesis_claim": spec["claim"],
                                    "grids": rows, "checks": check_claims(name, rows),
                                    "figure": str(fig)}
-        (out / "thesis_studies.json").write_text(json.dumps(report, indent=1))
+        write_json(out / "thesis_studies.json", report)
     report["total_s"] = time.perf_counter() - t_all
     if args.studies:
-        (out / "thesis_studies.json").write_text(json.dumps(report, indent=1))
+        write_json(out / "thesis_studies.json", report)
     if args.cases:
         prev = out / "chapter4.json"
         old = json.loads(prev.read_text()).get("cases", {}) if prev.is_file() else {}
@@ -411,7 +413,7 @@ def main(argv=None) -> int:
         for name in args.cases:
             print(f"[thesis_studies] chapter 4.1 case {name}", file=sys.stderr)
             ch4["cases"][name] = run_case(name, CASES[name], args, out)
-            (out / "chapter4.json").write_text(json.dumps(ch4, indent=1))
+            write_json(out / "chapter4.json", ch4)
         for name, c in ch4["cases"].items():
             ex = c["exact"]
             print(f"{name}: thesis {c['thesis_verdict']}; identified {c['identified']['verdict']}"

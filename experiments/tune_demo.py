@@ -241,7 +241,9 @@ def main(argv=None) -> int:
             "theta_tuned": tuned["final_theta"], "theta_grid": grid_res["best_theta"],
             "smooth_radius_tuned": tuned["final_objective"],
             "smooth_radius_grid": grid_res["best_smooth_radius"]}
-    (out / "summary.json").write_text(json.dumps(summ, indent=1, default=float))
+    from hphjax.io.results import write_json
+
+    write_json(out / "summary.json", summ)
     md = [f"# Tuning an unstable Gamera variant ({' '.join(args.sets)})\n",
           f"- start: max |mu| = {tuned['start_radius']:.4f} (eager floquet: "
           f"{checks['start_floquet_radius']:.4f}, {checks['start_verdict']})",

@@ -382,7 +382,9 @@ def main(argv=None) -> int:
         "cases": results,
     }
     path = out / "validation.json"
-    path.write_text(json.dumps(report, indent=1) + "\n")
+    from hphjax.io.results import write_json
+
+    write_json(path, report)
     for name, r in results.items():
         row = r["cp_at_ct"]["0.008"]
         print(f"{name}: tip Re {r['tip_reynolds']:.3g} (thesis {r['thesis_tip_reynolds']}); "

@@ -261,9 +261,9 @@ def main(argv=None) -> int:
             res[part] = fn(a)
             res["seconds"][part] = time.perf_counter() - t0
     res["files"] = figures(res, out)
-    from hphjax.io.results import dumps
+    from hphjax.io.results import write_json
 
-    (out / "verification.json").write_text(dumps(res, indent=1))
+    write_json(out / "verification.json", res)
     print(json.dumps({k: v for k, v in res.items() if k in ("seconds", "files")}))
     return 0
 

@@ -331,14 +331,12 @@ def cmd_performance(args) -> dict:
                                         height_ratio=args.height_ratio, climb=args.climb)
     if args.out:
         from hphjax.io import plots
+        from hphjax.io.results import write_json  # strict JSON: non-finite numbers -> null
         from hphjax.vehicle.config import to_dict
 
         out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        from hphjax.io.results import dumps  # strict JSON: non-finite numbers -> null
-
-        (out / "performance.json").write_text(dumps(
-            {"result": res, "vehicle": to_dict(v), "argv": sys.argv[1:]}, indent=1))
+        write_json(out / "performance.json",
+                   {"result": res, "vehicle": to_dict(v), "argv": sys.argv[1:]})
         where = "OGE" if res["kG_hub"] == 1.0 else f"IGE, kG = {res['kG_hub']:.3g}"
         fig = plots.performance_bar(res, out / "performance.png", (
             f"{v.name}: rotor {res['rotor']} in hover, {res['rpm']:g} RPM, pitch "
@@ -445,16 +443,12 @@ def _print(result: dict, as_json: bool, command: str | None = None) -> None:
         sys.stdout.write(dumps(result, indent=2) + "\n")
         return
     from hphjax.io import report_text
+    from hphjax.io.results import to_jsonable
 
-    # the text renderers read the JSON form (complex -> {"re", "im"}, numpy -> lists)
-    plain = json.loads(json.dumps(result, default=_json_default))
+    # the text renderers read the JSON form (complex -> {"re", "im"}, numpy -> lists, keys ->
+    # strings), NaN kept
+    plain = json.loads(json.dumps(to_jsonable(result, allow_nan=True)))
     sys.stdout.write(report_text.render(command, plain))
-
-
-def _json_default(x):
-    from hphjax.io.results import jsonable
-
-    return jsonable(x)
 
 
 # MUJOCO_GL values that `import mujoco` accepts on Linux (anything else raises at import)

@@ -52,7 +52,7 @@ def cmd_trim(args) -> dict:
     progress(f"{res['message']} ({res['seconds']:.1f} s)")
     files = [str(plots.trim_curve(res, out_dir / "trim.png", f"{v.name}\n{res['message']}")),
              str(out_dir / "trim.json")]
-    (out_dir / "trim.json").write_text(results.dumps(res, indent=2) + "\n")
+    results.write_json(out_dir / "trim.json", res, indent=2)
     res["files"] = files
     if not res["ok"]:  # computed: the result and its files stand, the exit status says so
         raise Outcome(EXIT_NO_TRIM, res["message"], res)

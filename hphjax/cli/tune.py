@@ -217,10 +217,9 @@ def cmd_tune(args) -> dict:
         "function_evaluations": res.n_function_evals,
         "best_iter": res.best_iter, "seconds": time.perf_counter() - t0,
     }
-    from hphjax.io.results import dumps  # strict JSON: non-finite numbers -> null
+    from hphjax.io.results import write_json  # strict JSON: non-finite numbers -> null
 
-    (out / "path.json").write_text(dumps({"summary": summary, "history": res.history},
-                                         indent=1))
+    write_json(out / "path.json", {"summary": summary, "history": res.history})
     with open(out / "path.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["iter", *names, "objective", "radius", "power_W", "hover_z_m",
@@ -264,9 +263,9 @@ def cmd_sensitivity(args) -> dict:
     rep["seconds"] = time.perf_counter() - t0
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    from hphjax.io.results import dumps  # strict JSON: non-finite numbers -> null
+    from hphjax.io.results import write_json  # strict JSON: non-finite numbers -> null
 
-    (out / "sensitivity.json").write_text(dumps(rep, indent=1))
+    write_json(out / "sensitivity.json", rep)
     md = G.sensitivity_markdown(rep)
     (out / "sensitivity.md").write_text(
         f"# {v.name}: elasticities ({args.path} path)\n\n"

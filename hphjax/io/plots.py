@@ -23,6 +23,7 @@ import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from hphjax.io.report_text import MU_FLOOR  # noqa: E402,F401  (|mu| not drawn)
+from hphjax.io.results import to_jsonable  # noqa: E402
 from hphjax.vehicle.units import rad_s_to_rpm  # noqa: E402
 
 #: smallest y-axis span per unit: data varying less are drawn flat with a "motion below" note
@@ -48,18 +49,10 @@ def save(fig, path: Path, plotted: dict | None = None) -> PlotPath:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.plotted = dict(plotted or {})
     fig.tight_layout()
-    fig.savefig(path, dpi=110, metadata={PLOTTED_KEY: json.dumps(path.plotted,
-                                                                  default=_jsonable)})
+    fig.savefig(path, dpi=110, metadata={
+        PLOTTED_KEY: json.dumps(to_jsonable(path.plotted, allow_nan=True))})
     plt.close(fig)
     return path
-
-
-def _jsonable(x):
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    return str(x)
 
 
 def _ydata(ax) -> np.ndarray:

@@ -46,7 +46,7 @@ def save(path: Path, arrays: dict[str, np.ndarray], meta: dict) -> Path:
     np.savez(path.with_suffix(".npz"), **arrays)
     info = {**meta, "arrays": {k: list(np.shape(v)) for k, v in arrays.items()},
             "versions": versions(), "git_revision": git_revision()}
-    path.with_suffix(".json").write_text(dumps(info, indent=2))
+    write_json(path.with_suffix(".json"), info, indent=2)
     return path.with_suffix(".npz")
 
 
@@ -58,41 +58,50 @@ def load(path: Path) -> tuple[dict[str, np.ndarray], dict]:
     return arrays, meta
 
 
-def jsonable(x):
-    """JSON encoder fallback: arrays -> lists, numpy scalars -> Python, complex -> re/im."""
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, complex):
-        return {"re": x.real, "im": x.imag}
-    return str(x)
+def to_jsonable(x: Any, *, allow_nan: bool = False) -> Any:
+    """``x`` as plain JSON values (dict, list, str, int, float, bool, None).
 
-
-def strict(x: Any) -> Any:
-    """``x`` as plain JSON values: non-finite floats (NaN, inf) -> None, everything else as
-    `jsonable` (arrays -> lists, numpy scalars -> Python, complex -> {re, im})."""
+    numpy arrays and jax arrays -> (nested) lists, numpy scalars -> Python scalars, complex ->
+    ``{"re": ..., "im": ...}``, dataclasses -> dicts, tuples -> lists, dict keys that JSON
+    cannot hold -> ``str``, anything else -> ``str(x)``. Non-finite floats (NaN, +-inf) become
+    None (JSON null, RFC 8259) unless ``allow_nan``, which keeps them as floats.
+    """
     if isinstance(x, bool) or x is None or isinstance(x, str | int):
         return x
     if isinstance(x, float):
-        return x if math.isfinite(x) else None
+        return x if allow_nan or math.isfinite(x) else None
     if isinstance(x, dict):
         return {str(k) if not isinstance(k, str | int | float | bool) or k is None else k:
-                strict(v) for k, v in x.items()}
+                to_jsonable(v, allow_nan=allow_nan) for k, v in x.items()}
     if isinstance(x, list | tuple):
-        return [strict(v) for v in x]
-    if isinstance(x, np.ndarray | np.generic | complex):
-        return strict(jsonable(x))
+        return [to_jsonable(v, allow_nan=allow_nan) for v in x]
+    if isinstance(x, np.ndarray):
+        return to_jsonable(x.tolist(), allow_nan=allow_nan)
+    if isinstance(x, np.generic):
+        return to_jsonable(x.item(), allow_nan=allow_nan)
+    if isinstance(x, complex):
+        return {"re": to_jsonable(x.real, allow_nan=allow_nan),
+                "im": to_jsonable(x.imag, allow_nan=allow_nan)}
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        return strict(dataclasses.asdict(x))
+        return to_jsonable(dataclasses.asdict(x), allow_nan=allow_nan)
     if hasattr(x, "__array__"):  # jax arrays
-        return strict(np.asarray(x).tolist())
+        return to_jsonable(np.asarray(x).tolist(), allow_nan=allow_nan)
     return str(x)
 
 
 def dumps(obj: Any, **kw: Any) -> str:
-    """Strict JSON text (RFC 8259): no bare NaN / Infinity tokens; non-finite -> null."""
-    return json.dumps(strict(obj), allow_nan=False, **kw)
+    """Strict JSON text (RFC 8259) of `to_jsonable` (obj): no bare NaN / Infinity tokens;
+    non-finite numbers -> null. ``kw`` go to `json.dumps` (``indent``, ``sort_keys``)."""
+    return json.dumps(to_jsonable(obj), allow_nan=False, **kw)
+
+
+def write_json(path: str | Path, obj: Any, *, indent: int | None = 1) -> Path:
+    """Write ``obj`` as strict JSON (`dumps`) and a final newline to ``path`` (parent folders
+    created); returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(dumps(obj, indent=indent) + "\n")
+    return path
 
 
 def check_out_dir(path: str | Path, flag: str = "--out") -> Path:
