@@ -108,32 +108,18 @@ def exc_overrides(items: list[str]) -> dict:
     import dataclasses
 
     from hphjax.sweep import Analysis
+    from hphjax.vehicle.assignments import parse_like, split_assignment
+    from hphjax.vehicle.errors import ConfigError
 
     fields = {f.name: f.default for f in dataclasses.fields(Analysis)
               if f.name.startswith(("exc_", "xid_"))}
+    allowed = f"FIELD=VALUE with FIELD one of {', '.join(sorted(fields))}"
     out = {}
     for item in items:
-        key, sep, val = item.partition("=")
-        if not sep or key not in fields:
-            raise ValueError(f"{item!r}: want FIELD=VALUE with FIELD one of "
-                             f"{', '.join(sorted(fields))}")
-        d = fields[key]
-        try:
-            if isinstance(d, bool):
-                if val.lower() not in ("true", "false", "1", "0"):
-                    raise ValueError
-                out[key] = val.lower() in ("true", "1")
-            elif isinstance(d, tuple):
-                out[key] = tuple(v.strip() for v in val.split(",") if v.strip())
-            elif isinstance(d, str):
-                out[key] = val
-            elif isinstance(d, float):
-                out[key] = float(val)
-            else:  # int, or None (exc_hold)
-                out[key] = int(val)
-        except ValueError:
-            kind = "int" if d is None else type(d).__name__
-            raise ValueError(f"{key}={val!r} is not a {kind}") from None
+        key, val = split_assignment(item, "--exc", allowed)
+        if key not in fields:
+            raise ConfigError(f"--exc {item!r} is invalid: allowed {allowed}")
+        out[key] = parse_like(key, val, fields[key])  # exc_hold (default None): an int
     return out
 
 
@@ -622,7 +608,8 @@ def main(argv=None) -> int:
         for name in args.studies:
             check_analysis(analysis(STUDIES[name], args.smoke))
     except ValueError as e:  # (ConfigError is one)
-        print(f"identification_study: --exc: {e}", file=sys.stderr)
+        msg = str(e) if str(e).startswith("--exc ") else f"--exc: {e}"
+        print(f"identification_study: {msg}", file=sys.stderr)
         return 2
 
     out = Path(args.out)

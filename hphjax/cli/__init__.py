@@ -196,8 +196,13 @@ EXCITATION_FLAGS = {"exc_amplitude": "--exc-amplitude", "exc_periods": "--exc-pe
 
 def flag_error(err: ConfigError, flags: dict[str, str]) -> ConfigError:
     """``err`` of an `Analysis` / `Excitation` field, the flag named in front."""
+    from hphjax.vehicle.assignments import split_assignment
+
     text = str(err).removeprefix("excitation ")
-    field = text.split("=", 1)[0]
+    try:
+        field, _ = split_assignment(text, "", "")  # the message starts with field=value
+    except ConfigError:
+        return err
     return ConfigError(f"{flags[field]}: {text}") if field in flags else err
 
 

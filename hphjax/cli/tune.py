@@ -43,21 +43,15 @@ def _optional_float(text: str) -> float | None:
 
 
 def _parse_bounds(items: list[str]) -> dict[str, tuple[float, float]]:
+    from hphjax.vehicle.assignments import parse_range
+
     out = {}
     for it in items:
-        name, _, rng = it.partition("=")
-        lo, sep, hi = rng.partition(":")
-        try:
-            if not sep or not name.strip():
-                raise ValueError
-            bounds = (float(lo), float(hi))
-        except ValueError:
-            raise ConfigError(f"--bounds {it!r} is invalid: allowed NAME=LOW:HIGH, e.g. "
-                              "dihedral_deg=-10:10") from None
-        if name.strip() in out:
+        name, bounds = parse_range(it, "--bounds", "dihedral_deg=-10:10")
+        if name in out:
             raise ConfigError(f"--bounds {it!r} is invalid: allowed one --bounds per "
-                              f"parameter ({name.strip()} is given twice)")
-        out[name.strip()] = bounds
+                              f"parameter ({name} is given twice)")
+        out[name] = bounds
     return out
 
 

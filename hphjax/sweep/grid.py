@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hphjax.vehicle import params as params_lib
+from hphjax.vehicle.assignments import split_assignment
 from hphjax.vehicle.derived import rotor_parent
 from hphjax.vehicle.errors import ConfigError
 
@@ -64,10 +65,10 @@ MAX_AXIS_POINTS = 10_000_000
 
 def parse_axis(text: str) -> Axis:
     """``NAME=LO:HI:N`` (N points, ends included), ``NAME=V1,V2,...`` or ``NAME=V``."""
-    allowed = "allowed NAME=LO:HI:N, NAME=V1,V2,... or NAME=V"
-    if "=" not in text:
-        raise ConfigError(f"grid {text!r} is invalid: {allowed}")
-    name, spec = (s.strip() for s in text.split("=", 1))
+    form = "NAME=LO:HI:N, NAME=V1,V2,... or NAME=V"
+    allowed = f"allowed {form}"
+    name, spec = split_assignment(text, "grid", form)
+    spec = spec.strip()
     _split_name(name)
     try:
         if ":" in spec:

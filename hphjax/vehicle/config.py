@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from hphjax.vehicle import polars
+from hphjax.vehicle.assignments import parse_override
 from hphjax.vehicle.checks import MAX_ROTORS, _check, _finite, _short
 from hphjax.vehicle.derived import rotor_rpm
 from hphjax.vehicle.errors import ConfigError
@@ -237,21 +238,6 @@ def load_dict(preset: str | None = None, path: str | Path | None = None,
     if sets:
         data = apply_overrides(data, sets)
     return data
-
-
-def parse_override(text: str) -> tuple[list[str | int], Any]:
-    """``"rotors.0.pitch_deg=5.25"`` -> (["rotors", 0, "pitch_deg"], 5.25) (TOML value syntax)."""
-    if "=" not in text:
-        raise ConfigError(f"--set {text!r} is invalid: allowed path=value, e.g. sim.duration=20")
-    key, raw = text.split("=", 1)
-    try:
-        value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = raw  # bare string
-    except RecursionError:
-        raise ConfigError(f"--set {key.strip()}: value nested too deeply") from None
-    parts: list[str | int] = [int(p) if p.isdigit() else p for p in key.strip().split(".")]
-    return parts, value
 
 
 def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
