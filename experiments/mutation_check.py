@@ -150,8 +150,8 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/test_store.py", "tests/test_sweep.py")),
     Mutation(
         "config_rpm_bound", "hphjax/vehicle/validation.py",
-        "_check(_finite(pp.rpm) and 0 <= pp.rpm <= 2000,",
-        "_check(_finite(pp.rpm) and 0 < pp.rpm <= 2000,",
+        "ensure(_finite(pp.rpm) and 0 <= pp.rpm <= 2000,",
+        "ensure(_finite(pp.rpm) and 0 < pp.rpm <= 2000,",
         "config: powerplant.rpm = 0 (a drop test, rotors at rest) refused",
         ("tests/test_inputs.py", "tests/test_ground.py")),
     Mutation(

@@ -248,12 +248,14 @@ def test_lifted_identification_refuses_too_few_records_or_periods():
     u, y, _ = _periodic_records(rng, 4, 2, 2, 2, 2, R=4, P=4)
     opts = identification.IdentifyOptions(max_order=3, samples_per_period=4, hold=2,
                                           lifted=True)
-    with pytest.raises(ValueError, match="records - 1 >= "):
+    with pytest.raises(ValueError, match=r"^records=4 is invalid: allowed "
+                                         r">= \(q/hold\) m \+ 1 = 5 "):
         identification.identify_excited(u, y, DT / 4, opts)  # 4 records < 2 * 2 + 1
     u, y, _ = _periodic_records(rng, 4, 2, 2, 2, 2, R=6, P=2)
-    with pytest.raises(ValueError, match=">= 3 periods"):
+    with pytest.raises(ValueError, match=r"^periods=2 is invalid: allowed >= 3 per record"):
         identification.identify_excited(u, y, DT / 4, opts)
-    with pytest.raises(ValueError, match="must divide"):
+    with pytest.raises(ValueError, match=r"^hold=3 is invalid: allowed a divisor of "
+                                         r"samples_per_period=4"):
         identification.identify_excited(u, y, DT / 4, dataclasses.replace(opts, hold=3))
 
 

@@ -66,6 +66,7 @@ import numpy as np
 from hphjax.analysis import orbit
 from hphjax.model import hover as trim_lib
 from hphjax.model.design import Design
+from hphjax.vehicle.checks import ensure
 from hphjax.vehicle.derived import rotor_rpm
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.units import rpm_to_rad_s
@@ -125,9 +126,7 @@ class Excitation:
     def check(self, sim=None) -> None:
         """One-line `ConfigError` for an option outside its range (no compute)."""
         def need(ok, field, allowed):
-            if not ok:
-                raise ConfigError(f"excitation {field}={getattr(self, field)!r} is invalid: "
-                                  f"allowed {allowed}")
+            ensure(ok, f"excitation {field}", getattr(self, field), allowed)
 
         nr = None if sim is None else sim.index.n_rotors
         omegas = {"omega"} | ({f"omega{k}" for k in range(nr)} if nr else set())

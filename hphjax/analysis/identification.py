@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from hphjax.analysis import sysid
+from hphjax.vehicle.checks import ensure
 
 OUTPUT_NAMES = ["u", "v", "w", "x", "y", "z", "p", "q", "r"]
 
@@ -304,16 +305,14 @@ def identify_excited(u: jax.Array, y: jax.Array, dt: float,
     u, y, dt, w, finite = _prepare(u, y, dt, opts)
     R, S, _ = u.shape[-3:]
     l = y.shape[-1]
-    if R < 2:
-        raise ValueError(f"identify_excited needs >= 2 records for the held-out error, got {R}")
+    ensure(R >= 2, "records", R, ">= 2 (identify_excited's held-out error)")
     K = int(opts.max_order)
     i = opts.rows(l)
-    if K > l * (i - 1):
-        raise ValueError(f"max_order={K} exceeds l*(block_rows-1)={l * (i - 1)}")
+    ensure(K <= l * (i - 1), "max_order", K, f"<= l*(block_rows-1)={l * (i - 1)}")
     cols = (R - 1) * (S - 2 * i + 1)
-    if S < min_record_samples(R, u.shape[-1], l, opts):
-        raise ValueError(f"records too short: (R-1)*(S-2i+1)={cols} Hankel columns < "
-                         f"2i(m+l)={2 * i * (u.shape[-1] + l)} (R={R}, S={S}, i={i})")
+    ensure(S >= min_record_samples(R, u.shape[-1], l, opts), "record samples", S,
+           f"enough for (R-1)*(S-2i+1) >= 2i(m+l)={2 * i * (u.shape[-1] + l)} Hankel columns "
+           f"(records too short: {cols} columns; R={R}, i={i})")
     det = opts.detrend
     full, folds = _stage_factor(i, det, batched)(u, y)
     per = [_stage_order(n, i, K, det, float(dt), batched)(full, folds, u, y, w)
@@ -473,20 +472,17 @@ def lifted_inputs(opts: IdentifyOptions, m: int) -> int:
 
 def _identify_lifted(u, y, dt: float, opts: IdentifyOptions, batched: bool) -> dict:
     q, h = opts.samples_per_period, opts.hold_samples
-    if q % h:
-        raise ValueError(f"lifted identification: hold={h} must divide "
-                         f"samples_per_period={q}")
+    ensure(q % h == 0, "hold", h,
+           f"a divisor of samples_per_period={q} (lifted identification: hold must divide it)")
     u, y, _, w, finite = _prepare(u, y, dt, opts)
     R, S, m = u.shape[-3:]
     P, mL, pL = S // q, lifted_inputs(opts, m), q * y.shape[-1]
     K = int(opts.max_order)
-    if P < 3:
-        raise ValueError(f"lifted identification needs >= 3 periods per record, got {P}")
-    if R - 1 < mL:
-        raise ValueError(f"lifted identification needs records - 1 >= (q/hold) m = {mL} "
-                         f"(the held-out fits' least squares), got {R} records")
-    if K >= min(pL, (P - 2) * mL):
-        raise ValueError(f"max_order={K} must be < min(q l, (periods - 2)(q/hold) m) = "
-                         f"{min(pL, (P - 2) * mL)}")
+    ensure(P >= 3, "periods", P, ">= 3 per record (lifted identification)")
+    ensure(R - 1 >= mL, "records", R, f">= (q/hold) m + 1 = {mL + 1} (lifted identification: "
+           "the held-out fits' least squares)")
+    ensure(K < min(pL, (P - 2) * mL), "max_order", K,
+           f"< min(q l, (periods - 2)(q/hold) m) = {min(pL, (P - 2) * mL)} (lifted "
+           "identification)")
     zs, doms, errs, rads, valid, sv = _stage_lifted(K, q, h, batched)(u, y, w)
     return _select(zs, doms, errs, rads, valid, sv, finite, float(dt * q), opts)

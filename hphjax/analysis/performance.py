@@ -23,8 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from hphjax.model import aero, model
-from hphjax.vehicle.checks import SPEED_OF_SOUND
-from hphjax.vehicle.errors import ConfigError
+from hphjax.vehicle.checks import SPEED_OF_SOUND, ensure
 from hphjax.vehicle.schema import Vehicle
 from hphjax.vehicle.units import rad_s_to_rpm, rpm_to_rad_s
 
@@ -42,21 +41,17 @@ def hover_performance(v: Vehicle, rotor: int = 0, rpm: float | None = None,
       a flat dict: the values at the height (``thrust_N`` ... ``figure_of_merit``), the same
       rotor out of ground effect (``*_oge``), and the figure of merit explained (module doc).
     """
-    if not 0 <= rotor < v.n_rotors:
-        raise ConfigError(f"rotor={rotor} is invalid: allowed 0..{v.n_rotors - 1}")
-    if not (math.isfinite(height_ratio) and 0 < height_ratio <= 1000):
-        raise ConfigError(f"height_ratio={height_ratio} is invalid: allowed 0 < z/R <= 1000 "
-                          "(--height-ratio)")
-    if not (math.isfinite(climb) and -50 <= climb <= 50):
-        raise ConfigError(f"climb={climb} is invalid: allowed -50..50 m/s (--climb, the "
-                          "axial climb velocity)")
+    ensure(0 <= rotor < v.n_rotors, "rotor", rotor, f"0..{v.n_rotors - 1}")
+    ensure(math.isfinite(height_ratio) and 0 < height_ratio <= 1000, "height_ratio",
+           height_ratio, "0 < z/R <= 1000 (--height-ratio)")
+    ensure(math.isfinite(climb) and -50 <= climb <= 50, "climb", climb,
+           "-50..50 m/s (--climb, the axial climb velocity)")
     rpm = v.powerplant.rpm if rpm is None else rpm
     r = v.rotors[rotor]
     rpm_max = min(2000.0, rad_s_to_rpm(SPEED_OF_SOUND / r.radius))
-    if not (math.isfinite(rpm) and 0 < rpm <= rpm_max):
-        raise ConfigError(f"rpm={rpm} is invalid: allowed 0 < rpm <= {rpm_max:.4g} (a tip "
-                          f"speed below the speed of sound, {SPEED_OF_SOUND:g} m/s, for "
-                          f"rotors[{rotor}].radius={r.radius:g} m)")
+    ensure(math.isfinite(rpm) and 0 < rpm <= rpm_max, "rpm", rpm,
+           f"0 < rpm <= {rpm_max:.4g} (a tip speed below the speed of sound, "
+           f"{SPEED_OF_SOUND:g} m/s, for rotors[{rotor}].radius={r.radius:g} m)")
     b = model.build(v)
     props = aero.element_props(v, b.index)
     omega = rpm_to_rad_s(rpm)

@@ -26,6 +26,7 @@ import tomllib
 from pathlib import Path
 
 from hphjax.cli import add_vehicle_args, load_vehicle, progress, setup_jax
+from hphjax.vehicle.checks import ensure
 from hphjax.vehicle.errors import ConfigError
 
 
@@ -63,11 +64,11 @@ def _check_args(args) -> None:
     """Every mission flag checked before any file is written or anything is compiled."""
     for name in ("cockpit_below_hub", "prize_height", "prize_duration", "box"):
         val = getattr(args, name)
-        if val is not None and not (math.isfinite(val) and val >= 0):
-            raise ConfigError(f"--{name.replace('_', '-')}={val} is invalid: allowed >= 0")
-    if args.pilot_mass is not None and not (math.isfinite(args.pilot_mass)
-                                            and 0 <= args.pilot_mass <= 200):
-        raise ConfigError(f"--pilot-mass={args.pilot_mass} is invalid: allowed 0..200 kg")
+        if val is not None:
+            ensure(math.isfinite(val) and val >= 0, f"--{name.replace('_', '-')}", val, ">= 0")
+    if args.pilot_mass is not None:
+        ensure(math.isfinite(args.pilot_mass) and 0 <= args.pilot_mass <= 200, "--pilot-mass",
+               args.pilot_mass, "0..200 kg")
     for flag, val in (("--power-range", args.power_range), ("--tol", args.tol)):
         if val is not None and not args.find_power:
             shown = " ".join(f"{x:g}" for x in val) if isinstance(val, list | tuple) else f"{val:g}"

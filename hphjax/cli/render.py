@@ -249,9 +249,10 @@ MAX_WIDTH, MAX_HEIGHT = 1280, 960  # the offscreen buffer of `hphjax.model.model
 
 def _check_args(args) -> None:
     """Every numeric flag in its range (one-line `ConfigError`) before any work."""
+    from hphjax.vehicle.checks import ensure
+
     def need(flag: str, value, ok: bool, allowed: str) -> None:
-        if not ok:
-            raise ConfigError(f"{flag}={value!r} is invalid: allowed {allowed}")
+        ensure(ok, flag, value, allowed)
 
     def fin(x) -> bool:
         return isinstance(x, int | float) and math.isfinite(x)

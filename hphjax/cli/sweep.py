@@ -149,10 +149,7 @@ MAX_HOST_DEVICES = 1024
 def check_sweep_args(args) -> None:
     """One-line `ConfigError` for a layout / device / process flag out of range (no JAX)."""
     from hphjax.sweep import MIN_BATCH
-
-    def need(ok, flag, value, allowed):
-        if not ok:
-            raise ConfigError(f"{flag}={value} is invalid: allowed {allowed}")
+    from hphjax.vehicle.checks import ensure as need
 
     if args.batch is not None:
         need(args.batch >= MIN_BATCH, "--batch", args.batch, f">= {MIN_BATCH} cells per device")
@@ -169,7 +166,7 @@ def check_sweep_args(args) -> None:
     if args.coordinator is not None:
         host, _, port = args.coordinator.rpartition(":")
         need(bool(host.strip("[]").strip()) and port.isdigit() and 1 <= int(port) <= 65535,
-             "--coordinator", repr(args.coordinator), "HOST:PORT with a port 1..65535")
+             "--coordinator", args.coordinator, "HOST:PORT with a port 1..65535")
         n = args.num_processes
         need(n is not None and n >= 1, "--num-processes", n, ">= 1 with --coordinator")
         i = args.process_id

@@ -57,10 +57,10 @@ def _parse_bounds(items: list[str]) -> dict[str, tuple[float, float]]:
 
 def _check_flags(args) -> None:
     """Every numeric flag in its range (one-line `ConfigError`), before any compute."""
+    from hphjax.vehicle.checks import ensure
+
     def need(name: str, ok: bool, allowed: str) -> None:
-        if not ok:
-            flag = "--" + name.replace("_", "-")
-            raise ConfigError(f"{flag}={getattr(args, name)!r} is invalid: allowed {allowed}")
+        ensure(ok, "--" + name.replace("_", "-"), getattr(args, name), allowed)
 
     def fin(x) -> bool:
         return isinstance(x, int | float) and math.isfinite(x)

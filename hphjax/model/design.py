@@ -110,20 +110,6 @@ def _rider_default(v: Vehicle, dtype):
     return rider_lib.default_params(v, dtype)
 
 
-# Bounds used by sweeps and tuning: name -> (low, high), in the units of the named parameter.
-BOUNDS = {
-    "dihedral": (math.radians(-30), math.radians(30)),
-    "carrier_z": (-10.0, 10.0),
-    "pitch_scale": (0.1, 3.0),
-    "mass_scale": (0.1, 10.0),
-    "inertia_scale": (0.1, 10.0),
-    "omega_cmd": (0.0, 50.0),
-    "height": (-10.0, 1000.0),
-    "omega0": (0.0, 2000.0),
-    "stiffness_scale": (0.0, 100.0),
-}
-
-
 def apply(mx: mjx.Model, index: Index, design: Design) -> mjx.Model:
     """Write the design into the model: hub poses, mass properties, carrier COM and pose,
     blade spring stiffness.

@@ -10,7 +10,7 @@ import numpy as np
 
 from hphjax.analysis.excitation import Excitation
 from hphjax.analysis.identification import IdentifyOptions, lifted_inputs, min_record_samples
-from hphjax.vehicle.errors import ConfigError
+from hphjax.vehicle.checks import ensure
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,8 +128,7 @@ def check_analysis(a: Analysis, v=None) -> None:
     start height, against the ground, by `hphjax.sweep.validate`).
     """
     def need(ok: bool, field: str, allowed: str) -> None:
-        if not ok:
-            raise ConfigError(f"{field}={getattr(a, field)!r} is invalid: allowed {allowed}")
+        ensure(ok, field, getattr(a, field), allowed)
 
     need(_is_int(a.order) and 1 <= a.order <= 20, "order", "an integer 1..20")
     need(_is_num(a.t_start) and math.isfinite(a.t_start) and a.t_start >= 0, "t_start",

@@ -1,23 +1,32 @@
 """The building blocks of validation: one-line `ConfigError` checks that name the field and its
-allowed range, and the physical limits of the numeric fields."""
+allowed range (`ensure`, the one form every layer raises: ``<field>=<value> is invalid:
+allowed <range>``), and the physical limits of the numeric fields."""
 
 from __future__ import annotations
 
 import math
 from typing import Any
 
+import numpy as np
+
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.schema import Scalars
 
 
-def _check(cond: bool, path: str, value: Any, allowed: str) -> None:
+def ensure(cond: bool, path: str, value: Any, allowed: str) -> None:
+    """Raise `ConfigError` ``{path}={value!r} is invalid: allowed {allowed}`` unless ``cond``.
+
+    ``path`` names the field or flag (``rotors[0].radius``, ``--exc-records``, ``excitation
+    amplitude``), ``allowed`` its range in words (``0..10 m``, ``an integer >= 2``); the value
+    is shown as `repr` (numpy scalars as the Python number), cut to one short line.
+    """
     if not cond:
         raise ConfigError(f"{path}={_short(value)} is invalid: allowed {allowed}")
 
 
 def _short(value: Any) -> str:
-    """``repr(value)``, cut to one short line."""
-    text = repr(value)
+    """``repr(value)`` (a numpy scalar as its Python number), cut to one short line."""
+    text = repr(value.item() if isinstance(value, np.generic) else value)
     return text if len(text) <= 64 else text[:60] + " ..."
 
 
@@ -50,28 +59,28 @@ def _in(val: Any, path: str, lo: float, hi: float, unit: str = "", why: str = ""
     """``val`` a finite number in ``lo..hi`` (``lo < val`` with ``lo_open``)."""
     ok = _finite(val) and (lo < val if lo_open else lo <= val) and val <= hi
     rng = (f"{_fmt(lo)} < x <= {_fmt(hi)}" if lo_open else f"{_fmt(lo)}..{_fmt(hi)}")
-    _check(ok, path, val, rng + (f" {unit}" if unit else "") + (f" ({why})" if why else ""))
+    ensure(ok, path, val, rng + (f" {unit}" if unit else "") + (f" ({why})" if why else ""))
 
 
 def _int_in(val: Any, path: str, lo: int, hi: int, why: str = "") -> None:
     ok = isinstance(val, int) and not isinstance(val, bool) and lo <= val <= hi
-    _check(ok, path, val, f"an integer {lo}..{hi}" + (f" ({why})" if why else ""))
+    ensure(ok, path, val, f"an integer {lo}..{hi}" + (f" ({why})" if why else ""))
 
 
 def _inertia_ok(vals: Any, path: str, lo: float, hi: float) -> None:
     """Three principal moments in ``lo..hi`` kg m^2 obeying A + B >= C (a rigid body)."""
     ok = (isinstance(vals, tuple | list) and len(vals) == 3
           and all(_finite(x) and lo <= x <= hi for x in vals))
-    _check(ok, path, vals, f"three values {_fmt(lo)}..{_fmt(hi)} kg m^2")
+    ensure(ok, path, vals, f"three values {_fmt(lo)}..{_fmt(hi)} kg m^2")
     a, b, c = sorted(vals)
-    _check(a + b >= c, path, vals,
+    ensure(a + b >= c, path, vals,
            "principal moments of a rigid body: each at most the sum of the other two "
            "(A + B >= C)")
 
 
 def _per_element(value: Scalars, n: int, path: str) -> tuple[float, ...]:
     vals = (value,) if isinstance(value, int | float) else tuple(value)
-    _check(len(vals) in (1, n), path, list(vals), f"a scalar or exactly n_elements={n} values")
+    ensure(len(vals) in (1, n), path, list(vals), f"a scalar or exactly n_elements={n} values")
     for v in vals:
-        _check(_finite(v), path, v, "finite numbers")
+        ensure(_finite(v), path, v, "finite numbers")
     return vals * n if len(vals) == 1 else vals

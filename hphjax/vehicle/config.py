@@ -20,7 +20,7 @@ from typing import Any
 
 from hphjax.vehicle import polars
 from hphjax.vehicle.assignments import parse_override
-from hphjax.vehicle.checks import MAX_ROTORS, _check, _finite, _short
+from hphjax.vehicle.checks import MAX_ROTORS, _finite, _short, ensure
 from hphjax.vehicle.derived import rotor_rpm
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.schema import AirfoilTable, Rotor, Vehicle
@@ -140,7 +140,7 @@ def _named_polar(name: Any, path: str) -> dict[str, Any]:
     """``airfoil.polar``: the stored table's airfoil fields (`hphjax.vehicle.polars.airfoil_config`:
     ``table``, ``cl_alpha``, ``alpha0_deg``), or a one-line ConfigError naming ``path``."""
     stored = polars.names()
-    _check(isinstance(name, str) and name in stored, path, name,
+    ensure(isinstance(name, str) and name in stored, path, name,
            f"one of {', '.join(stored)} (stored tables in hphjax/data/polars; build others "
            "with python -m hphjax.vehicle.polars)")
     return polars.airfoil_config(name)
@@ -333,7 +333,7 @@ def check_floquet(v: Vehicle) -> None:
         rpm = rotor_rpm(v, i)
         path = f"rotors[{i}].rpm" if r.rpm is not None else "powerplant.rpm"
         lo = 60.0 / (r.n_blades * MAX_PERIOD_STEPS * v.sim.dt)
-        _check(_finite(rpm) and rpm >= lo, path, rpm,
+        ensure(_finite(rpm) and rpm >= lo, path, rpm,
                f">= {lo:.4g} RPM for the Floquet analysis (its period 2 pi/(Nb Omega) must "
                f"span at most {MAX_PERIOD_STEPS} steps of sim.dt={v.sim.dt:g} s; 0 RPM has "
                "no period)")

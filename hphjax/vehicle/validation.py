@@ -16,7 +16,6 @@ from hphjax.vehicle.checks import (
     MAX_ROTORS,
     MAX_SAMPLES,
     SPEED_OF_SOUND,
-    _check,
     _finite,
     _fmt,
     _in,
@@ -25,6 +24,7 @@ from hphjax.vehicle.checks import (
     _per_element,
     _short,
     _whole,
+    ensure,
 )
 from hphjax.vehicle.derived import (
     _inflow_angles_deg,
@@ -69,35 +69,35 @@ def _pitch_sources(g: Geometry) -> list[str]:
 
 def _check_geometry(g: Geometry, p: str, x0: float) -> None:
     """Validate the stations and law parameters of one rotor's geometry (path ``p``)."""
-    _check(g.interpolation in GEOMETRY_INTERPOLATION, f"{p}.interpolation", g.interpolation,
+    ensure(g.interpolation in GEOMETRY_INTERPOLATION, f"{p}.interpolation", g.interpolation,
            " | ".join(GEOMETRY_INTERPOLATION))
     xs = g.r
     lists = [n for n in STATION_RANGES if getattr(g, n)]
     if xs:
         ok = (2 <= len(xs) <= MAX_STATIONS and all(_finite(x) and 0 <= x <= 1 for x in xs)
               and all(b > a for a, b in zip(xs, xs[1:])))
-        _check(ok, f"{p}.r", list(xs), f"2..{MAX_STATIONS} increasing stations r/R in 0..1")
-        _check(xs[0] <= x0 and xs[-1] == 1.0, f"{p}.r", list(xs),
+        ensure(ok, f"{p}.r", list(xs), f"2..{MAX_STATIONS} increasing stations r/R in 0..1")
+        ensure(xs[0] <= x0 and xs[-1] == 1.0, f"{p}.r", list(xs),
                f"stations covering the blade from r/R <= root_cutout={x0:g} to 1 (no "
                "extrapolation)")
-        _check(bool(lists), f"{p}.r", list(xs), "stations with at least one of "
+        ensure(bool(lists), f"{p}.r", list(xs), "stations with at least one of "
                + ", ".join(f"geometry.{n}" for n in STATION_RANGES) + " given at them")
     for name in lists:
         vals = getattr(g, name)
-        _check(len(vals) == len(xs), f"{p}.{name}", list(vals),
+        ensure(len(vals) == len(xs), f"{p}.{name}", list(vals),
                f"as many values as {p}.r ({len(xs)} stations)")
         lo, hi, lo_open, unit = STATION_RANGES[name]
         ok = all(_finite(x) and (lo < x if lo_open else lo <= x) and (x < hi if name ==
                  "pitch_deg" else x <= hi) for x in vals)
         rng = f"{_fmt(lo)} < x <= {_fmt(hi)}" if lo_open else f"{_fmt(lo)}..{_fmt(hi)}"
-        _check(ok, f"{p}.{name}", list(vals), f"{rng} {unit}".rstrip())
+        ensure(ok, f"{p}.{name}", list(vals), f"{rng} {unit}".rstrip())
     if g.root_chord is not None:
         _in(g.root_chord, f"{p}.root_chord", 1e-3, 20.0, "m")
-        _check(not g.chord, f"{p}.root_chord", g.root_chord,
+        ensure(not g.chord, f"{p}.root_chord", g.root_chord,
                f"unset while {p}.chord gives the chord at stations (one of the two)")
     if g.taper_ratio is not None:
         _in(g.taper_ratio, f"{p}.taper_ratio", 0.01, 10.0, "(c_tip / c_root)")
-        _check(g.root_chord is not None, f"{p}.taper_ratio", g.taper_ratio,
+        ensure(g.root_chord is not None, f"{p}.taper_ratio", g.taper_ratio,
                f"together with {p}.root_chord (the chord at r = root_cutout R)")
     for name, lo, hi in (("pitch_75_deg", -90.0, 90.0), ("twist_deg", -90.0, 90.0),
                          ("pitch_tip_deg", -90.0, 90.0), ("target_cl", -3.0, 3.0)):
@@ -105,11 +105,11 @@ def _check_geometry(g: Geometry, p: str, x0: float) -> None:
         if val is not None:
             _in(val, f"{p}.{name}", lo, hi, "deg" if name.endswith("_deg") else "")
     if g.twist_deg is not None:
-        _check(g.pitch_75_deg is not None, f"{p}.twist_deg", g.twist_deg,
+        ensure(g.pitch_75_deg is not None, f"{p}.twist_deg", g.twist_deg,
                f"together with {p}.pitch_75_deg (the pitch at r = 0.75 R)")
     src = _pitch_sources(g)
     if len(src) > 1:
-        _check(False, f"{p}.{src[1]}", getattr(g, src[1]),
+        ensure(False, f"{p}.{src[1]}", getattr(g, src[1]),
                f"unset while {p}.{src[0]} gives the pitch (one of pitch_deg stations, "
                "pitch_75_deg/twist_deg, pitch_tip_deg, target_cl)")
 
@@ -125,7 +125,7 @@ def _resolve_rotor(v: Vehicle, i: int) -> Rotor:
     # sizes first, as in validate: everything below allocates per element
     _int_in(r.n_elements, f"{p}.n_elements", 1, MAX_ELEMENTS,
             "every element's BEMT is computed each step; results converge by ~20")
-    _check(_finite(r.root_cutout) and 0.0 <= r.root_cutout < 1.0, f"{p}.root_cutout",
+    ensure(_finite(r.root_cutout) and 0.0 <= r.root_cutout < 1.0, f"{p}.root_cutout",
            r.root_cutout, "0 <= x < 1")
     _in(r.radius, f"{p}.radius", 0.05, 50.0, "m")
     _int_in(r.n_blades, f"{p}.n_blades", 1, MAX_BLADES)
@@ -157,13 +157,13 @@ def _resolve_rotor(v: Vehicle, i: int) -> Rotor:
                                                  f"{p}.airfoil.cl_alpha")
         a0 = _per_element(r.airfoil.alpha0_deg, n, f"{p}.airfoil.alpha0_deg")
         for c, a, z in zip(chord, cla, a0):
-            _check(1e-3 <= c <= 20.0, f"{p}.chord", c, "1e-3..20 m")
-            _check(0 < a <= 20.0, f"{p}.airfoil.cl_alpha", a, "0 < x <= 20 1/rad")
-            _check(-20.0 <= z <= 20.0, f"{p}.airfoil.alpha0_deg", z,
+            ensure(1e-3 <= c <= 20.0, f"{p}.chord", c, "1e-3..20 m")
+            ensure(0 < a <= 20.0, f"{p}.airfoil.cl_alpha", a, "0 < x <= 20 1/rad")
+            ensure(-20.0 <= z <= 20.0, f"{p}.airfoil.alpha0_deg", z,
                    "-20..20 deg (zero-lift angle; cambered sections -8..0)")
         vax = design_axial_velocity(v, i)
         rpm = rotor_rpm(v, i)
-        _check(vax == 0.0 or (_finite(rpm) and rpm > 0) and _finite(vax), f"{p}.geometry.target_cl",
+        ensure(vax == 0.0 or (_finite(rpm) and rpm > 0) and _finite(vax), f"{p}.geometry.target_cl",
                g.target_cl, f"with a rotor speed > 0 (the design point's axial velocity "
                f"{vax:g} m/s needs Omega)")
         om = rpm_to_rad_s(rpm) if vax != 0.0 else 1.0
@@ -177,7 +177,7 @@ def _resolve_rotor(v: Vehicle, i: int) -> Rotor:
             theta = nxt
             if done:
                 break
-        _check(all(abs(t) < 90.0 for t in theta), f"{p}.geometry.target_cl", g.target_cl,
+        ensure(all(abs(t) < 90.0 for t in theta), f"{p}.geometry.target_cl", g.target_cl,
                "a target whose design pitch stays below 90 deg at every element")
         new["pitch_deg"] = tuple(theta)
     if af:
@@ -209,42 +209,42 @@ def _validate_rotor_extras(v: Vehicle, i: int) -> None:
     r = v.rotors[i]
     p = f"rotors[{i}]"
     n = r.n_elements
-    _check(r.blade in BLADE_MODELS, f"{p}.blade", r.blade, " | ".join(BLADE_MODELS))
-    _check(isinstance(r.driven, bool), f"{p}.driven", r.driven, "true or false")
+    ensure(r.blade in BLADE_MODELS, f"{p}.blade", r.blade, " | ".join(BLADE_MODELS))
+    ensure(isinstance(r.driven, bool), f"{p}.driven", r.driven, "true or false")
     if r.rpm is not None:
         _in(r.rpm, f"{p}.rpm", 0.0, 20000.0, "RPM")
     if r.design_axial_velocity is not None:
         _in(r.design_axial_velocity, f"{p}.design_axial_velocity", -500.0, 500.0, "m/s")
     h = r.hinge
-    _check(_finite(h.offset) and 0.0 <= h.offset < 1.0, f"{p}.hinge.offset", h.offset,
+    ensure(_finite(h.offset) and 0.0 <= h.offset < 1.0, f"{p}.hinge.offset", h.offset,
            "0 <= e/R < 1")
     if r.blade == "hinge":
         x_tip = element_r(r)[-1]
-        _check(h.offset < x_tip, f"{p}.hinge.offset", h.offset,
+        ensure(h.offset < x_tip, f"{p}.hinge.offset", h.offset,
                f"inboard of the outermost element centre, e/R < {x_tip:.4g}")
     for name, hi, unit in (("stiffness", 1e9, "N m/rad"), ("damping", 1e7, "N m s/rad")):
         _in(getattr(h, name), f"{p}.hinge.{name}", 0.0, hi, unit)
     el = r.elastic
     if r.blade == "elastic":
-        _check(el.flap or el.lag or el.feather, f"{p}.elastic.flap", el.flap,
+        ensure(el.flap or el.lag or el.feather, f"{p}.elastic.flap", el.flap,
                "at least one of elastic.flap, elastic.lag, elastic.feather true")
     for dof, prof in (("flap", "ei_flap"), ("lag", "ei_lag"), ("feather", "gj")):
         kname = f"{dof}_stiffness"
         kval, pval = getattr(el, kname), getattr(el, prof)
         if kval is not None:
             vals = _per_element(kval, n, f"{p}.elastic.{kname}")
-            _check(all(0 <= x <= 1e9 for x in vals), f"{p}.elastic.{kname}", kval,
+            ensure(all(0 <= x <= 1e9 for x in vals), f"{p}.elastic.{kname}", kval,
                    "0..1e+09 N m/rad")
         if pval is not None:
             vals = _per_element(pval, n, f"{p}.elastic.{prof}")
-            _check(all(0 < x <= 1e12 for x in vals), f"{p}.elastic.{prof}", pval,
+            ensure(all(0 < x <= 1e12 for x in vals), f"{p}.elastic.{prof}", pval,
                    "0 < x <= 1e+12 N m^2")
         dval = getattr(el, f"{dof}_damping")
         vals = _per_element(dval, n, f"{p}.elastic.{dof}_damping")
-        _check(all(0 <= x <= 1e7 for x in vals), f"{p}.elastic.{dof}_damping", dval,
+        ensure(all(0 <= x <= 1e7 for x in vals), f"{p}.elastic.{dof}_damping", dval,
                "0..1e+07 N m s/rad")
         if r.blade == "elastic" and getattr(el, dof):
-            _check((kval is None) != (pval is None), f"{p}.elastic.{kname}", kval,
+            ensure((kval is None) != (pval is None), f"{p}.elastic.{kname}", kval,
                    f"exactly one of elastic.{kname} (per joint) or elastic.{prof} "
                    "(per element) while elastic." + dof + " = true")
     # checked even while unused (mount = "carrier"): no nonsense is stored silently
@@ -254,17 +254,17 @@ def _validate_rotor_extras(v: Vehicle, i: int) -> None:
         return
     k = rotor_parent(v, i)
     names = [x.name for x in v.rotors]
-    _check(k >= 0, f"{p}.mount", r.mount,
+    ensure(k >= 0, f"{p}.mount", r.mount,
            "carrier or the name of exactly one other rotor (" + ", ".join(names) + ")")
     parent = v.rotors[k]
-    _check(parent.mount == "carrier", f"{p}.mount", r.mount,
+    ensure(parent.mount == "carrier", f"{p}.mount", r.mount,
            "a rotor that is itself mounted on the carrier (one level of nesting)")
-    _check(isinstance(r.mount_blade, int) and 0 <= r.mount_blade < parent.n_blades,
+    ensure(isinstance(r.mount_blade, int) and 0 <= r.mount_blade < parent.n_blades,
            f"{p}.mount_blade", r.mount_blade, f"0..{parent.n_blades - 1}")
     lo = parent.hinge.offset if parent.blade == "hinge" else 0.0
-    _check(_finite(r.mount_r) and lo < r.mount_r <= 1.5, f"{p}.mount_r", r.mount_r,
+    ensure(_finite(r.mount_r) and lo < r.mount_r <= 1.5, f"{p}.mount_r", r.mount_r,
            f"{lo} < r/R <= 1.5 of the parent rotor")
-    _check(r.dihedral_deg == 0.0, f"{p}.dihedral_deg", r.dihedral_deg,
+    ensure(r.dihedral_deg == 0.0, f"{p}.dihedral_deg", r.dihedral_deg,
            "0 for a rotor mounted on a blade")
 
 
@@ -292,7 +292,7 @@ def _check_overlap(v: Vehicle) -> None:
             what = (f"rotors[{j}] ({rj.name}) and rotors[{i}] ({ri.name}): discs overlap in "
                     f"plan, hub distance {dist:.4g} m < R{i} + R{j} = "
                     f"{ri.radius + rj.radius:.4g} m")
-            _check(v.aero.allow_overlap, f"rotors[{j}].position", rj.position,
+            ensure(v.aero.allow_overlap, f"rotors[{j}].position", rj.position,
                    f"a hub at least R{i} + R{j} = {ri.radius + rj.radius:.4g} m in plan from "
                    f"rotors[{i}]'s ({rj.name}'s disc overlaps {ri.name}'s; the model has no "
                    "rotor-rotor interference; aero.allow_overlap = true accepts it with a "
@@ -313,39 +313,39 @@ def _label_ok(name: Any) -> bool:
 def validate(v: Vehicle) -> Vehicle:
     """Check every field; raise `ConfigError` naming the first bad one. Returns ``v`` with its
     blade geometry resolved onto the elements (`resolve_geometry`; ``v`` itself without one)."""
-    _check(_label_ok(v.name), "name", v.name, LABEL_RULE)
-    _check(1 <= len(v.rotors) <= MAX_ROTORS, "rotors", len(v.rotors),
+    ensure(_label_ok(v.name), "name", v.name, LABEL_RULE)
+    ensure(1 <= len(v.rotors) <= MAX_ROTORS, "rotors", len(v.rotors),
            f"1..{MAX_ROTORS} rotors")
     v = resolve_geometry(v)
     total = 0
     for i, r in enumerate(v.rotors):
         p = f"rotors[{i}]"
-        _check(_label_ok(r.name), f"{p}.name", r.name, LABEL_RULE)
+        ensure(_label_ok(r.name), f"{p}.name", r.name, LABEL_RULE)
         # sizes first: everything below allocates per element
         _int_in(r.n_elements, f"{p}.n_elements", 1, MAX_ELEMENTS,
                 "every element's BEMT is computed each step; results converge by ~20")
         _int_in(r.n_blades, f"{p}.n_blades", 1, MAX_BLADES,
                 "each blade is a body of the multi-body model")
         total += r.n_elements * r.n_blades
-        _check(total <= MAX_ELEMENTS_TOTAL, f"{p}.n_elements", r.n_elements,
+        ensure(total <= MAX_ELEMENTS_TOTAL, f"{p}.n_elements", r.n_elements,
                f"at most {MAX_ELEMENTS_TOTAL} blade elements in the whole vehicle "
                f"(n_blades x n_elements summed over rotors; {total} up to rotor {i})")
         _in(r.radius, f"{p}.radius", 0.05, 50.0, "m",
             "the largest helicopter rotors are 17 m; human-powered ones up to 20 m")
-        _check(r.spin in (1, -1) and not isinstance(r.spin, bool), f"{p}.spin", r.spin,
+        ensure(r.spin in (1, -1) and not isinstance(r.spin, bool), f"{p}.spin", r.spin,
                "+1 or -1")
-        _check(_finite(r.root_cutout) and 0.0 <= r.root_cutout < 1.0, f"{p}.root_cutout",
+        ensure(_finite(r.root_cutout) and 0.0 <= r.root_cutout < 1.0, f"{p}.root_cutout",
                r.root_cutout, "0 <= x < 1")
-        _check(len(r.position) == 3 and all(_finite(x) and abs(x) <= 100 for x in r.position),
+        ensure(len(r.position) == 3 and all(_finite(x) and abs(x) <= 100 for x in r.position),
                f"{p}.position", r.position, "three numbers -100..100 m")
-        _check(_finite(r.dihedral_deg) and abs(r.dihedral_deg) <= 45, f"{p}.dihedral_deg",
+        ensure(_finite(r.dihedral_deg) and abs(r.dihedral_deg) <= 45, f"{p}.dihedral_deg",
                r.dihedral_deg, "-45..45 deg")
         _in(r.hub_mass, f"{p}.hub_mass", 1e-3, 1e3, "kg")
         n = r.n_elements
         for name, lo, hi, unit in (("chord", 1e-3, 20.0, "m"),
                                    ("element_mass", 1e-4, 1e3, "kg")):
             vals = _per_element(getattr(r, name), n, f"{p}.{name}")
-            _check(all(lo <= x <= hi for x in vals), f"{p}.{name}", getattr(r, name),
+            ensure(all(lo <= x <= hi for x in vals), f"{p}.{name}", getattr(r, name),
                    f"{_fmt(lo)}..{_fmt(hi)} {unit}")
         pitch = _per_element(r.pitch_deg, n, f"{p}.pitch_deg")
         af = r.airfoil
@@ -356,22 +356,22 @@ def validate(v: Vehicle) -> Vehicle:
                  False)):
             vals = _per_element(getattr(af, name), n, f"{p}.airfoil.{name}")
             rng = f"{_fmt(lo)} < x <= {_fmt(hi)}" if lo_open else f"{_fmt(lo)}..{_fmt(hi)}"
-            _check(all((lo < x if lo_open else lo <= x) and x <= hi for x in vals),
+            ensure(all((lo < x if lo_open else lo <= x) and x <= hi for x in vals),
                    f"{p}.airfoil.{name}", getattr(af, name), f"{rng} {unit}".rstrip())
         _in(af.cl_max, f"{p}.airfoil.cl_max", 0.0, 100.0, lo_open=True,
             why="real sections stay below 5; a large value turns stall off")
         _in(af.cd90, f"{p}.airfoil.cd90", 0.0, 3.0, why="a flat plate broadside: 1.98")
         for s, name in ((r.mass_scale, "mass_scale"), (r.inertia_scale, "inertia_scale"),
                         (r.pitch_scale, "pitch_scale")):
-            _check(_finite(s) and 0.1 <= s <= 10, f"{p}.{name}", s, "0.1..10")
+            ensure(_finite(s) and 0.1 <= s <= 10, f"{p}.{name}", s, "0.1..10")
         eff = [x * r.pitch_scale for x in pitch]
         for x in eff:
-            _check(abs(x) < 90.0, f"{p}.pitch_deg", x, "|pitch| < 90 deg")
+            ensure(abs(x) < 90.0, f"{p}.pitch_deg", x, "|pitch| < 90 deg")
         _validate_rotor_extras(v, i)
         rpm = rotor_rpm(v, i)
         if _finite(rpm) and _finite(r.radius):
             rpm_max = rad_s_to_rpm(SPEED_OF_SOUND / r.radius)
-            _check(rpm <= rpm_max, f"{p}.rpm" if r.rpm is not None else "powerplant.rpm", rpm,
+            ensure(rpm <= rpm_max, f"{p}.rpm" if r.rpm is not None else "powerplant.rpm", rpm,
                    f"<= {rpm_max:.4g} RPM for {p}.radius={r.radius:g} m: a tip speed Omega R "
                    f"below the speed of sound, {SPEED_OF_SOUND:g} m/s (the BEMT here is "
                    "incompressible)")
@@ -391,81 +391,81 @@ def validate(v: Vehicle) -> Vehicle:
                 lim = stall_angle_deg(af, j)
                 zl = f" - alpha0 {a0[j]:.2f} deg" if a0[j] != 0.0 else ""
                 if v_ax == 0.0 and not twisted:
-                    _check(abs(x - a0[j]) < lim, f"{p}.pitch_deg", x,
+                    ensure(abs(x - a0[j]) < lim, f"{p}.pitch_deg", x,
                            f"|pitch{zl}| below the stall angle cl_max/cl_alpha = {lim:.2f} deg")
                 else:
-                    _check(abs(x - phi[j] - a0[j]) < lim, f"{p}.pitch_deg[{j}]", x,
+                    ensure(abs(x - phi[j] - a0[j]) < lim, f"{p}.pitch_deg[{j}]", x,
                            f"|pitch - inflow angle {phi[j]:.2f} deg{zl}| (the effective angle "
                            f"of attack) below the stall angle cl_max/cl_alpha = {lim:.2f} "
                            f"deg{at}")
         else:
             t = af.table
-            _check(len(t.alpha_deg) >= 2 and list(t.alpha_deg) == sorted(t.alpha_deg),
+            ensure(len(t.alpha_deg) >= 2 and list(t.alpha_deg) == sorted(t.alpha_deg),
                    f"{p}.airfoil.table.alpha_deg", t.alpha_deg, "at least 2 increasing angles")
-            _check(all(_finite(x) and abs(x) <= 180 for x in t.alpha_deg),
+            ensure(all(_finite(x) and abs(x) <= 180 for x in t.alpha_deg),
                    f"{p}.airfoil.table.alpha_deg", t.alpha_deg, "angles -180..180 deg")
-            _check(len(t.reynolds) >= 1 and list(t.reynolds) == sorted(t.reynolds),
+            ensure(len(t.reynolds) >= 1 and list(t.reynolds) == sorted(t.reynolds),
                    f"{p}.airfoil.table.reynolds", t.reynolds, "increasing Reynolds numbers")
-            _check(all(_finite(x) and 0 < x <= 1e9 for x in t.reynolds),
+            ensure(all(_finite(x) and 0 < x <= 1e9 for x in t.reynolds),
                    f"{p}.airfoil.table.reynolds", t.reynolds, "Reynolds numbers 0 < Re <= 1e9")
             for name in ("cl", "cd"):
                 tab = getattr(t, name)
                 ok = len(tab) == len(t.reynolds) and all(len(row) == len(t.alpha_deg)
                                                           for row in tab)
-                _check(ok, f"{p}.airfoil.table.{name}", f"{len(tab)} rows",
+                ensure(ok, f"{p}.airfoil.table.{name}", f"{len(tab)} rows",
                        f"{len(t.reynolds)} rows of {len(t.alpha_deg)} values")
                 lo = -10.0 if name == "cl" else 0.0
-                _check(all(_finite(x) and lo <= x <= 10 for row in tab for x in row),
+                ensure(all(_finite(x) and lo <= x <= 10 for row in tab for x in row),
                        f"{p}.airfoil.table.{name}", "a value", f"numbers {_fmt(lo)}..10")
             for j, x in enumerate(eff):
                 a = x - phi[j]
-                _check(t.alpha_deg[0] <= a <= t.alpha_deg[-1], f"{p}.pitch_deg", x,
+                ensure(t.alpha_deg[0] <= a <= t.alpha_deg[-1], f"{p}.pitch_deg", x,
                        f"pitch - inflow angle ({a:.2f} deg) inside the airfoil table "
                        f"{t.alpha_deg[0]}..{t.alpha_deg[-1]} deg{at}")
         if r.element_inertia is not None:
             _inertia_ok(r.element_inertia, f"{p}.element_inertia", 1e-9, 1e4)
     c = v.carrier
     _in(c.mass, "carrier.mass", 1e-3, 1e4, "kg")
-    _check(isinstance(c.fixed, bool), "carrier.fixed", c.fixed, "true or false")
-    _check(_finite(c.com_z) and abs(c.com_z) <= 20, "carrier.com_z", c.com_z, "-20..20 m")
+    ensure(isinstance(c.fixed, bool), "carrier.fixed", c.fixed, "true or false")
+    ensure(_finite(c.com_z) and abs(c.com_z) <= 20, "carrier.com_z", c.com_z, "-20..20 m")
     if c.inertia is not None:
         _inertia_ok(c.inertia, "carrier.inertia", 1e-6, 1e6)
     pp = v.powerplant
-    _check(_finite(pp.rpm) and 0 <= pp.rpm <= 2000, "powerplant.rpm", pp.rpm, "0..2000 RPM")
+    ensure(_finite(pp.rpm) and 0 <= pp.rpm <= 2000, "powerplant.rpm", pp.rpm, "0..2000 RPM")
     for name, unit in (("kp", "N m s/rad"), ("ki", "N m/rad"), ("kd", "N m s^2/rad")):
         _in(getattr(pp, name), f"powerplant.{name}", 0.0, 1e6, unit)
     if pp.torque_limit is not None:
         _in(pp.torque_limit, "powerplant.torque_limit", 0.0, 1e6, "N m", lo_open=True)
     a = v.aero
-    _check(a.inflow in INFLOW_MODELS, "aero.inflow", a.inflow, " | ".join(INFLOW_MODELS))
-    _check(a.ground_effect in GROUND_EFFECT_MODELS, "aero.ground_effect", a.ground_effect,
+    ensure(a.inflow in INFLOW_MODELS, "aero.inflow", a.inflow, " | ".join(INFLOW_MODELS))
+    ensure(a.ground_effect in GROUND_EFFECT_MODELS, "aero.ground_effect", a.ground_effect,
            " | ".join(GROUND_EFFECT_MODELS))
     _in(a.ge_cb_floor, "aero.ge_cb_floor", 0.0, 1.0, lo_open=True,
         why="the floor of the cheeseman_bennett kG")
-    _check(isinstance(a.allow_overlap, bool), "aero.allow_overlap", a.allow_overlap,
+    ensure(isinstance(a.allow_overlap, bool), "aero.allow_overlap", a.allow_overlap,
            "true or false")
     _check_overlap(v)
-    _check(a.ground_effect_mode in ("scale_inflow", "momentum"), "aero.ground_effect_mode",
+    ensure(a.ground_effect_mode in ("scale_inflow", "momentum"), "aero.ground_effect_mode",
            a.ground_effect_mode, "scale_inflow | momentum")
-    _check(isinstance(a.iterations, int) and 1 <= a.iterations <= 200, "aero.iterations",
+    ensure(isinstance(a.iterations, int) and 1 <= a.iterations <= 200, "aero.iterations",
            a.iterations, "an integer 1..200")
     _in(a.ge_min_height_ratio, "aero.ge_min_height_ratio", 0.0, 1.0, lo_open=True)
     zr, kg = a.ge_z_over_r, a.ge_kg
-    _check(len(zr) <= 1000 and all(_finite(x) and 0 <= x <= 100 for x in zr),
+    ensure(len(zr) <= 1000 and all(_finite(x) and 0 <= x <= 100 for x in zr),
            "aero.ge_z_over_r", zr, "at most 1000 values 0..100 (z/R)")
-    _check(len(kg) <= 1000 and all(_finite(x) and 0 < x <= 1.5 for x in kg), "aero.ge_kg", kg,
+    ensure(len(kg) <= 1000 and all(_finite(x) and 0 < x <= 1.5 for x in kg), "aero.ge_kg", kg,
            "at most 1000 values 0 < kG <= 1.5")
     if a.ground_effect == "table":
-        _check(len(zr) >= 2 and len(zr) == len(kg) and list(zr) == sorted(zr),
+        ensure(len(zr) >= 2 and len(zr) == len(kg) and list(zr) == sorted(zr),
                "aero.ge_z_over_r", zr, "at least 2 increasing values, as many as aero.ge_kg")
     gr = v.ground
     for name, hi, unit in (("stiffness", 1e9, "N/m"), ("damping", 1e7, "N s/m"),
                            ("friction", 10.0, "")):
         _in(getattr(gr, name), f"ground.{name}", 0.0, hi, unit)
     if gr.enabled:
-        _check(_finite(gr.stiffness) and gr.stiffness > 0, "ground.stiffness", gr.stiffness,
+        ensure(_finite(gr.stiffness) and gr.stiffness > 0, "ground.stiffness", gr.stiffness,
                "> 0 N/m while ground.enabled")
-    _check(_finite(gr.smoothing) and 1e-6 <= gr.smoothing <= 1.0, "ground.smoothing",
+    ensure(_finite(gr.smoothing) and 1e-6 <= gr.smoothing <= 1.0, "ground.smoothing",
            gr.smoothing, "1e-6..1 m")
     e = v.env
     _in(e.rho, "env.rho", 0.0, 100.0, "kg/m^3", "sea-level air 1.225; Venus's surface 65",
@@ -475,43 +475,43 @@ def validate(v: Vehicle) -> Vehicle:
     if e.dynamic_viscosity is not None:
         _in(e.dynamic_viscosity, "env.dynamic_viscosity", 1e-8, 10.0, "Pa s", "air 1.8e-5")
         nu = e.dynamic_viscosity / e.rho  # (V1)
-        _check(e.nu in (Environment().nu, nu), "env.dynamic_viscosity", e.dynamic_viscosity,
+        ensure(e.nu in (Environment().nu, nu), "env.dynamic_viscosity", e.dynamic_viscosity,
                f"unset while env.nu={e.nu:g} m^2/s is given (one of env.nu, kinematic, or "
                "env.dynamic_viscosity, dynamic)")
-        _check(1e-8 <= nu <= 1.0, "env.dynamic_viscosity", e.dynamic_viscosity,
+        ensure(1e-8 <= nu <= 1.0, "env.dynamic_viscosity", e.dynamic_viscosity,
                f"a value giving nu = mu / env.rho in 1e-8..1 m^2/s (here {nu:.4g})")
         v = dataclasses.replace(v, env=dataclasses.replace(e, nu=nu))
     _in(e.ground_z, "env.ground_z", -1e4, 1e4, "m")
     s = v.sim
-    _check(_finite(s.dt) and 1e-5 <= s.dt <= 0.05, "sim.dt", s.dt, "1e-5..0.05 s")
-    _check(s.integrator in ("euler", "rk4"), "sim.integrator", s.integrator, "euler | rk4")
-    _check(_finite(s.duration) and s.dt <= s.duration <= 3600, "sim.duration", s.duration,
+    ensure(_finite(s.dt) and 1e-5 <= s.dt <= 0.05, "sim.dt", s.dt, "1e-5..0.05 s")
+    ensure(s.integrator in ("euler", "rk4"), "sim.integrator", s.integrator, "euler | rk4")
+    ensure(_finite(s.duration) and s.dt <= s.duration <= 3600, "sim.duration", s.duration,
            "dt..3600 s")
-    _check(_finite(s.sample_dt) and s.dt <= s.sample_dt <= s.duration, "sim.sample_dt",
+    ensure(_finite(s.sample_dt) and s.dt <= s.sample_dt <= s.duration, "sim.sample_dt",
            s.sample_dt, "dt..duration s")
-    _check(s.duration / s.sample_dt <= MAX_SAMPLES, "sim.sample_dt", s.sample_dt,
+    ensure(s.duration / s.sample_dt <= MAX_SAMPLES, "sim.sample_dt", s.sample_dt,
            f"at least sim.duration / {MAX_SAMPLES} = {s.duration / MAX_SAMPLES:g} s (the "
            "sampled trajectory is held in memory)")
     # the rollout samples every `sample_every` steps: both ratios whole numbers
     per_sample = s.sample_dt / s.dt
-    _check(_whole(per_sample), "sim.dt", s.dt,
+    ensure(_whole(per_sample), "sim.dt", s.dt,
            f"a divisor of sim.sample_dt={_fmt(s.sample_dt)} s (here sample_dt / dt = "
            f"{per_sample:.6g}, not a whole number)")
     samples = s.duration / s.sample_dt
-    _check(_whole(samples), "sim.duration", s.duration,
+    ensure(_whole(samples), "sim.duration", s.duration,
            f"a multiple of sim.sample_dt={_fmt(s.sample_dt)} s (here {samples:.6g} samples, "
            "not a whole number)")
     ini = v.initial
-    _check(_finite(ini.height) and -10 <= ini.height <= 1000, "initial.height", ini.height,
+    ensure(_finite(ini.height) and -10 <= ini.height <= 1000, "initial.height", ini.height,
            "-10..1000 m")
     for name in ("roll_deg", "pitch_deg", "yaw_deg"):
         val = getattr(ini, name)
-        _check(_finite(val) and abs(val) <= 90, f"initial.{name}", val, "-90..90 deg")
+        ensure(_finite(val) and abs(val) <= 90, f"initial.{name}", val, "-90..90 deg")
     for name, hi, unit in (("velocity", 100.0, "m/s"), ("rates", 100.0, "rad/s")):
         val = getattr(ini, name)
-        _check(len(val) == 3 and all(_finite(x) and abs(x) <= hi for x in val),
+        ensure(len(val) == 3 and all(_finite(x) and abs(x) <= hi for x in val),
                f"initial.{name}", val, f"three numbers -{_fmt(hi)}..{_fmt(hi)} {unit}")
-    _check(_finite(ini.rotor_speed_fraction) and 0.0 <= ini.rotor_speed_fraction <= 2.0,
+    ensure(_finite(ini.rotor_speed_fraction) and 0.0 <= ini.rotor_speed_fraction <= 2.0,
            "initial.rotor_speed_fraction", ini.rotor_speed_fraction, "0..2")
     _validate_rider(v)
     return v
@@ -519,48 +519,48 @@ def validate(v: Vehicle) -> Vehicle:
 
 def _validate_rider(v: Vehicle) -> None:
     """``powerplant.mode`` and the ``[rider]`` / ``[pilot]`` sections."""
-    _check(v.powerplant.mode in ("pid", "rider"), "powerplant.mode", v.powerplant.mode,
+    ensure(v.powerplant.mode in ("pid", "rider"), "powerplant.mode", v.powerplant.mode,
            "pid | rider")
     r, p = v.rider, v.pilot
-    _check(r.dataset in POWER_DATASETS, "rider.dataset", r.dataset, " | ".join(POWER_DATASETS))
+    ensure(r.dataset in POWER_DATASETS, "rider.dataset", r.dataset, " | ".join(POWER_DATASETS))
     for name, lo, hi, unit in (("power_60s", 50, 3000, "W"), ("peak_power", 100, 5000, "W"),
                                ("gear_ratio", 1e-3, 100, "")):
         val = getattr(r, name)
         if val is not None:
-            _check(_finite(val) and lo <= val <= hi, f"rider.{name}", val, f"{lo}..{hi} {unit}")
+            ensure(_finite(val) and lo <= val <= hi, f"rider.{name}", val, f"{lo}..{hi} {unit}")
     for name, lo, hi, unit in (("cadence_max_rpm", 30, 1000, "RPM"),
                                ("cadence_rpm", 10, 500, "RPM"), ("efficiency", 0.1, 1.0, ""),
                                ("crank_inertia", 1e-3, 1e3, "kg m^2")):
         val = getattr(r, name)
-        _check(_finite(val) and lo <= val <= hi, f"rider.{name}", val, f"{lo}..{hi} {unit}")
-    _check(r.cadence_rpm < r.cadence_max_rpm, "rider.cadence_rpm", r.cadence_rpm,
+        ensure(_finite(val) and lo <= val <= hi, f"rider.{name}", val, f"{lo}..{hi} {unit}")
+    ensure(r.cadence_rpm < r.cadence_max_rpm, "rider.cadence_rpm", r.cadence_rpm,
            f"below rider.cadence_max_rpm={r.cadence_max_rpm}")
     if r.mass is not None:
-        _check(_finite(r.mass) and 0 <= r.mass <= 200, "rider.mass", r.mass,
+        ensure(_finite(r.mass) and 0 <= r.mass <= 200, "rider.mass", r.mass,
                "0..200 kg (0: nobody aboard beyond carrier.mass)")
     if r.position is not None:
-        _check(len(r.position) == 3 and all(_finite(x) and abs(x) <= 50 for x in r.position),
+        ensure(len(r.position) == 3 and all(_finite(x) and abs(x) <= 50 for x in r.position),
                "rider.position", r.position, "three numbers -50..50 m (carrier frame)")
     if r.inertia is not None:
         _inertia_ok(r.inertia, "rider.inertia", 1e-3, 1e3)
-    _check(len(r.cg_offset) == 2 and all(_finite(x) and abs(x) <= 2 for x in r.cg_offset),
+    ensure(len(r.cg_offset) == 2 and all(_finite(x) and abs(x) <= 2 for x in r.cg_offset),
            "rider.cg_offset", r.cg_offset, "two numbers -2..2 m (x, y in the carrier frame)")
     rec = v.record
     for name in ("flight_time", "max_height", "drift", "pilot_power", "rotor_rpm"):
         val = getattr(rec, name)
         if val is not None:
-            _check(_finite(val) and 0 <= val <= 1e5, f"record.{name}", val, "0..1e5")
-    _check(p.law in PILOT_LAWS, "pilot.law", p.law, " | ".join(PILOT_LAWS))
+            ensure(_finite(val) and 0 <= val <= 1e5, f"record.{name}", val, "0..1e5")
+    ensure(p.law in PILOT_LAWS, "pilot.law", p.law, " | ".join(PILOT_LAWS))
     for name, lo, hi, unit in (("climb_power", 0, 5000, "W"), ("climb_time", 0, 3600, "s"),
                                ("hold_power", 0, 5000, "W"), ("target_height", 0, 100, "m"),
                                ("kp", 0, 1e5, "W/m"), ("ki", 0, 1e5, "W/(m s)"),
                                ("feedforward", 0, 5000, "W"), ("reaction_delay", 0, 2, "s"),
                                ("rate_limit", 1, 1e6, "W/s")):
         val = getattr(p, name)
-        _check(_finite(val) and lo <= val <= hi, f"pilot.{name}", val, f"{lo}..{hi} {unit}")
+        ensure(_finite(val) and lo <= val <= hi, f"pilot.{name}", val, f"{lo}..{hi} {unit}")
     if v.powerplant.mode == "rider":
-        _check(v.sim.integrator == "euler", "sim.integrator", v.sim.integrator,
+        ensure(v.sim.integrator == "euler", "sim.integrator", v.sim.integrator,
                "euler with powerplant.mode = \"rider\" (the drivetrain constraint is exact "
                "for a step that holds the accelerations)")
-        _check(any(x.driven for x in v.rotors), "rotors", "no driven rotor",
+        ensure(any(x.driven for x in v.rotors), "rotors", "no driven rotor",
                "at least one driven rotor with powerplant.mode = \"rider\"")
