@@ -21,6 +21,11 @@ Parameters: `PARAMETERS`, `parse_params`,
 Design: `sensitivity`, `tune`, `Constraints`. Errors: `ConfigError`. Scripts: `configure`
 (precision and the persistent compilation cache, as the CLI), `ProgressBar` (sweep progress).
 
+Messages: the library's warnings (a base file's rotors replaced, overlapping discs, an
+ignored device split) go to `logging`, on loggers under ``hphjax`` (one per module); Python
+shows warnings on stderr unless the program configures logging itself, and the CLI prints
+them there with its ``hphjax: warning:`` prefix.
+
 Precision: the first use of this API turns on JAX's float64 (``jax_enable_x64``), as the
 CLI does, so that Python and CLI give the same numbers (orbit residuals of 1e-12,
 identification and eigenvalue derivatives need it). Set ``HPHJAX_FLOAT32=1`` before to keep

@@ -7,6 +7,7 @@ rotors; user errors give one line naming the field (also through the CLI, exit c
 """
 
 import dataclasses
+import logging
 import math
 import re
 import subprocess
@@ -390,9 +391,10 @@ def test_viscosity_dynamic_or_kinematic_not_both():
     assert config.load("gamera").env.nu == 1.5236e-5  # the kinematic default, unchanged
 
 
-def test_overlapping_discs_refused_unless_allowed(capsys):
+def test_overlapping_discs_refused_unless_allowed(caplog):
     """Rotor discs overlapping in plan (hub distance < R_i + R_j) are refused in one line;
-    aero.allow_overlap = true accepts them with a warning (no rotor-rotor interference)."""
+    aero.allow_overlap = true accepts them with a warning (no rotor-rotor interference) on
+    the validation module's logger."""
     # Gamera's neighbours are 13.788 m apart: R = 6.9 makes 13.8 > 13.788
     with pytest.raises(ConfigError, match=r"^rotors\[1\]\.position=\(-6\.894, 6\.894, 0\.0\) "
                                           r"is invalid: allowed a hub at least R0 \+ R1 = 13\.8 m "
@@ -400,10 +402,13 @@ def test_overlapping_discs_refused_unless_allowed(capsys):
                                           r"interference; aero\.allow_overlap = true"):
         config.load("gamera", overrides=["rotors.all.radius=6.9"])
     config.load("gamera", overrides=["rotors.all.radius=6.89"])  # 13.78 < 13.788: fine
-    capsys.readouterr()
+    caplog.clear()
     config.load("gamera", overrides=["rotors.all.radius=6.9", "aero.allow_overlap=true"])
-    err = capsys.readouterr().err
-    assert "discs overlap in plan" in err and "no rotor-rotor interference" in err
+    warned = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING
+              and r.name == "hphjax.vehicle.validation"]
+    assert len(warned) == 4  # each neighbouring pair of the square, once
+    assert all("discs overlap in plan" in w and "no rotor-rotor interference" in w
+               for w in warned)
     # the coaxial preset (one axis) opts in explicitly; refused without the flag
     assert config.load("coaxial").aero.allow_overlap is True
     with pytest.raises(ConfigError, match=r"^rotors\[1\]\.position=.*hub distance|"

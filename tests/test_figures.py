@@ -5,6 +5,7 @@ zoom; colour bars labelled over their range. Synthetic numpy inputs, plus one
 ``shapes.TINY`` run through the CLI."""
 
 import json
+import logging
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -246,16 +247,26 @@ def test_presets_listed_with_descriptions(capsys):
         assert len(lines[name].split(None, 1)[1]) > 20, lines[name]
 
 
-def test_base_with_fewer_rotors_warns(tmp_path, capsys):
+def test_base_with_fewer_rotors_warns(tmp_path, capsys, caplog, monkeypatch):
+    """The library warns on its module's logger (nothing on stderr of its own); the CLI shows
+    the warning on stderr, once, with its prefix."""
     f = tmp_path / "one.toml"
     f.write_text('base = "gamera"\nname = "one"\n[[rotors]]\nname = "solo"\n'
                  'position = [0.0, 0.0, 0.0]\n')
     assert config.load(path=f).n_rotors == 1
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "warning" in err[0] and "1 [[rotors]]" in err[0]
-    assert "all 4 rotors" in err[0]
-    config.load(preset="da_vinci_iii_reported")  # same count: no warning
+    warned = [r for r in caplog.records if r.name == "hphjax.vehicle.config"]
+    assert len(warned) == 1 and warned[0].levelno == logging.WARNING
+    assert "1 [[rotors]]" in warned[0].getMessage()
+    assert "all 4 rotors" in warned[0].getMessage()
     assert capsys.readouterr().err == ""
+    caplog.clear()
+    config.load(preset="da_vinci_iii_reported")  # same count: no warning
+    assert not caplog.records
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["export-mjcf", "--config", str(f)]) == 0
+    err = [x for x in capsys.readouterr().err.splitlines() if "[[rotors]]" in x]
+    assert len(err) == 1 and err[0].startswith("hphjax: warning: ")
+    assert "its 1 [[rotors]] replace all 4 rotors" in err[0]
 
 
 def test_export_mjcf_default_under_runs(tmp_path, monkeypatch, capsys):

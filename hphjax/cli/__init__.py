@@ -564,19 +564,22 @@ def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.Argume
 
 @contextlib.contextmanager
 def _stderr_logging():
-    """`log` to stderr (`StderrHandler`), INFO and up, not passed on to the root logger's
-    handlers (a program that calls `main` and logs itself sees each line once)."""
+    """The package's logger ``hphjax`` (the CLI's `log` and each library module's
+    ``logging.getLogger(__name__)``: the warnings of loading and validation, ...) to stderr
+    (`StderrHandler`), INFO and up, not passed on to the root logger's handlers (a program
+    that calls `main` and logs itself sees each line once); restored afterwards."""
+    package = logging.getLogger("hphjax")
     handler = StderrHandler()
-    level, propagate = log.level, log.propagate
-    log.addHandler(handler)
-    log.setLevel(logging.INFO)
-    log.propagate = False
+    level, propagate = package.level, package.propagate
+    package.addHandler(handler)
+    package.setLevel(logging.INFO)
+    package.propagate = False
     try:
         yield
     finally:
-        log.removeHandler(handler)
-        log.setLevel(level)
-        log.propagate = propagate
+        package.removeHandler(handler)
+        package.setLevel(level)
+        package.propagate = propagate
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -3,8 +3,8 @@ compiled rollout per simulator (the CLI's ``simulate`` in one call)."""
 
 from __future__ import annotations
 
+import logging
 import os
-import sys
 import weakref
 from collections.abc import Callable, Sequence
 
@@ -17,10 +17,13 @@ from hphjax.model.design import Design
 from hphjax.model.rollout import Simulator, Trajectory, make_simulator
 from hphjax.vehicle import config
 
+log = logging.getLogger(__name__)
+
 
 def split_host_devices(n: int | None) -> None:
     """Split the CPU into ``n`` XLA devices (None: one per core; <= 1: leave it), before the
-    backend starts; once it has started, a one-line note on stderr and nothing else."""
+    backend starts; once it has started, a one-line warning (`logging`, this module's
+    logger) and nothing else."""
     if n is None:
         n = os.cpu_count() or 1
     if n <= 1:
@@ -28,7 +31,7 @@ def split_host_devices(n: int | None) -> None:
     try:
         jax.config.update("jax_num_cpu_devices", int(n))
     except RuntimeError as err:  # the backend already started
-        sys.stderr.write(f"[hphjax] note: --host-devices {n} ignored ({err})\n")
+        log.warning("--host-devices %d ignored (%s)", n, err)
 
 
 def shard_batch(f: Callable, devices: Sequence, always: bool = False

@@ -9,6 +9,7 @@ field and its allowed range (`ConfigError`).
 from __future__ import annotations
 
 import dataclasses
+import logging
 import sys
 import tomllib
 import types
@@ -25,6 +26,8 @@ from hphjax.vehicle.derived import rotor_rpm
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.schema import AirfoilTable, Rotor, Vehicle
 from hphjax.vehicle.validation import validate
+
+log = logging.getLogger(__name__)
 
 
 def _convert(tp: Any, value: Any, path: str) -> Any:
@@ -230,10 +233,9 @@ def load_dict(preset: str | None = None, path: str | Path | None = None,
         own = data.get("rotors")
         n_base, n_own = len(parent.get("rotors") or []), len(own) if isinstance(own, list) else 0
         if isinstance(own, list) and n_own != n_base:
-            sys.stderr.write(f"hphjax: warning: {label}: its {n_own} [[rotors]] replace all "
-                             f"{n_base} rotors of base {base!r} (an array replaces the base's "
-                             "whole array; to change one rotor use overrides = "
-                             "[\"rotors.N.field=value\"])\n")
+            log.warning("%s: its %d [[rotors]] replace all %d rotors of base %r (an array "
+                        "replaces the base's whole array; to change one rotor use overrides = "
+                        "[\"rotors.N.field=value\"])", label, n_own, n_base, base)
         data = _deep_merge(parent, data)
     if sets:
         data = apply_overrides(data, sets)

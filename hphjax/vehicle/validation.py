@@ -5,8 +5,8 @@ elements (`resolve_geometry`)."""
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
-import sys
 from typing import Any
 
 from hphjax.vehicle.checks import (
@@ -50,6 +50,8 @@ from hphjax.vehicle.schema import (
     Vehicle,
 )
 from hphjax.vehicle.units import rad_s_to_rpm, rpm_to_rad_s
+
+log = logging.getLogger(__name__)
 
 STATION_RANGES = {  # field: (lo, hi, lo_open, unit) of values at the stations
     "chord": (1e-3, 20.0, False, "m"), "pitch_deg": (-90.0, 90.0, True, "deg, |x| < 90"),
@@ -272,10 +274,11 @@ _WARNED: set[str] = set()
 
 
 def _warn_once(msg: str) -> None:
-    """One line on stderr, once per process (validation runs at load and again at build)."""
+    """One warning (`logging`, this module's logger), once per process (validation runs at
+    load and again at build)."""
     if msg not in _WARNED:
         _WARNED.add(msg)
-        sys.stderr.write(f"hphjax: warning: {msg}\n")
+        log.warning("%s", msg)
 
 
 def _check_overlap(v: Vehicle) -> None:
