@@ -53,7 +53,7 @@ _API = {
     "simulator": ("hphjax.model.api", "simulator"),
     "simulate": ("hphjax.model.api", "simulate"),
     "configure": ("hphjax.model.api", "configure"),
-    "ProgressBar": ("hphjax.cli.sweep", "ProgressBar"),
+    "ProgressBar": ("hphjax.io.progress", "ProgressBar"),
     "trim": ("hphjax.model.hover", "trim"),
     "trimmed_design": ("hphjax.model.hover", "trimmed_design"),
     "TrimResult": ("hphjax.model.hover", "TrimResult"),

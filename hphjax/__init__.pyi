@@ -13,7 +13,7 @@ from hphjax.analysis.orbit import period_steps as period_steps
 from hphjax.analysis.stability import match_exponents as match_exponents
 from hphjax.analysis.stability import spectral_radius as spectral_radius
 from hphjax.analysis.verdicts import VERDICTS as VERDICTS
-from hphjax.cli.sweep import ProgressBar as ProgressBar
+from hphjax.io.progress import ProgressBar as ProgressBar
 from hphjax.model.api import configure as configure
 from hphjax.model.api import simulate as simulate
 from hphjax.model.api import simulator as simulator

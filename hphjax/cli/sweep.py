@@ -12,7 +12,6 @@ mostly on one core, so this is how both cores of a laptop get used.
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 import warnings
@@ -33,6 +32,7 @@ from hphjax.cli import (
     setup_jax,
 )
 from hphjax.cli.stability import EXCITATION_DESTS
+from hphjax.io.progress import ProgressBar
 from hphjax.io.results import CLAIM_TIMEOUT_S
 from hphjax.vehicle.errors import ConfigError
 
@@ -62,67 +62,6 @@ def _distributed(args) -> None:
 
         jax.distributed.initialize(coordinator_address=args.coordinator,
                                    num_processes=args.num_processes, process_id=args.process_id)
-
-
-def _fmt_s(s: float) -> str:
-    if not math.isfinite(s):
-        return "?"
-    s = int(round(s))
-    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else \
-        (f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s")
-
-
-class ProgressBar:
-    """Chunk progress on stderr: cells done, cells/s, ETA (a bar on a terminal); also the
-    compile and each device step inside a chunk (``wants_detail``)."""
-
-    wants_detail = True
-
-    def __init__(self, stream=None, width: int = 28):
-        self.stream, self.width = sys.stderr if stream is None else stream, width
-        stream = self.stream
-        self.tty = hasattr(stream, "isatty") and stream.isatty()
-
-    def __call__(self, info: dict) -> None:
-        check_interrupt()  # a Ctrl-C that a callback swallowed: stop between chunks
-        if info["event"] == "start":
-            pre = f" (process {info['process']})" if info.get("process") else ""
-            self._write(f"[hphjax] sweep{pre}: {info['cells_total']} cells in "
-                        f"{info['chunks_total']} chunks of {info['chunk_size']} "
-                        f"({info['batch']} per device x {info['devices']} devices); "
-                        f"{info['chunks_todo']} chunks to compute"
-                        + (", the rest already done" if info['chunks_todo'] <
-                           info['chunks_total'] else ""), final=True)
-            return
-        if info["event"] == "compile":
-            if info["stage"] == "start":
-                self._write("[hphjax] compiling the cell evaluator (one program for the whole "
-                            "grid) ...", final=True)
-            else:
-                self._write(f"[hphjax] compiled and ran the first device step in "
-                            f"{info['seconds']:.1f} s", final=True)
-            return
-        if info["event"] == "waiting":  # the sweep wrote its one-line note itself
-            return
-        if info["event"] == "step":
-            self._write(f"[hphjax]   chunk {info['chunk']}: {info['cells']}/{info['of']} cells",
-                        final=info["cells"] == info["of"] and not self.tty)
-            return
-        frac = info["cells_done"] / max(1, info["cells_total"])
-        bar = "#" * int(frac * self.width)
-        msg = (f"[hphjax] [{bar:<{self.width}}] {info['cells_done']}/{info['cells_total']} "
-               f"cells, chunk {info['chunks_done']}/{info['chunks_todo']}, "
-               f"{info['cells_per_s']:.2f} cells/s, ETA {_fmt_s(info['eta_s'])}")
-        if info["chunks_done"] == 1 and info.get("first_chunk_s") is not None:
-            msg += f" (first chunk incl. compile {info['first_chunk_s']:.0f} s)"
-        self._write(msg, final=info["chunks_done"] == info["chunks_todo"])
-
-    def _write(self, msg: str, final: bool) -> None:
-        if self.tty:
-            self.stream.write("\r" + msg + ("\n" if final else ""))
-        else:
-            self.stream.write(msg + "\n")
-        self.stream.flush()
 
 
 def analysis_from_args(args):
@@ -216,7 +155,7 @@ def cmd_sweep(args) -> dict:
              f"{v.n_steps} steps each; {jax.local_device_count()} local "
              f"{jax.devices()[0].platform} device(s), building ...")
     res = sweep.run(v, grid, args.out, analysis, batch=args.batch, chunk_size=args.chunk,
-                    resume=args.resume, progress=ProgressBar(),
+                    resume=args.resume, progress=ProgressBar(check=check_interrupt),
                     run_meta={"argv": sys.argv[1:], "preset": args.preset,
                               "config": args.config, "overrides": list(args.set)})
     if jax.process_index() != 0:
