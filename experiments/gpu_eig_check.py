@@ -1,4 +1,4 @@
-"""The eigenvalues of a batch of small matrices on one device: XLA's eig vs `sysid.eigvals`.
+"""The eigenvalues of a batch of small matrices on one device: XLA's eig vs `linalg.eigvals`.
 
     python3 experiments/gpu_eig_check.py OUT.json
     python3 experiments/gpu_eig_check.py OUT.json --smoke   # small batches: runs anywhere
@@ -9,12 +9,12 @@ vmapped over the batch, compile time and best-of-3 run time of
 
 - ``jnp.linalg.eigvals`` (on CUDA: one cuSOLVER geev call per matrix; batches up to 4,096
   only, the larger ones compared with numpy on the host),
-- ``sysid.eigvals`` (XLA's LAPACK call on the CPU; elsewhere one numpy host callback for
+- ``linalg.eigvals`` (XLA's LAPACK call on the CPU; elsewhere one numpy host callback for
   the whole batch),
-- ``sysid.eig`` (the same with eigenvectors),
+- ``linalg.eig`` (the same with eigenvectors),
 
 their agreement (eigenvalues sorted, max |difference|), the gradient of sum |z|^2 through
-both (max |difference|, relative to the largest entry), and ``sysid.eigvals`` inside a
+both (max |difference|, relative to the largest entry), and ``linalg.eigvals`` inside a
 one-device ``jax.shard_map`` (as the sweep's device program calls it). Every part is written
 to OUT.json as soon as it is measured.
 """
@@ -33,7 +33,7 @@ import numpy as np  # noqa: E402
 from jax.sharding import Mesh  # noqa: E402
 from jax.sharding import PartitionSpec as P  # noqa: E402
 
-from hphjax.analysis import sysid  # noqa: E402
+from hphjax.analysis import linalg  # noqa: E402
 from hphjax.io.results import write_json  # noqa: E402
 
 log = logging.getLogger("gpu_eig_check")
@@ -64,8 +64,8 @@ def main(out: str, sizes: list[tuple[int, int]]) -> None:
     for n, batch in sizes:
         x = jnp.asarray(rng.normal(size=(batch, n, n)))
         row, vals = {}, {}
-        parts = [("sysid_eigvals", jax.vmap(sysid.eigvals)),
-                 ("sysid_eig", jax.vmap(lambda a: sysid.eig(a)[0]))]
+        parts = [("sysid_eigvals", jax.vmap(linalg.eigvals)),
+                 ("sysid_eig", jax.vmap(lambda a: linalg.eig(a)[0]))]
         if batch <= XLA_MAX_BATCH:
             parts.insert(0, ("xla_eigvals", jax.vmap(jnp.linalg.eigvals)))
         else:  # XLA's per-matrix loop is linear in the batch: timed at the smaller batches
@@ -86,11 +86,11 @@ def main(out: str, sizes: list[tuple[int, int]]) -> None:
     def grad_of(eig):
         return jax.jit(jax.vmap(jax.grad(lambda a: jnp.sum(jnp.abs(eig(a)) ** 2))))
 
-    g0, g1 = np.asarray(grad_of(jnp.linalg.eigvals)(x)), np.asarray(grad_of(sysid.eigvals)(x))
+    g0, g1 = np.asarray(grad_of(jnp.linalg.eigvals)(x)), np.asarray(grad_of(linalg.eigvals)(x))
     save("grad_12x12", {"batch": b, "max_abs_diff_rel": float(np.abs(g1 - g0).max()
                                                               / np.abs(g0).max())})
     mesh = Mesh(np.asarray(jax.devices()[:1]), ("batch",))
-    f = jax.jit(jax.shard_map(jax.vmap(sysid.eigvals), mesh=mesh, in_specs=P("batch"),
+    f = jax.jit(jax.shard_map(jax.vmap(linalg.eigvals), mesh=mesh, in_specs=P("batch"),
                               out_specs=P("batch"), check_vma=False))
     z = np.sort_complex(np.asarray(f(x)))
     save("shard_map_12x12", {"batch": b, "max_abs_diff": float(np.abs(

@@ -10,9 +10,9 @@ deterministic simulation gives), half with 1 % output noise. Then, each jitted a
 over the batch, compile time and best-of-3 run time of
 
 - ``jnp.linalg.svd(full_matrices=False)`` (on CUDA: one gesvdj call per matrix),
-- ``sysid._svd_jacobi`` (the batched one-sided Jacobi SVD),
-- ``sysid._svd`` (what ``sysid._factor`` calls: LAPACK on the CPU, Jacobi elsewhere),
-- ``sysid._svd_jacobi`` with each sweep's rounds unrolled (``sysid._JACOBI_UNROLL``),
+- ``linalg._svd_jacobi`` (the batched one-sided Jacobi SVD),
+- ``linalg._svd`` (what ``sysid._factor`` calls: LAPACK on the CPU, Jacobi elsewhere),
+- ``linalg._svd_jacobi`` with each sweep's rounds unrolled (``linalg._JACOBI_UNROLL``),
 
 and the agreement of the Jacobi result with the default: singular values (max difference
 relative to the largest), the leading 3-dimensional left singular subspace (largest sine
@@ -36,7 +36,7 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from hphjax.analysis import sysid  # noqa: E402
+from hphjax.analysis import linalg, sysid  # noqa: E402
 
 M, L, I_ROWS, N, T = 4, 9, 6, 3, 600
 
@@ -96,13 +96,13 @@ def main(out: str, batch: int = 4096) -> None:
         return tuple(jnp.linalg.svd(a, full_matrices=False)[:2])
 
     rows = {}
-    unroll0 = sysid._JACOBI_UNROLL
-    for name, fn, unroll in [("default_svd", lapack, None), ("jacobi", sysid._svd_jacobi, None),
-                             ("sysid_svd", sysid._svd, None),
-                             ("jacobi_unroll_full", sysid._svd_jacobi, 64)]:
-        sysid._JACOBI_UNROLL = unroll0 if unroll is None else unroll
+    unroll0 = linalg._JACOBI_UNROLL
+    for name, fn, unroll in [("default_svd", lapack, None), ("jacobi", linalg._svd_jacobi, None),
+                             ("sysid_svd", linalg._svd, None),
+                             ("jacobi_unroll_full", linalg._svd_jacobi, 64)]:
+        linalg._JACOBI_UNROLL = unroll0 if unroll is None else unroll
         comp, run, (U, s) = timed(jax.vmap(fn), L32)
-        sysid._JACOBI_UNROLL = unroll0
+        linalg._JACOBI_UNROLL = unroll0
         rows[name] = {"compile_s": comp, "run_s": run, "per_matrix_us": run / batch * 1e6}
         rows[name]["out"] = (np.asarray(U), np.asarray(s))
         print(f"{name}: compile {comp:.2f} s, run {run:.4f} s "
@@ -115,7 +115,7 @@ def main(out: str, batch: int = 4096) -> None:
     res["timing"] = rows
     save(out, res)
     res["speedup_default_over_jacobi"] = rows["default_svd"]["run_s"] / rows["jacobi"]["run_s"]
-    sweeps = np.asarray(jax.jit(jax.vmap(lambda a: sysid._jacobi_core(a)[3]))(L32))
+    sweeps = np.asarray(jax.jit(jax.vmap(lambda a: linalg._jacobi_core(a)[3]))(L32))
     ds = np.abs(sj - sd).max(axis=1) / sd[:, 0]
     ang = sin_angle(Uj[:, :, :N], Ud[:, :, N:])
     eig = {}
@@ -142,7 +142,7 @@ def main(out: str, batch: int = 4096) -> None:
     # the designed-excitation identification's blocks: 6 outputs, 4 inputs, 3 block rows
     a = jnp.asarray(np.random.default_rng(1).normal(size=(5 * batch, 18, 30)))
     small = {}
-    for name, fn in [("default_svd", lapack), ("jacobi", sysid._svd_jacobi)]:
+    for name, fn in [("default_svd", lapack), ("jacobi", linalg._svd_jacobi)]:
         comp, run, _ = timed(jax.vmap(fn), a)
         small[name] = {"compile_s": comp, "run_s": run}
         print(f"18 x 30 x {5 * batch}: {name} compile {comp:.2f} s, run {run:.4f} s", flush=True)

@@ -23,7 +23,7 @@ import pytest
 from shapes import TINY, cli_sets
 
 from hphjax import sweep
-from hphjax.analysis import excitation, identification, orbit, stability, sysid
+from hphjax.analysis import excitation, identification, orbit, stability, sysid, sysid_metrics
 from hphjax.model import api, rollout
 from hphjax.sweep.grid import _apply_values
 from hphjax.vehicle import config
@@ -84,7 +84,7 @@ def test_multi_record_n4sid_recovers_analytic_eigenvalues(data):
     # the true model predicts a record exactly
     A, B, C, D = _system()
     true = sysid.StateSpace(*(jnp.asarray(x) for x in (A, B, C, D)), jnp.zeros(1))
-    assert float(sysid.prediction_error(true, u[0], y[0])) < 1e-20
+    assert float(sysid_metrics.prediction_error(true, u[0], y[0])) < 1e-20
     # the order from the singular-value gap (noise-free data: ~30 decades after s_3)
     assert sysid.select_order(u, y, block_rows=3, max_order=4) == 3
 

@@ -1,6 +1,6 @@
 """Tests for the one-sided Jacobi SVD that ``hphjax.analysis.sysid`` uses for L32 off the CPU.
 
-On the CPU ``sysid._svd`` is LAPACK's; these tests call the Jacobi function directly and
+On the CPU ``linalg._svd`` is LAPACK's; these tests call the Jacobi function directly and
 compare it with LAPACK (numpy) on random matrices and on the L32 blocks of the thesis
 identification's shape (9 outputs, 4 inputs, 6 block rows: 54 x 78), from noise-free data
 of an order-3 system (rank-deficient: three singular values, the rest round-off) and from
@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hphjax.analysis import sysid
+from hphjax.analysis import linalg, sysid
 
 M, L, I_ROWS, N = 4, 9, 6, 3  # inputs, outputs, block rows, order: L32 is 54 x 78
 
@@ -54,7 +54,7 @@ def _l32(f: sysid._Factor) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def jacobi():
-    return jax.jit(jax.vmap(sysid._jacobi_core))
+    return jax.jit(jax.vmap(linalg._jacobi_core))
 
 
 @pytest.mark.parametrize("shape", [(54, 78), (7, 12), (1, 3)])
@@ -62,7 +62,7 @@ def test_random_matrices_match_lapack(jacobi, shape):
     a = np.random.default_rng(list(shape)).normal(size=(3, *shape))
     U, s, W, sweeps = (np.asarray(x) for x in jacobi(jnp.asarray(a)))
     Ul, sl, _ = np.linalg.svd(a, full_matrices=False)
-    assert np.all(sweeps < sysid._JACOBI_MAX_SWEEPS)  # converged
+    assert np.all(sweeps < linalg._JACOBI_MAX_SWEEPS)  # converged
     assert np.abs(s - sl).max() <= 1e-13 * sl.max()
     assert np.all(np.diff(s, axis=-1) <= 0)
     p = shape[0]
@@ -78,7 +78,7 @@ def test_rank_deficient_l32_singular_values_and_subspace(jacobi):
     U, s, _, sweeps = (np.asarray(x)[0] for x in jacobi(jnp.asarray(a[None])))
     Ul, sl, _ = np.linalg.svd(a, full_matrices=False)
     assert sl[N] < 1e-12 * sl[0]  # rank N: the rest is round-off
-    assert sweeps < sysid._JACOBI_MAX_SWEEPS
+    assert sweeps < linalg._JACOBI_MAX_SWEEPS
     assert np.abs(s[:N] - sl[:N]).max() <= 1e-13 * sl[0]
     assert np.abs(s[N:] - sl[N:]).max() <= 1e-13 * sl[0]  # the round-off part: absolute
     assert _sin_angle(U[:, :N], Ul[:, N:]) < 1e-12
@@ -90,7 +90,7 @@ def test_rank_deficient_l32_singular_values_and_subspace(jacobi):
 def test_identification_through_jacobi_matches_lapack(noise):
     """The realised model's eigenvalues from the Jacobi U, s equal LAPACK's."""
     f = _factor(noise)
-    U, s = jax.jit(sysid._svd_jacobi)(jnp.asarray(_l32(f)))
+    U, s = jax.jit(linalg._svd_jacobi)(jnp.asarray(_l32(f)))
     ref = np.sort_complex(np.linalg.eigvals(np.asarray(sysid._finish(f, N, I_ROWS)[0])))
     fj = f._replace(U=U, s=s)
     got = np.sort_complex(np.linalg.eigvals(np.asarray(sysid._finish(fj, N, I_ROWS)[0])))
@@ -110,16 +110,16 @@ def test_gradient_matches_lapack_svd():
         return f
 
     lap = fn(lambda x: tuple(jnp.linalg.svd(x, full_matrices=False)[:2]))
-    jac = fn(sysid._svd_jacobi)
+    jac = fn(linalg._svd_jacobi)
     (v_lap, g_lap), (v_jac, g_jac) = (jax.jit(jax.value_and_grad(f))(a) for f in (lap, jac))
     assert abs(float(v_jac) - float(v_lap)) < 1e-12
     assert float(jnp.abs(g_jac - g_lap).max()) < 1e-10 * float(jnp.abs(g_lap).max())
 
 
 def test_cpu_dispatch_is_lapack():
-    """On the CPU, ``sysid._svd`` is LAPACK's SVD, bit for bit (jit and vmap)."""
+    """On the CPU, ``linalg._svd`` is LAPACK's SVD, bit for bit (jit and vmap)."""
     a = jnp.asarray(np.random.default_rng(3).normal(size=(4, 54, 78)))
-    U, s = jax.jit(jax.vmap(sysid._svd))(a)
+    U, s = jax.jit(jax.vmap(linalg._svd))(a)
     Ul, sl, _ = jax.jit(jax.vmap(lambda x: jnp.linalg.svd(x, full_matrices=False)))(a)
     assert np.array_equal(np.asarray(U), np.asarray(Ul))
     assert np.array_equal(np.asarray(s), np.asarray(sl))

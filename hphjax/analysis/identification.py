@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax.analysis import sysid
+from hphjax.analysis import linalg, sysid, sysid_metrics
 from hphjax.vehicle.checks import ensure
 
 OUTPUT_NAMES = ["u", "v", "w", "x", "y", "z", "p", "q", "r"]
@@ -148,7 +148,7 @@ def _padded_modes(ss: sysid.StateSpace, K: int, w: jax.Array) -> tuple[jax.Array
     argmax over outputs of |C v| / std (v the unit eigenvector, outputs in std units)."""
     n = ss.A.shape[-1]
     ok = jnp.all(jnp.isfinite(ss.A)) & jnp.all(jnp.isfinite(ss.C))
-    z, V = sysid.eig(jnp.where(ok, ss.A, 0.0))
+    z, V = linalg.eig(jnp.where(ok, ss.A, 0.0))
     o = jnp.argsort(-jnp.abs(z))
     z, V = z[o], V[:, o]
     dom = jnp.argmax(jnp.abs((ss.C * w[:, None]).astype(V.dtype) @ V), axis=0)
@@ -188,7 +188,7 @@ def _per_cell(f, batched: bool):
     """jit of f, over a leading cell axis: on the CPU by ``lax.map`` (one cell at a time:
     concurrent large LAPACK calls hang jaxlib 0.10's CPU thread pool, cf.
     `hphjax.sweep.evaluate`), elsewhere by ``vmap`` (one batched kernel per operation for
-    all the cells, the eigenvalues one host call, `sysid.eigvals`)."""
+    all the cells, the eigenvalues one host call, `linalg.eigvals`)."""
     if not batched:
         return jax.jit(f)
 
@@ -221,9 +221,9 @@ def _stage_order(n: int, i: int, K: int, detrend, dt: float, batched: bool):
     def fold(fr, ur, yr, w):
         m = sysid.StateSpace(*sysid._finish(fr, n, i), dt=dt)
         ok = sysid.is_valid(m)
-        err = jnp.where(ok, sysid.prediction_error(m, ur, yr, detrend, w), jnp.inf)
+        err = jnp.where(ok, sysid_metrics.prediction_error(m, ur, yr, detrend, w), jnp.inf)
         A, err = jax.lax.optimization_barrier((m.A, err))  # eigvals after the lstsq
-        rad = jnp.where(ok, jnp.max(jnp.abs(sysid.eigvals(jnp.where(ok, A, 0.0)))),
+        rad = jnp.where(ok, jnp.max(jnp.abs(linalg.eigvals(jnp.where(ok, A, 0.0)))),
                         jnp.nan)
         return err, rad
 
@@ -258,7 +258,7 @@ def identify_excited(u: jax.Array, y: jax.Array, dt: float,
     3. Every order n = 1..max_order is fitted by N4SID (VO&DM Fig. 4.8 as in ``sysid``:
        float64, channels scaled to unit variance, per-record detrending, QR/SVD) on all R
        records, and on each leave-one-record-out set, whose model predicts the record left
-       out (``sysid.prediction_error``, initial state fitted). The held-out error cv(n) is
+       out (``sysid_metrics.prediction_error``, initial state fitted). The held-out error cv(n) is
        the mean over the R folds.
     3'. (``lifted``) the lifted system instead: with the input held over q / hold
        sub-intervals of each rotor period T and y sampled q times per period, the
@@ -361,11 +361,11 @@ def identified_radius(u: jax.Array, y: jax.Array, dt: float, order: int,
         u, y, _, w, _ = _prepare(u, y, dt, opts)
         U, Y = _lift(u, y * w, opts.samples_per_period, opts.hold_samples)
         M = _era(_era_basis(_markov(U, Y)), int(order), U.shape[-1])[0]
-        return jnp.max(jnp.abs(sysid.eigvals(M)))
+        return jnp.max(jnp.abs(linalg.eigvals(M)))
     u, y, dt, _, _ = _prepare(u, y, dt, opts)
     i = opts.rows(y.shape[-1])
     ss = sysid.n4sid(u, y, order=int(order), block_rows=i, dt=dt, detrend=opts.detrend)
-    return jnp.max(jnp.abs(sysid.eigvals(ss.A)))
+    return jnp.max(jnp.abs(linalg.eigvals(ss.A)))
 
 
 # --------------------------------------------------------------------------------------
@@ -438,7 +438,7 @@ def _stage_lifted(K: int, q: int, h: int, batched: bool):
         for n in range(1, K + 1):
             M, C, G = _era(basis, n, mL)
             ok = jnp.all(jnp.isfinite(M))
-            z, V = sysid.eig(jnp.where(ok, M, 0.0))
+            z, V = linalg.eig(jnp.where(ok, M, 0.0))
             srt = jnp.argsort(-jnp.abs(z))
             z, V = z[srt], V[:, srt]
             d = jnp.argmax(jnp.abs(C.astype(V.dtype) @ V), axis=0) % l
@@ -452,7 +452,7 @@ def _stage_lifted(K: int, q: int, h: int, batched: bool):
                 e = jnp.sum((Yr - _predict(Dr, Mr, Cr, Gr, Ur[None])[0]) ** 2) / \
                     jnp.maximum(jnp.sum(Yr ** 2), 1e-300)
                 okr = jnp.all(jnp.isfinite(Mr))
-                rad = jnp.max(jnp.abs(sysid.eigvals(jnp.where(okr, Mr, 0.0))))
+                rad = jnp.max(jnp.abs(linalg.eigvals(jnp.where(okr, Mr, 0.0))))
                 return jnp.where(okr & jnp.isfinite(e), e, jnp.inf), jnp.where(okr, rad,
                                                                                 jnp.nan)
 

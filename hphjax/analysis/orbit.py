@@ -49,7 +49,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax.analysis import stability, sysid
+from hphjax.analysis import linalg, stability
 from hphjax.analysis.verdicts import VERDICTS, floquet_code
 from hphjax.model import hover as trim_lib
 from hphjax.model.design import Design
@@ -437,7 +437,7 @@ def floquet_at(sim, design: Design, xs: jax.Array, steps: int, *, residual=None,
     r = difference(sim, y, xs)[mask]
     res = jnp.linalg.norm(r) if residual is None else residual
     finite = jnp.all(jnp.isfinite(M))
-    mu = sysid.eigvals(jnp.where(finite, M, 0.0))  # batched off the CPU; NaN-free input
+    mu = linalg.eigvals(jnp.where(finite, M, 0.0))  # batched off the CPU; NaN-free input
     mu = jnp.where(finite, mu, jnp.nan + 0j)
     mu = mu[jnp.argsort(-jnp.abs(mu))]
     mag = stability.magnitudes(mu, temperature)

@@ -68,6 +68,11 @@ differences of singular values; they are well defined for noisy (full-rank) data
 distinct singular values, the case tested against finite differences. Noise-free data
 from an exactly order-n model make ``L`` rank-deficient; gradients there were finite in
 our checks but are not guaranteed.
+
+Modules. This one holds the model (`StateSpace`), the sizes, steps 1-5 and the order
+selection; the records' checks, detrending and block Hankel matrices are `sysid_data`'s, the
+SVD of ``L32`` and the batched eigenvalues `linalg`'s, and the simulated response and the
+held-out prediction error of a model `sysid_metrics`'s.
 """
 
 from __future__ import annotations
@@ -75,12 +80,24 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from typing import Literal, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import jax.scipy.linalg as jsl
 import numpy as np
+
+from hphjax.analysis.linalg import _lstsq, _pinv, _svd
+from hphjax.analysis.sysid_data import (
+    Detrend,
+    _as_float,
+    _block_hankel,
+    _channel_ok,
+    _check_concrete,
+    _detrend,  # noqa: F401 - hphjax.bench reads sysid._detrend
+    _detrend_records,
+    _is_traced,
+    _records,
+)
 
 __all__ = [
     "DEFAULT_MAX_ORDER",
@@ -90,24 +107,15 @@ __all__ = [
     "min_samples",
     "n4sid",
     "n4sid_orders",
-    "prediction_error",
     "select_order",
-    "simulate",
 ]
 
 DEFAULT_MAX_ORDER = 10
 """Largest order searched by ``select_order`` when ``max_order`` is not given."""
 
-# A channel whose standard deviation (after detrending) is at most this fraction of its
-# largest magnitude carries no excitation: for float64 data, a genuinely varying channel
-# is orders of magnitude above it, and round-off of a constant one is ~1e-16.
-_CONSTANT_RTOL = 1e-10
-
 # Singular values below this fraction of the largest are numerical zeros: clipping them
 # keeps the log-gap finite (the gap to a numerical zero is then ~ -log(1e-14) = 32).
 _SV_FLOOR_RTOL = 1e-14
-
-Detrend = bool | Literal["mean", "linear"] | None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -186,23 +194,7 @@ def min_samples(block_rows: int, m: int, l: int) -> int:
 
 
 # --------------------------------------------------------------------------------------
-# Checks and pre-processing.
-
-
-def _is_traced(*xs: jax.Array) -> bool:
-    return any(isinstance(x, jax.core.Tracer) for x in xs)
-
-
-def _as_float(x: jax.Array, name: str) -> jax.Array:
-    x = jnp.asarray(x)
-    if not jnp.issubdtype(x.dtype, jnp.floating):
-        x = x.astype(jnp.result_type(float))
-    if x.ndim == 1:
-        x = x[:, None]
-    if x.ndim not in (2, 3):
-        raise ValueError(f"{name} must have shape (T,), (T, channels) or (records, T, "
-                         f"channels), got {x.shape}")
-    return x
+# Checks of the static sizes (the data's checks and pre-processing: `sysid_data`).
 
 
 def _resolve_shapes(
@@ -264,297 +256,8 @@ def _resolve_shapes(
     return u, y, i, max_order
 
 
-def _check_concrete(u: jax.Array, y: jax.Array, detrend: Detrend) -> None:
-    """Eager checks: NaN/inf, a constant input or all outputs constant raise ``ValueError``."""
-    for name, x in (("u", u), ("y", y)):
-        bad = ~np.isfinite(np.asarray(x))
-        if bad.any():
-            first = ", ".join(str(int(k)) for k in np.argwhere(bad)[0])
-            raise ValueError(
-                f"{name} contains NaN/inf ({int(bad.sum())} samples; first at {name}[{first}])"
-            )
-    ok_u, ok_y = (np.asarray(f) for f in _channel_ok(u, y, detrend))
-    if not ok_u.all():
-        c = int(np.flatnonzero(~ok_u)[0])
-        raise ValueError(
-            f"input channel {c} (u[:, {c}]) is constant (zero variance after detrending): "
-            f"it carries no excitation, so its B column is not identifiable; drop it or "
-            f"excite it"
-        )
-    if not ok_y.any():
-        raise ValueError("every output channel is constant (zero variance after detrending)")
-
-
-def _records(x: jax.Array) -> jax.Array:
-    """(T, k) -> (1, T, k); (R, T, k) unchanged."""
-    return x[None] if x.ndim == 2 else x
-
-
-def _detrend_records(x: jax.Array, detrend: Detrend) -> jax.Array:
-    """Per-record `_detrend` of (R, T, k), stacked to (R T, k)."""
-    x = _records(x)
-    return jax.vmap(lambda r: _detrend(r, detrend))(x).reshape(-1, x.shape[-1])
-
-
-def _detrend(x: jax.Array, detrend: Detrend) -> jax.Array:
-    """Remove the per-channel mean or least-squares line. x: (T, k) -> (T, k)."""
-    if detrend is None or detrend is False:
-        return x
-    if detrend is True or detrend == "mean":
-        return x - jnp.mean(x, axis=0)
-    if detrend == "linear":
-        t = jnp.linspace(-1.0, 1.0, x.shape[0], dtype=x.dtype)
-        xc = x - jnp.mean(x, axis=0)
-        slope = (t @ xc) / (t @ t)  # t has zero mean, so the fit decouples
-        return xc - t[:, None] * slope[None, :]
-    raise ValueError(f"detrend must be True/False/None, 'mean' or 'linear', got {detrend!r}")
-
-
-@functools.partial(jax.jit, static_argnames=("detrend",))
-def _channel_ok(u: jax.Array, y: jax.Array, detrend: Detrend) -> tuple[jax.Array, jax.Array]:
-    """Per-channel 'has variance' flags: (m,), (l,) bool. u, y: (T, k) or (R, T, k)."""
-
-    def ok(x: jax.Array) -> jax.Array:
-        xd = _detrend_records(x, True if detrend in (None, False) else detrend)
-        xa = _records(x).reshape(-1, x.shape[-1])
-        return jnp.std(xd, axis=0) > _CONSTANT_RTOL * jnp.max(jnp.abs(xa), axis=0)
-
-    return ok(u), ok(y)
-
-
 # --------------------------------------------------------------------------------------
 # The algorithm.
-
-
-def _block_hankel(x: jax.Array, rows: int, cols: int) -> jax.Array:
-    """Block Hankel matrix: x (T, k) -> (rows k, cols), block (r, c) = x[r + c]."""
-    idx = np.arange(rows)[:, None] + np.arange(cols)[None, :]
-    return jnp.transpose(x[idx], (0, 2, 1)).reshape(rows * x.shape[1], cols)
-
-
-def _lstsq(a: jax.Array, b: jax.Array) -> jax.Array:
-    """Full-column-rank least squares ``argmin ||a x - b||`` by QR. a (p, q), b (p, r)."""
-    q, r = jnp.linalg.qr(a)
-    return jsl.solve_triangular(r, q.T @ b, lower=False)
-
-
-def _pinv(a: jax.Array) -> jax.Array:
-    """Pseudo-inverse of a full-column-rank a (p, q) by QR: (q, p)."""
-    q, r = jnp.linalg.qr(a)
-    return jsl.solve_triangular(r, q.T, lower=False)
-
-
-# --------------------------------------------------------------------------------------
-# The SVD of L32: LAPACK on the CPU, a batched one-sided Jacobi SVD elsewhere.
-#
-# On CUDA, XLA's SVD of a matrix larger than 32 x 32 is one cuSOLVER gesvdj call per
-# matrix, in a loop over the batch: about 2.6 ms for each 54 x 78 L32, so a map's 4,096
-# cells spent 70 % of their time there (matrices of at most 32 x 32 go to one batched
-# gesvdj call). The one-sided Jacobi SVD below is written in array operations, so a
-# vmapped batch is one set of kernels per rotation round.
-
-# Sweeps of the one-sided Jacobi SVD at most (it converges quadratically; about 6-10
-# sweeps reach the tolerance for the 54 x 78 L32 in float64).
-_JACOBI_MAX_SWEEPS = 30
-# Rounds of a sweep unrolled in the compiled loop (``fori_loop(unroll=...)``).
-_JACOBI_UNROLL = 1
-
-
-def _jacobi_core(a: jax.Array) -> tuple[jax.Array, ...]:
-    """One-sided (Hestenes) Jacobi SVD of a (p, q), p <= q: U (p, p), s (p,), W (q, p), sweeps.
-
-    Demmel & Veselic (1992), "Jacobi's method is more accurate than QR", SIAM J. Matrix
-    Anal. Appl. 13(4), sec. 4 (one-sided Jacobi); Golub & Van Loan, "Matrix Computations"
-    (4th ed.), sec. 8.6.3 (one-sided Jacobi) and 8.5.5 (the parallel ordering). Applied to
-    X = a^T (q, p): plane rotations on pairs of columns of X, accumulated in J (p, p),
-    until every pair of columns of X J is orthogonal to the tolerance
-    ``|x_i . x_j| <= sqrt(q) eps |x_i| |x_j|`` (LAPACK dgesvj's criterion). Then
-    ``a^T J = W`` with orthogonal columns, the singular values are their norms and
-    ``a = J diag(s) (W / s)^T``: J holds the left singular vectors of a.
-
-    Each rotation diagonalises the 2 x 2 Gram matrix of its column pair (Rutishauser's
-    formula, G&VL Alg. 8.5.1: zeta = (beta - alpha) / (2 gamma),
-    t = sign(zeta) / (|zeta| + sqrt(1 + zeta^2))). A sweep visits every pair once in the
-    round-robin ("circle") ordering: p / 2 disjoint pairs per round, p - 1 rounds (an odd p
-    gets a zero column, which no rotation touches); after a full sweep the columns are back
-    in their places. Sweeps repeat (a ``while_loop``, batched under ``vmap``) until a sweep
-    finds every pair orthogonal, at most ``_JACOBI_MAX_SWEEPS``.
-
-    Returns U, s sorted by s descending, W = a^T U (unnormalised right vectors, V s) and
-    the number of sweeps run (an int32 scalar).
-    """
-    p, q = a.shape
-    if p > q:
-        raise ValueError(f"_svd_jacobi needs rows <= columns, got {a.shape}")
-    dt = a.dtype
-    pe = p + (p % 2)  # even number of columns
-    h = pe // 2
-    X = jnp.pad(a.T, ((0, 0), (0, pe - p)))  # (q, pe)
-    J = jnp.eye(pe, dtype=dt)
-    tol = math.sqrt(q) * float(jnp.finfo(dt).eps)
-
-    def ring(top: jax.Array, bot: jax.Array) -> jax.Array:
-        """The next round's pairs: position 0 stays, the others move one place round."""
-        if h == 1:
-            return jnp.concatenate([top, bot], axis=1)
-        return jnp.concatenate([top[:, :1], bot[:, :1], top[:, 1:-1], bot[:, 1:], top[:, -1:]],
-                               axis=1)
-
-    def rnd(_, c):
-        X, J, off = c
-        xt, xb, jt, jb = X[:, :h], X[:, h:], J[:, :h], J[:, h:]
-        al = jnp.sum(xt * xt, axis=0)
-        be = jnp.sum(xb * xb, axis=0)
-        ga = jnp.sum(xt * xb, axis=0)
-        nrm = jnp.sqrt(al) * jnp.sqrt(be)
-        rel = jnp.where(nrm > 0, jnp.abs(ga) / jnp.where(nrm > 0, nrm, 1.0), 0.0)
-        rot = rel > tol
-        zeta = (be - al) / (2.0 * jnp.where(rot, ga, 1.0))
-        t = jnp.where(zeta >= 0, 1.0, -1.0) / (jnp.abs(zeta) + jnp.hypot(1.0, zeta))
-        t = jnp.where(rot, t, 0.0)
-        cs = 1.0 / jnp.sqrt(1.0 + t * t)
-        sn = cs * t
-        xt, xb = cs * xt - sn * xb, sn * xt + cs * xb
-        jt, jb = cs * jt - sn * jb, sn * jt + cs * jb
-        X, J = ring(xt, xb), ring(jt, jb)
-        return X, J, jnp.maximum(off, jnp.max(rel))
-
-    def sweep(c):
-        X, J, _, k = c
-        X, J, off = jax.lax.fori_loop(0, pe - 1, rnd, (X, J, jnp.zeros((), dt)),
-                                      unroll=min(_JACOBI_UNROLL, pe - 1))
-        return X, J, off, k + 1
-
-    def more(c):
-        return (c[2] > tol) & (c[3] < _JACOBI_MAX_SWEEPS)
-
-    X, J, _, k = jax.lax.while_loop(more, sweep, (X, J, jnp.asarray(jnp.inf, dt), 0))
-    X, J = X[:, :p], J[:p, :p]
-    s = jnp.sqrt(jnp.sum(X * X, axis=0))
-    order = jnp.argsort(-s)
-    return J[:, order], s[order], X[:, order], k
-
-
-@jax.custom_jvp
-def _svd_jacobi(a: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """``U, s`` of a (p, q), p <= q, by the one-sided Jacobi SVD (`_jacobi_core`): the
-    first two outputs of ``jnp.linalg.svd(a, full_matrices=False)`` up to the signs of
-    U's columns (and rotations within a repeated singular value). Differentiable: the
-    derivative is the SVD's (the rule of ``jax.lax.linalg.svd``, real case)."""
-    U, s, _, _ = _jacobi_core(a)
-    return U, s
-
-
-@_svd_jacobi.defjvp
-def _svd_jacobi_jvp(primals, tangents):
-    (a,), (da,) = primals, tangents
-    U, s, W, _ = _jacobi_core(a)
-    V = W / jnp.where(s > 0, s, 1.0)[None, :]  # right singular vectors (q, p)
-    dS = U.T @ da @ V
-    ds = jnp.diagonal(dS)
-    sr = s[None, :]
-    diff = (sr + sr.T) * (sr - sr.T)  # s_j^2 - s_i^2
-    eye = jnp.eye(s.shape[0], dtype=s.dtype)
-    F = 1.0 / (diff + eye) - eye
-    dSS = sr * dS
-    dU = U @ (F * (dSS + dSS.T))
-    return (U, s), (dU, ds)
-
-
-def _svd(a: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """``U, s`` of a (p, q), p <= q (thin): ``jnp.linalg.svd`` (LAPACK) on the CPU, and on
-    other platforms for matrices of at most 32 x 32 (XLA's CUDA lowering batches those in
-    one gesvdj call); the batched one-sided Jacobi SVD (`_svd_jacobi`) for larger ones off
-    the CPU."""
-    def lapack(x):
-        return tuple(jnp.linalg.svd(x, full_matrices=False)[:2])
-
-    if max(a.shape[-2:]) <= 32:
-        return lapack(a)
-    return jax.lax.platform_dependent(a, cpu=lapack, default=_svd_jacobi)
-
-
-# --------------------------------------------------------------------------------------
-# Eigenvalues of small real matrices, batched. On CUDA, XLA's eig is one cuSOLVER geev call
-# per matrix in a loop over the batch (about 0.3 ms for a 3 x 3); one host call to numpy's
-# batched LAPACK geev for the whole batch is about 100 times faster. The CPU keeps XLA's
-# LAPACK call, so CPU results are those of ``jnp.linalg.eigvals`` / ``jnp.linalg.eig``.
-
-
-def _host_eig(a: np.ndarray, vectors: bool):
-    """numpy's eig of a (..., n, n) real batch: w (..., n) complex (and V (..., n, n)).
-    A matrix with a non-finite entry, or whose iteration does not converge, gives NaN."""
-    a = np.asarray(a)
-    n = a.shape[-1]
-    flat = a.reshape(-1, n, n)
-    cdt = np.result_type(a.dtype, np.complex64)
-    w = np.full(flat.shape[:-1], np.nan, cdt)
-    V = np.full(flat.shape, np.nan, cdt)
-    good = np.flatnonzero(np.all(np.isfinite(flat), axis=(-2, -1)))
-
-    def solve(x):
-        return np.linalg.eig(x) if vectors else (np.linalg.eigvals(x), None)
-
-    try:
-        wg, Vg = solve(flat[good])
-        w[good] = wg
-        if vectors:
-            V[good] = Vg
-    except np.linalg.LinAlgError:  # one matrix did not converge: the others one by one
-        for k in good:
-            try:
-                wk, Vk = solve(flat[k])
-            except np.linalg.LinAlgError:
-                continue
-            w[k] = wk
-            if vectors:
-                V[k] = Vk
-    w = w.reshape(a.shape[:-1])
-    return (w, V.reshape(a.shape).astype(cdt)) if vectors else w
-
-
-def _complex(dtype) -> np.dtype:
-    return np.result_type(dtype, np.complex64)
-
-
-def _eig_host(a: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """(w, V) of a (..., n, n) by one host callback for the whole batch (not
-    differentiable)."""
-    c = _complex(a.dtype)
-    shapes = (jax.ShapeDtypeStruct(a.shape[:-1], c), jax.ShapeDtypeStruct(a.shape, c))
-    return jax.pure_callback(functools.partial(_host_eig, vectors=True), shapes, a,
-                             vmap_method="expand_dims")
-
-
-@jax.custom_jvp
-def _eigvals_host(a: jax.Array) -> jax.Array:
-    """Eigenvalues of a (..., n, n) by one host callback for the whole batch."""
-    shape = jax.ShapeDtypeStruct(a.shape[:-1], _complex(a.dtype))
-    return jax.pure_callback(functools.partial(_host_eig, vectors=False), shape, a,
-                             vmap_method="expand_dims")
-
-
-@_eigvals_host.defjvp
-def _eigvals_host_jvp(primals, tangents):
-    """dw = diag(V^-1 dA V), the derivative rule of ``jnp.linalg.eigvals``."""
-    (a,), (da,) = primals, tangents
-    w, V = _eig_host(a)
-    dw = jnp.diagonal(jnp.linalg.solve(V, da.astype(V.dtype) @ V), axis1=-2, axis2=-1)
-    return w, dw
-
-
-def eigvals(a: jax.Array) -> jax.Array:
-    """Eigenvalues of real a (..., n, n) -> (..., n) complex, as ``jnp.linalg.eigvals``:
-    XLA's LAPACK call on the CPU, one numpy host callback for the whole batch elsewhere
-    (same derivative rule; a non-finite matrix gives NaN there). jit / vmap / grad."""
-    return jax.lax.platform_dependent(a, cpu=jnp.linalg.eigvals, default=_eigvals_host)
-
-
-def eig(a: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """(w, V) of real a (..., n, n), as ``jnp.linalg.eig``: XLA's LAPACK call on the CPU,
-    one numpy host callback for the whole batch elsewhere (not differentiable there)."""
-    return jax.lax.platform_dependent(a, cpu=lambda x: tuple(jnp.linalg.eig(x)),
-                                      default=_eig_host)
 
 
 class _Factor(NamedTuple):
@@ -831,7 +534,7 @@ def n4sid(
 
 
 # --------------------------------------------------------------------------------------
-# Several orders from one factorisation, simulation and held-out prediction error.
+# Several orders from one factorisation.
 
 
 def n4sid_orders(
@@ -847,8 +550,8 @@ def n4sid_orders(
     """``n4sid`` at each of the static ``orders`` from one LQ/SVD factorisation.
 
     Traceable (jit / vmap / grad): the orders are static, so the caller can score every
-    candidate (`prediction_error`) and select one with ``jnp.where``, which is how the
-    batched identification chooses the order per cell
+    candidate (`hphjax.analysis.sysid_metrics.prediction_error`) and select one with
+    ``jnp.where``, which is how the batched identification chooses the order per cell
     (`hphjax.analysis.identification.identify_excited`).
 
     Args:
@@ -868,49 +571,3 @@ def n4sid_orders(
         _check_concrete(u, y, detrend)
     f = _factor(u, y, i, detrend, scale)
     return [StateSpace(*_finish(f, n, i), dt=float(dt)) for n in orders]
-
-
-def simulate(ss: StateSpace, u: jax.Array, x0: jax.Array | None = None) -> jax.Array:
-    """Response of ``ss`` to inputs u (T, m) from x0 (n,) (default 0): y (T, l). Pure."""
-    x0 = jnp.zeros(ss.A.shape[-1], ss.A.dtype) if x0 is None else x0
-
-    def step(x, uk):
-        return ss.A @ x + ss.B @ uk, ss.C @ x + ss.D @ uk
-
-    return jax.lax.scan(step, x0, u)[1]
-
-
-def prediction_error(ss: StateSpace, u: jax.Array, y: jax.Array, detrend: Detrend = True,
-                     weights: jax.Array | None = None) -> jax.Array:
-    """Normalised simulation error of ``ss`` on a (held-out) record: () in [0, inf).
-
-    The initial state x0 (and, with ``detrend``, one offset per output) are fitted to the
-    record by least squares (they are unknown for a record the model has not seen), then
-
-        e = ||W (y - y_hat)||_F^2 / ||W (y - mean(y))||_F^2,
-
-    W = diag(weights) (default 1 / std of each output channel of this record: every channel
-    counts alike). 0 is a perfect fit; 1 is no better than the mean (Ljung sec. 16.4, the
-    "fit" criterion on validation data). Pure (jit / vmap / grad).
-
-    Args:
-      ss: model with A (n, n), B (n, m), C (l, n), D (l, m).  u: (T, m).  y: (T, l).
-    """
-    T, l = y.shape
-    n = ss.A.shape[-1]
-    yc = y - jnp.mean(y, axis=0)
-    w = 1.0 / jnp.maximum(jnp.std(y, axis=0), 1e-300) if weights is None else weights
-    y0 = simulate(ss, u)  # zero initial state
-
-    def obs(P, _):
-        return ss.A @ P, ss.C @ P
-
-    O = jax.lax.scan(obs, jnp.eye(n, dtype=ss.A.dtype), None, length=T)[1]  # (T, l, n)
-    cols = [O]
-    if detrend is not None and detrend is not False:
-        cols.append(jnp.broadcast_to(jnp.eye(l, dtype=y.dtype), (T, l, l)))
-    X = jnp.concatenate(cols, axis=-1) * w[None, :, None]  # (T, l, p)
-    r = ((y - y0) * w).reshape(-1)
-    theta = jnp.linalg.lstsq(X.reshape(T * l, -1), r)[0]
-    res = r - X.reshape(T * l, -1) @ theta
-    return jnp.sum(res ** 2) / jnp.sum((yc * w) ** 2)

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax.analysis import excitation, identification, orbit, stability, sysid
+from hphjax.analysis import excitation, identification, linalg, orbit, stability, sysid
 from hphjax.analysis.verdicts import DIVERGED, LEFT_BOX, NOT_IDENTIFIED, OK
 from hphjax.model.api import shard_batch
 from hphjax.sweep.grid import Grid, _apply_values, _split_name, validate
@@ -119,7 +119,7 @@ class Evaluator:
         ss = sysid.n4sid(u, y, order=self.analysis.order, dt=self.dt_sample)
         valid = sysid.is_valid(ss) & ok
         A = jnp.where(valid, ss.A, jnp.zeros_like(ss.A))
-        z = sysid.eigvals(A)  # off the CPU: one host call for the batch
+        z = linalg.eigvals(A)  # off the CPU: one host call for the batch
         z = z[jnp.argsort(-jnp.abs(z))]
         z = jnp.where(valid, z, jnp.nan + 0j)
         rho = jnp.where(valid, jnp.max(jnp.abs(z)), jnp.nan)
@@ -140,7 +140,7 @@ class Evaluator:
                                  dt=self.dt_sample)
                 A2 = jnp.where(valid, s2.A, jnp.zeros_like(s2.A))
                 return None, jnp.where(valid & sysid.is_valid(s2),
-                                       jnp.max(jnp.abs(sysid.eigvals(A2))), jnp.nan)
+                                       jnp.max(jnp.abs(linalg.eigvals(A2))), jnp.nan)
 
             _, reps = jax.lax.scan(again, None, jax.random.split(jax.random.PRNGKey(0), R))
             allr = jnp.concatenate([rho[None], reps])
