@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from hphjax.model import aero, design, model
+from hphjax.model import aero, design, geometry, model
 from hphjax.vehicle import config, derived, schema
 from hphjax.vehicle.errors import ConfigError
 
@@ -137,7 +137,7 @@ def test_perturbed_design_equals_rebuilt_mjcf(name):
         sets2 = [x for x in sets2 if not x.startswith(profiles)]
         for dof in ("flap", "lag", "feather"):
             if getattr(r0.elastic, dof):
-                k = 0.7 * model.elastic_joint_stiffness(r0, dof)
+                k = 0.7 * geometry.elastic_joint_stiffness(r0, dof)
                 sets2.append(f"rotors.0.elastic.{dof}_stiffness={[float(x) for x in k]!r}")
     v2 = config.load(preset, overrides=sets2)
     m2 = model.build(v2).mj_model
@@ -161,7 +161,7 @@ def test_elastic_joint_stiffness_lumps_the_beam():
     """Hencky bar chain: k = EI/dr inside, 2 EI/dr at the root, springs in series."""
     r = schema.Rotor(blade="elastic", n_elements=4, radius=4.0,
                      elastic=schema.Elastic(ei_flap=(100.0, 100.0, 50.0, 50.0)))
-    k = model.elastic_joint_stiffness(r, "flap")
+    k = geometry.elastic_joint_stiffness(r, "flap")
     np.testing.assert_allclose(k, [200.0, 100.0, 1.0 / (0.5 / 100 + 0.5 / 50), 50.0])
 
 

@@ -24,7 +24,8 @@ import numpy as np
 
 from hphjax.model import rider as rider_lib
 from hphjax.model._mjx import mjx
-from hphjax.model.model import Index, mount_pose, rotor_mass_properties
+from hphjax.model.geometry import mount_pose, rotor_mass_properties
+from hphjax.model.model import Index
 from hphjax.model.rotations import axis_angle_quat, euler_to_quat
 from hphjax.vehicle.derived import rotor_rpm
 from hphjax.vehicle.schema import Vehicle
