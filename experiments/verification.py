@@ -87,6 +87,7 @@ def element_study(a) -> dict:
 
     from hphjax.model import aero, model
     from hphjax.vehicle import config
+    from hphjax.vehicle.units import rpm_to_rad_s
 
     base = config.load_dict("test_stand")
     proto = dict(base["rotors"][0])
@@ -104,7 +105,7 @@ def element_study(a) -> dict:
     v = config.vehicle_from_dict({**base, "rotors": rotors})
     idx = model.build(v).index
     rpm = v.powerplant.rpm
-    om = rpm * 2 * math.pi / 60
+    om = rpm_to_rad_s(rpm)
     t0 = time.perf_counter()
     T, _, P, diag = aero.hover_loads(aero.element_props(v, idx), aero.options(v), idx,
                                      jnp.full(v.n_rotors, om), a.height_ratio)
