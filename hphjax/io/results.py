@@ -1,4 +1,6 @@
-"""Labelled arrays on disk: ``.npz`` of named arrays + a JSON sidecar of metadata."""
+"""Labelled arrays on disk: ``.npz`` of named arrays + a JSON sidecar of metadata; the one JSON
+writer of the package (`to_jsonable`, `dumps`, `write_json`: strict RFC 8259, non-finite
+numbers as null); output-folder checks."""
 
 from __future__ import annotations
 
