@@ -101,6 +101,7 @@ def hover_power(name: str, sets: list[str], heights: dict[str, float],
     import jax
 
     from hphjax.model import hover, rollout
+    from hphjax.vehicle.units import rad_s_to_rpm
 
     out = {}
     for curve in curves:
@@ -115,8 +116,8 @@ def hover_power(name: str, sets: list[str], heights: dict[str, float],
             row[key] = {"hub_height_m": h, "ok": bool(tr.ok),
                         "pilot_power_W": float(np.sum(tr.power)) / eta,
                         "collective_factor": float(tr.value),
-                        "kG": float(np.min(tr.kg)), "rpm": (np.asarray(tr.omega) * 30 / np.pi
-                                                            ).round(3).tolist()}
+                        "kG": float(np.min(tr.kg)),
+                        "rpm": rad_s_to_rpm(np.asarray(tr.omega)).round(3).tolist()}
         out[curve] = row
         log.info("%s hover (%s): %s", name, curve,
                  {k: round(r["pilot_power_W"], 1) for k, r in row.items()})
@@ -127,11 +128,12 @@ def _flight_summary(m: dict, tr, c: float) -> dict:
     """Mission figures (Python scalars) plus the rotor speed and the rider's power while
     aloft (the measured point, ``c`` below the hub, above 5 cm)."""
     from hphjax.analysis import mission
+    from hphjax.vehicle.units import rad_s_to_rpm
 
     res = mission.to_python(m)
     omega = np.asarray(tr.omega)
     aloft = np.asarray(tr.pos)[:, 2] - c > 0.05
-    res["rotor_rpm_aloft"] = (float(np.mean(np.abs(omega[aloft])) * 30 / np.pi)
+    res["rotor_rpm_aloft"] = (float(rad_s_to_rpm(np.mean(np.abs(omega[aloft]))))
                               if aloft.any() else None)
     if tr.rider is not None:
         p = np.asarray(tr.rider["power"])
@@ -439,6 +441,7 @@ def main(argv=None) -> dict:
     log.setLevel(logging.INFO)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from hphjax import cli
+    from hphjax.io.results import write_json
     from hphjax.vehicle import config
 
     out = Path(a.out or (ROOT / ("runs/flight_records_smoke" if a.smoke
@@ -451,7 +454,7 @@ def main(argv=None) -> dict:
         result["findings"] = findings(result)
         fig = figure(result["rows"], arrays, out / f"{tag}.png")
         result["figure"] = str(fig.relative_to(ROOT) if fig.is_relative_to(ROOT) else fig)
-        (out / f"{tag}.json").write_text(json.dumps(result, indent=1, default=float))
+        write_json(out / f"{tag}.json", result)
         return result
     cli.setup_jax(True)
     names = a.vehicles or (("gamera_ii",) if a.smoke else VEHICLES)
@@ -490,7 +493,7 @@ def main(argv=None) -> dict:
         result["vehicles"][name] = res
         result["rows"] += res["rows"]
         log.info("%s done in %.0f s", name, res["wall_s"])
-        (out / f"{tag}.partial.json").write_text(json.dumps(result, indent=1, default=float))
+        write_json(out / f"{tag}.partial.json", result)
     result["wall_s"] = time.perf_counter() - t_all
     result["comparable_numbers"] = sum(isinstance(r["ratio"], float) for r in result["rows"])
     result["findings"] = findings(result)
@@ -498,7 +501,7 @@ def main(argv=None) -> dict:
     np.savez_compressed(out / f"{tag}_trajectories.npz", **arrays)
     fig = figure(result["rows"], arrays, out / f"{tag}.png")
     result["figure"] = str(fig.relative_to(ROOT) if fig.is_relative_to(ROOT) else fig)
-    (out / f"{tag}.json").write_text(json.dumps(result, indent=1, default=float))
+    write_json(out / f"{tag}.json", result)
     (out / f"{tag}.partial.json").unlink(missing_ok=True)
     log.info("%d comparable numbers, %.0f s; %s", result["comparable_numbers"],
              result["wall_s"], out)

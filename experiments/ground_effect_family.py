@@ -56,6 +56,7 @@ def trim_row(vehicle: str, model: str, a, free: str = "height") -> dict:
     import numpy as np
 
     import hphjax
+    from hphjax.vehicle.units import rad_s_to_rpm
 
     sim = hphjax.simulator(vehicle, set=["ground.enabled=false",
                                          f'aero.ground_effect="{model}"', *a.set])
@@ -69,7 +70,7 @@ def trim_row(vehicle: str, model: str, a, free: str = "height") -> dict:
     om = np.asarray(tr.omega)
     row = {"vehicle": vehicle, "ground_effect": model, "free": free, "ok": ok,
            "rpm_factor": float(tr.value) if free == "rpm" and ok else None,
-           "main_rotor_rpm": float(om[main]) * 60 / (2 * np.pi) if ok else None,
+           "main_rotor_rpm": rad_s_to_rpm(float(om[main])) if ok else None,
            "hub_height_m": h if ok else None,
            "z_over_R": h / R[main] if ok else None,
            "kG_hub": float(np.asarray(tr.kg)[main]) if ok else None,
@@ -149,9 +150,9 @@ def main(argv=None) -> int:
            "set": ["ground.enabled=false", *a.set], "rows": rows, "curves": curves(),
            "total_s": time.perf_counter() - t0}
     res["figure"] = figure(res, out)
-    from hphjax.io.results import dumps
+    from hphjax.io.results import write_json
 
-    (out / "ground_effect_family.json").write_text(dumps(res, indent=1))
+    write_json(out / "ground_effect_family.json", res)
     for r in rows:
         h = "-" if r["hub_height_m"] is None else f"{r['hub_height_m']:.3f} m"
         p = "-" if r["power_W"] is None else f"{r['power_W']:.1f} W"

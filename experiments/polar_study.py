@@ -74,12 +74,13 @@ def _hover_point(pitch: np.ndarray, thrust: np.ndarray, power: np.ndarray,
 def run(args) -> dict:
     from hphjax.model import model
     from hphjax.vehicle import config, polars
+    from hphjax.vehicle.units import rpm_to_rad_s
 
     V = _validation_module()
     stand = config.load(preset="test_stand")
     r = stand.rotors[0]
     af = r.airfoil
-    omega = 2 * math.pi * RPM / 60
+    omega = rpm_to_rad_s(RPM)
     vt = omega * r.radius
     rho = stand.env.rho
     area = math.pi * r.radius**2
@@ -246,7 +247,9 @@ def main(argv=None) -> int:
                                                                    else ""),
                 "provenance": {n: polars.load(n)["provenance"] for n in args.polars}})
     path = out / "polar_study.json"
-    path.write_text(json.dumps(res, indent=1) + "\n")
+    from hphjax.io.results import write_json
+
+    write_json(path, res)
     print(f"wrote {path} and {fig}")
     return 0
 

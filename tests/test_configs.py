@@ -7,6 +7,7 @@ rotors; user errors give one line naming the field (also through the CLI, exit c
 """
 
 import dataclasses
+import logging
 import math
 import re
 import subprocess
@@ -18,7 +19,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from hphjax.model import aero, design, model
+from hphjax.model import aero, design, geometry, model
 from hphjax.vehicle import config, derived, schema
 from hphjax.vehicle.errors import ConfigError
 
@@ -136,7 +137,7 @@ def test_perturbed_design_equals_rebuilt_mjcf(name):
         sets2 = [x for x in sets2 if not x.startswith(profiles)]
         for dof in ("flap", "lag", "feather"):
             if getattr(r0.elastic, dof):
-                k = 0.7 * model.elastic_joint_stiffness(r0, dof)
+                k = 0.7 * geometry.elastic_joint_stiffness(r0, dof)
                 sets2.append(f"rotors.0.elastic.{dof}_stiffness={[float(x) for x in k]!r}")
     v2 = config.load(preset, overrides=sets2)
     m2 = model.build(v2).mj_model
@@ -160,7 +161,7 @@ def test_elastic_joint_stiffness_lumps_the_beam():
     """Hencky bar chain: k = EI/dr inside, 2 EI/dr at the root, springs in series."""
     r = schema.Rotor(blade="elastic", n_elements=4, radius=4.0,
                      elastic=schema.Elastic(ei_flap=(100.0, 100.0, 50.0, 50.0)))
-    k = model.elastic_joint_stiffness(r, "flap")
+    k = geometry.elastic_joint_stiffness(r, "flap")
     np.testing.assert_allclose(k, [200.0, 100.0, 1.0 / (0.5 / 100 + 0.5 / 50), 50.0])
 
 
@@ -390,9 +391,10 @@ def test_viscosity_dynamic_or_kinematic_not_both():
     assert config.load("gamera").env.nu == 1.5236e-5  # the kinematic default, unchanged
 
 
-def test_overlapping_discs_refused_unless_allowed(capsys):
+def test_overlapping_discs_refused_unless_allowed(caplog):
     """Rotor discs overlapping in plan (hub distance < R_i + R_j) are refused in one line;
-    aero.allow_overlap = true accepts them with a warning (no rotor-rotor interference)."""
+    aero.allow_overlap = true accepts them with a warning (no rotor-rotor interference) on
+    the validation module's logger."""
     # Gamera's neighbours are 13.788 m apart: R = 6.9 makes 13.8 > 13.788
     with pytest.raises(ConfigError, match=r"^rotors\[1\]\.position=\(-6\.894, 6\.894, 0\.0\) "
                                           r"is invalid: allowed a hub at least R0 \+ R1 = 13\.8 m "
@@ -400,10 +402,13 @@ def test_overlapping_discs_refused_unless_allowed(capsys):
                                           r"interference; aero\.allow_overlap = true"):
         config.load("gamera", overrides=["rotors.all.radius=6.9"])
     config.load("gamera", overrides=["rotors.all.radius=6.89"])  # 13.78 < 13.788: fine
-    capsys.readouterr()
+    caplog.clear()
     config.load("gamera", overrides=["rotors.all.radius=6.9", "aero.allow_overlap=true"])
-    err = capsys.readouterr().err
-    assert "discs overlap in plan" in err and "no rotor-rotor interference" in err
+    warned = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING
+              and r.name == "hphjax.vehicle.validation"]
+    assert len(warned) == 4  # each neighbouring pair of the square, once
+    assert all("discs overlap in plan" in w and "no rotor-rotor interference" in w
+               for w in warned)
     # the coaxial preset (one axis) opts in explicitly; refused without the flag
     assert config.load("coaxial").aero.allow_overlap is True
     with pytest.raises(ConfigError, match=r"^rotors\[1\]\.position=.*hub distance|"

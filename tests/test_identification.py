@@ -23,7 +23,7 @@ import pytest
 from shapes import TINY, cli_sets
 
 from hphjax import sweep
-from hphjax.analysis import excitation, identification, orbit, stability, sysid
+from hphjax.analysis import excitation, identification, orbit, stability, sysid, sysid_metrics
 from hphjax.model import api, rollout
 from hphjax.sweep.grid import _apply_values
 from hphjax.vehicle import config
@@ -84,7 +84,7 @@ def test_multi_record_n4sid_recovers_analytic_eigenvalues(data):
     # the true model predicts a record exactly
     A, B, C, D = _system()
     true = sysid.StateSpace(*(jnp.asarray(x) for x in (A, B, C, D)), jnp.zeros(1))
-    assert float(sysid.prediction_error(true, u[0], y[0])) < 1e-20
+    assert float(sysid_metrics.prediction_error(true, u[0], y[0])) < 1e-20
     # the order from the singular-value gap (noise-free data: ~30 decades after s_3)
     assert sysid.select_order(u, y, block_rows=3, max_order=4) == 3
 
@@ -248,12 +248,14 @@ def test_lifted_identification_refuses_too_few_records_or_periods():
     u, y, _ = _periodic_records(rng, 4, 2, 2, 2, 2, R=4, P=4)
     opts = identification.IdentifyOptions(max_order=3, samples_per_period=4, hold=2,
                                           lifted=True)
-    with pytest.raises(ValueError, match="records - 1 >= "):
+    with pytest.raises(ValueError, match=r"^records=4 is invalid: allowed "
+                                         r">= \(q/hold\) m \+ 1 = 5 "):
         identification.identify_excited(u, y, DT / 4, opts)  # 4 records < 2 * 2 + 1
     u, y, _ = _periodic_records(rng, 4, 2, 2, 2, 2, R=6, P=2)
-    with pytest.raises(ValueError, match=">= 3 periods"):
+    with pytest.raises(ValueError, match=r"^periods=2 is invalid: allowed >= 3 per record"):
         identification.identify_excited(u, y, DT / 4, opts)
-    with pytest.raises(ValueError, match="must divide"):
+    with pytest.raises(ValueError, match=r"^hold=3 is invalid: allowed a divisor of "
+                                         r"samples_per_period=4"):
         identification.identify_excited(u, y, DT / 4, dataclasses.replace(opts, hold=3))
 
 

@@ -43,30 +43,24 @@ def _optional_float(text: str) -> float | None:
 
 
 def _parse_bounds(items: list[str]) -> dict[str, tuple[float, float]]:
+    from hphjax.vehicle.assignments import parse_range
+
     out = {}
     for it in items:
-        name, _, rng = it.partition("=")
-        lo, sep, hi = rng.partition(":")
-        try:
-            if not sep or not name.strip():
-                raise ValueError
-            bounds = (float(lo), float(hi))
-        except ValueError:
-            raise ConfigError(f"--bounds {it!r} is invalid: allowed NAME=LOW:HIGH, e.g. "
-                              "dihedral_deg=-10:10") from None
-        if name.strip() in out:
+        name, bounds = parse_range(it, "--bounds", "dihedral_deg=-10:10")
+        if name in out:
             raise ConfigError(f"--bounds {it!r} is invalid: allowed one --bounds per "
-                              f"parameter ({name.strip()} is given twice)")
-        out[name.strip()] = bounds
+                              f"parameter ({name} is given twice)")
+        out[name] = bounds
     return out
 
 
 def _check_flags(args) -> None:
     """Every numeric flag in its range (one-line `ConfigError`), before any compute."""
+    from hphjax.vehicle.checks import ensure
+
     def need(name: str, ok: bool, allowed: str) -> None:
-        if not ok:
-            flag = "--" + name.replace("_", "-")
-            raise ConfigError(f"{flag}={getattr(args, name)!r} is invalid: allowed {allowed}")
+        ensure(ok, "--" + name.replace("_", "-"), getattr(args, name), allowed)
 
     def fin(x) -> bool:
         return isinstance(x, int | float) and math.isfinite(x)
@@ -217,10 +211,9 @@ def cmd_tune(args) -> dict:
         "function_evaluations": res.n_function_evals,
         "best_iter": res.best_iter, "seconds": time.perf_counter() - t0,
     }
-    from hphjax.io.results import dumps  # strict JSON: non-finite numbers -> null
+    from hphjax.io.results import write_json  # strict JSON: non-finite numbers -> null
 
-    (out / "path.json").write_text(dumps({"summary": summary, "history": res.history},
-                                         indent=1))
+    write_json(out / "path.json", {"summary": summary, "history": res.history})
     with open(out / "path.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["iter", *names, "objective", "radius", "power_W", "hover_z_m",
@@ -264,9 +257,9 @@ def cmd_sensitivity(args) -> dict:
     rep["seconds"] = time.perf_counter() - t0
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    from hphjax.io.results import dumps  # strict JSON: non-finite numbers -> null
+    from hphjax.io.results import write_json  # strict JSON: non-finite numbers -> null
 
-    (out / "sensitivity.json").write_text(dumps(rep, indent=1))
+    write_json(out / "sensitivity.json", rep)
     md = G.sensitivity_markdown(rep)
     (out / "sensitivity.md").write_text(
         f"# {v.name}: elasticities ({args.path} path)\n\n"

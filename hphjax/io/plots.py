@@ -23,6 +23,8 @@ import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from hphjax.io.report_text import MU_FLOOR  # noqa: E402,F401  (|mu| not drawn)
+from hphjax.io.results import to_jsonable  # noqa: E402
+from hphjax.vehicle.units import rad_s_to_rpm  # noqa: E402
 
 #: smallest y-axis span per unit: data varying less are drawn flat with a "motion below" note
 MIN_SPAN = {"m": 1e-3, "m/s": 1e-3, "deg": 1e-3, "rad/s": 1e-4, "RPM": 1e-2, "N m": 1e-2,
@@ -47,18 +49,10 @@ def save(fig, path: Path, plotted: dict | None = None) -> PlotPath:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.plotted = dict(plotted or {})
     fig.tight_layout()
-    fig.savefig(path, dpi=110, metadata={PLOTTED_KEY: json.dumps(path.plotted,
-                                                                  default=_jsonable)})
+    fig.savefig(path, dpi=110, metadata={
+        PLOTTED_KEY: json.dumps(to_jsonable(path.plotted, allow_nan=True))})
     plt.close(fig)
     return path
-
-
-def _jsonable(x):
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    return str(x)
 
 
 def _ydata(ax) -> np.ndarray:
@@ -142,7 +136,7 @@ def rotor_response(tr: dict, path: Path, names=None, title: str = "") -> PlotPat
     names = names or [f"rotor {i}" for i in range(nr)]
     fig, ax = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
     series = [(ax[0, 0], tr["torque"], "drive torque (N m)", "N m"),
-              (ax[0, 1], tr["omega"] * 60 / (2 * np.pi), "rotor speed (RPM)", "RPM"),
+              (ax[0, 1], rad_s_to_rpm(tr["omega"]), "rotor speed (RPM)", "RPM"),
               (ax[1, 0], tr["thrust"], "thrust (N)", "N"),
               (ax[1, 1], tr["power"], "shaft power (W)", "W")]
     for a, y, ylabel, unit in series:

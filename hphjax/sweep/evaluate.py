@@ -18,12 +18,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax.analysis import excitation, identification, orbit, stability, sysid
+from hphjax.analysis import excitation, identification, linalg, orbit, stability, sysid
 from hphjax.analysis.verdicts import DIVERGED, LEFT_BOX, NOT_IDENTIFIED, OK
 from hphjax.model.api import shard_batch
 from hphjax.sweep.grid import Grid, _apply_values, _split_name, validate
 from hphjax.sweep.options import Analysis, check_analysis
 from hphjax.vehicle.errors import ConfigError
+from hphjax.vehicle.units import rad_s_to_rpm
 
 # Smallest vmap width per device: XLA compiles a batch of 1 differently on a multi-device
 # mesh (round-off differs at 1e-14, which N4SID amplifies); from 2 up the cells are
@@ -98,7 +99,7 @@ class Evaluator:
             max_attitude_deg=jnp.rad2deg(jnp.max(jnp.abs(clean["euler"][:, :2]))),
             max_rate_rad_s=jnp.max(jnp.abs(clean["rates"])),
             peak_torque_Nm=jnp.max(jnp.abs(clean["torque_peak"])),
-            steady_rpm=jnp.mean(clean["omega"][-n:]) * 60 / (2 * math.pi),
+            steady_rpm=rad_s_to_rpm(jnp.mean(clean["omega"][-n:])),
         )
         out = {k: nanif(x) for k, x in fom.items()}
         out.update(finite=finite, runaway=runaway & finite, left_box=jnp.any(outside) & finite,
@@ -118,7 +119,7 @@ class Evaluator:
         ss = sysid.n4sid(u, y, order=self.analysis.order, dt=self.dt_sample)
         valid = sysid.is_valid(ss) & ok
         A = jnp.where(valid, ss.A, jnp.zeros_like(ss.A))
-        z = sysid.eigvals(A)  # off the CPU: one host call for the batch
+        z = linalg.eigvals(A)  # off the CPU: one host call for the batch
         z = z[jnp.argsort(-jnp.abs(z))]
         z = jnp.where(valid, z, jnp.nan + 0j)
         rho = jnp.where(valid, jnp.max(jnp.abs(z)), jnp.nan)
@@ -139,7 +140,7 @@ class Evaluator:
                                  dt=self.dt_sample)
                 A2 = jnp.where(valid, s2.A, jnp.zeros_like(s2.A))
                 return None, jnp.where(valid & sysid.is_valid(s2),
-                                       jnp.max(jnp.abs(sysid.eigvals(A2))), jnp.nan)
+                                       jnp.max(jnp.abs(linalg.eigvals(A2))), jnp.nan)
 
             _, reps = jax.lax.scan(again, None, jax.random.split(jax.random.PRNGKey(0), R))
             allr = jnp.concatenate([rho[None], reps])

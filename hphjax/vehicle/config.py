@@ -9,6 +9,7 @@ field and its allowed range (`ConfigError`).
 from __future__ import annotations
 
 import dataclasses
+import logging
 import sys
 import tomllib
 import types
@@ -19,11 +20,14 @@ from pathlib import Path
 from typing import Any
 
 from hphjax.vehicle import polars
-from hphjax.vehicle.checks import MAX_ROTORS, _check, _finite, _short
+from hphjax.vehicle.assignments import parse_override
+from hphjax.vehicle.checks import MAX_ROTORS, _finite, _short, ensure
 from hphjax.vehicle.derived import rotor_rpm
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.schema import AirfoilTable, Rotor, Vehicle
 from hphjax.vehicle.validation import validate
+
+log = logging.getLogger(__name__)
 
 
 def _convert(tp: Any, value: Any, path: str) -> Any:
@@ -139,7 +143,7 @@ def _named_polar(name: Any, path: str) -> dict[str, Any]:
     """``airfoil.polar``: the stored table's airfoil fields (`hphjax.vehicle.polars.airfoil_config`:
     ``table``, ``cl_alpha``, ``alpha0_deg``), or a one-line ConfigError naming ``path``."""
     stored = polars.names()
-    _check(isinstance(name, str) and name in stored, path, name,
+    ensure(isinstance(name, str) and name in stored, path, name,
            f"one of {', '.join(stored)} (stored tables in hphjax/data/polars; build others "
            "with python -m hphjax.vehicle.polars)")
     return polars.airfoil_config(name)
@@ -229,29 +233,13 @@ def load_dict(preset: str | None = None, path: str | Path | None = None,
         own = data.get("rotors")
         n_base, n_own = len(parent.get("rotors") or []), len(own) if isinstance(own, list) else 0
         if isinstance(own, list) and n_own != n_base:
-            sys.stderr.write(f"hphjax: warning: {label}: its {n_own} [[rotors]] replace all "
-                             f"{n_base} rotors of base {base!r} (an array replaces the base's "
-                             "whole array; to change one rotor use overrides = "
-                             "[\"rotors.N.field=value\"])\n")
+            log.warning("%s: its %d [[rotors]] replace all %d rotors of base %r (an array "
+                        "replaces the base's whole array; to change one rotor use overrides = "
+                        "[\"rotors.N.field=value\"])", label, n_own, n_base, base)
         data = _deep_merge(parent, data)
     if sets:
         data = apply_overrides(data, sets)
     return data
-
-
-def parse_override(text: str) -> tuple[list[str | int], Any]:
-    """``"rotors.0.pitch_deg=5.25"`` -> (["rotors", 0, "pitch_deg"], 5.25) (TOML value syntax)."""
-    if "=" not in text:
-        raise ConfigError(f"--set {text!r} is invalid: allowed path=value, e.g. sim.duration=20")
-    key, raw = text.split("=", 1)
-    try:
-        value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = raw  # bare string
-    except RecursionError:
-        raise ConfigError(f"--set {key.strip()}: value nested too deeply") from None
-    parts: list[str | int] = [int(p) if p.isdigit() else p for p in key.strip().split(".")]
-    return parts, value
 
 
 def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
@@ -347,7 +335,7 @@ def check_floquet(v: Vehicle) -> None:
         rpm = rotor_rpm(v, i)
         path = f"rotors[{i}].rpm" if r.rpm is not None else "powerplant.rpm"
         lo = 60.0 / (r.n_blades * MAX_PERIOD_STEPS * v.sim.dt)
-        _check(_finite(rpm) and rpm >= lo, path, rpm,
+        ensure(_finite(rpm) and rpm >= lo, path, rpm,
                f">= {lo:.4g} RPM for the Floquet analysis (its period 2 pi/(Nb Omega) must "
                f"span at most {MAX_PERIOD_STEPS} steps of sim.dt={v.sim.dt:g} s; 0 RPM has "
                "no period)")
