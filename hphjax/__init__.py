@@ -70,7 +70,7 @@ _API = {
     "make_grid": ("hphjax.sweep", "make_grid"),
     "Analysis": ("hphjax.sweep", "Analysis"),
     "run_sweep": ("hphjax.sweep", "run"),
-    "load_sweep": ("hphjax.sweep", "load"),
+    "load_sweep": ("hphjax.sweep", "load_dataset"),
     "sensitivity": ("hphjax.optimize.gradients", "sensitivity"),
     "tune": ("hphjax.optimize.tuning", "tune"),
     "Constraints": ("hphjax.optimize.tuning", "Constraints"),

@@ -28,7 +28,7 @@ from hphjax.optimize.gradients import sensitivity as sensitivity
 from hphjax.optimize.tuning import Constraints as Constraints
 from hphjax.optimize.tuning import tune as tune
 from hphjax.sweep import Analysis as Analysis
-from hphjax.sweep import load as load_sweep
+from hphjax.sweep import load_dataset as load_sweep
 from hphjax.sweep import make_grid as make_grid
 from hphjax.sweep import run as run_sweep
 from hphjax.vehicle.config import load as load_vehicle

@@ -41,7 +41,7 @@ def test_a_sweep_where_every_cell_diverged_exits_3(tmp_path, capsys):
     res = json.loads(cap.out)  # the summary, as a success prints it
     assert res["n_cells"] == 2 and res["status"]["diverged"] == 2
     assert [c["status"] for c in res["cells"]] == ["diverged", "diverged"]
-    assert (out / "results.npz").is_file() and (out / "results.json").is_file()
+    assert (out / "zarr.json").is_file() and any((out / "chunks").glob("*.done"))
     assert _errors(cap.err) == ["hphjax: error: every cell of the sweep diverged (2 of 2: "
                                 "non-finite or runaway state); the store is written"]
 

@@ -247,8 +247,8 @@ def test_reference_store_layout(reference, vehicle):
     assert a["thumb_pos"].shape == (3, 2, 20, 3) and a["coord:thumb_time"].shape == (20,)
     assert m["fields"]["eig_id"]["dims"] == ["dihedral_deg", "carrier_z_m", "mode"]
     np.testing.assert_array_equal(a["coord:dihedral_deg"], [-4, 0, 4])
-    assert len(list((out / "chunks").glob("chunk_*.npz"))) == 3
-    man = json.loads((out / "manifest.json").read_text())
+    assert len(list((out / "chunks").glob("chunk_*.done"))) == 3
+    man = sweep.read_manifest(out / "zarr.json")
     assert man["vehicle"] == config.to_dict(vehicle) or \
         json.loads(json.dumps(config.to_dict(vehicle))) == man["vehicle"]
     assert "jax" in man["versions"] and "git_revision" in man
@@ -355,14 +355,14 @@ def test_kill_and_resume_identical(reference, tmp_path):
                              stderr=subprocess.PIPE, text=True)
         want = len(mtimes) + 1
         t0 = time.monotonic()
-        while len(list((out / "chunks").glob("chunk_*.npz"))) < want:
+        while len(list((out / "chunks").glob("chunk_*.done"))) < want:
             assert p.poll() is None, p.communicate()
             assert time.monotonic() - t0 < 300
             time.sleep(0.05)
         p.send_signal(sig)
         _, err = p.communicate(timeout=60)
         assert p.returncode == (130 if sig == signal.SIGINT else -signal.SIGKILL), err
-        done = sorted((out / "chunks").glob("chunk_*.npz"))
+        done = sorted((out / "chunks").glob("chunk_*.done"))
         assert want <= len(done) < 3, "the sweep finished before it was interrupted"
         for f in done:
             mtimes.setdefault(f.name, f.stat().st_mtime_ns)

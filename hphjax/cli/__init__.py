@@ -433,7 +433,8 @@ def build_parser() -> argparse.ArgumentParser:
 # with ``add_vehicle_args`` and ``set_defaults(func=...)``; ``func(args) -> dict`` is printed
 # (``--json``) by `main`, and raising `ConfigError` gives the one-line error and exit code 2.
 EXTRA_MODULES = ("hphjax.cli.stability", "hphjax.cli.sweep", "hphjax.cli.tune",
-                 "hphjax.cli.render", "hphjax.cli.mission", "hphjax.cli.trim", "hphjax.cli.bench")
+                 "hphjax.cli.render", "hphjax.cli.mission", "hphjax.cli.trim", "hphjax.cli.bench",
+                 "hphjax.cli.export")
 EXTRA_MODULES = tuple(m for m in EXTRA_MODULES
                       if importlib.util.find_spec(m) is not None)
 

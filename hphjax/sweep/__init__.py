@@ -7,8 +7,9 @@ One subpackage, split by concern:
 - `hphjax.sweep.options`: the per-cell analysis options (`Analysis`, `check_analysis`);
 - `hphjax.sweep.evaluate`: the compiled stages (`Evaluator`, `make_evaluator`, memory
   sizing);
-- `hphjax.sweep.store`: the chunk store on disk (manifest, atomic writes, assembly,
-  `load`, `summary`: numpy, nothing compiled);
+- `hphjax.sweep.store`: the store on disk, a zarr (v3) group (manifest, chunk markers,
+  claims, capacity, `load`, `summary`: nothing compiled);
+- `hphjax.sweep.dataset`: the store as an `xarray.Dataset` (`load_dataset`, `to_netcdf`);
 - `hphjax.sweep.run`: `run` (chunks -> store, resume, multi-process).
 
 Every name is re-exported here: ``from hphjax import sweep; sweep.run(...)``.
@@ -25,7 +26,8 @@ Data flow::
     --stage 1: shard_map over a 1-D mesh ('batch') of the local devices:
                vmap(rollout) -> window, figures of merit, thumbnails [+ Floquet]
     --stage 2: identification + eigenvalues (one device on CPU; fused into stage 1 on GPU)
-    --> OUT/chunks/chunk_NNNNN.npz (atomic) --> OUT/results.npz + OUT/results.json
+    --> the zarr chunks of every field's array in OUT, then OUT/chunks/chunk_NNNNN.done
+    --> `load` (numpy arrays + metadata) or `load_dataset` (xarray.Dataset)
 
 Numbers do not depend on the number of devices: the per-device batch (``batch``) is part of
 the sweep's arguments and every cell sits in the same vmap lane whatever the device count,
@@ -38,9 +40,9 @@ runs on several forced host devices at once deadlock the intra-op thread pool, s
 every LAPACK call in a sharded program is unbatched (``lax.map``).
 
 Multi-host: when ``jax.process_count() > 1`` (the user called ``jax.distributed.initialize``),
-process p evaluates chunks k with k % P == p on its own devices and writes their files into
-the shared OUT folder; process 0 writes the manifest and assembles the results once every
-chunk file is present.
+process p evaluates chunks k with k % P == p on its own devices and writes them into the
+shared OUT store; process 0 writes the manifest and, once every chunk is done, the run's
+timing into the group's attributes.
 
 Per-cell status (``STATUS``, from `hphjax.analysis.verdicts`): ok, diverged (NaN/inf or runaway
 speed/rate), left the 10 m box (the Sikorsky box, centred on the start), not identified
@@ -51,6 +53,7 @@ another cell.
 
 # the private helpers too: tests and other modules use them as ``sweep._name``
 from hphjax.analysis.verdicts import DIVERGED, FLOQUET_VERDICT, LEFT_BOX, NOT_IDENTIFIED, OK, STATUS
+from hphjax.sweep.dataset import load_dataset, to_netcdf
 from hphjax.sweep.evaluate import (  # noqa: F401
     MIN_BATCH,
     Evaluator,
@@ -83,17 +86,17 @@ from hphjax.sweep.store import (  # noqa: F401
     STORE_HASH,
     UNITS,
     SweepResult,
-    _atomic_write_npz,
     _atomic_write_text,
     _dims_of,
     _json,
     _manifest_key,
-    assemble,
     check_capacity,
     check_chunk,
     check_out,
+    chunk_files,
     chunk_path,
     claim_path,
+    finish,
     load,
     read_manifest,
     store_hash,
@@ -105,8 +108,8 @@ __all__ = [
     "DIVERGED", "FLOQUET_VERDICT", "LEFT_BOX", "MIN_BATCH", "NOT_IDENTIFIED", "OK", "STATUS",
     "Analysis", "Evaluator", "cell_bytes", "check_analysis", "default_batch", "floquet_steps",
     "make_evaluator",
-    "FORMAT", "STORE_HASH", "UNITS", "SweepResult", "assemble", "check_capacity",
-    "check_chunk", "check_out", "chunk_path", "claim_path", "load", "read_manifest",
-    "store_hash", "summary",
+    "FORMAT", "STORE_HASH", "UNITS", "SweepResult", "check_capacity", "check_chunk",
+    "check_out", "chunk_files", "chunk_path", "claim_path", "finish", "load", "load_dataset",
+    "read_manifest", "store_hash", "summary", "to_netcdf",
     "describe_device", "run",
 ]

@@ -23,23 +23,26 @@ from hphjax.sweep.grid import Grid, validate
 from hphjax.sweep.options import Analysis, check_analysis
 from hphjax.sweep.store import (
     FORMAT,
-    STORE_HASH,
+    MANIFEST,
     SweepResult,
-    _atomic_write_npz,
     _manifest_key,
-    assemble,
     check_capacity,
     check_out,
     chunk_path,
     claim_path,
     create_exclusive,
+    ensure_arrays,
+    finish,
+    group_attrs,
     read_manifest,
     release,
     remove_leftovers,
+    remove_orphans,
     remove_stale_claims,
     store_hash,
     try_claim,
     usable_chunk,
+    write_chunk,
 )
 from hphjax.vehicle import config as config_lib
 from hphjax.vehicle.errors import ConfigError
@@ -67,11 +70,12 @@ def run(v, grid: Grid, out: str | Path, analysis: Analysis = Analysis(), *,  # n
     Args:
       v: the vehicle (`hphjax.vehicle.schema.Vehicle`). Float64 needs ``jax_enable_x64``.
       grid: the cells (`make_grid`); validated before anything is built or compiled.
-      out: folder of the chunk store (``manifest.json``, ``chunks/``, ``results.npz``).
+      out: folder of the sweep's zarr store (`hphjax.sweep.store`).
       analysis: the per-cell options (part of the manifest).
       batch: cells per device per step (default `default_batch`; part of the manifest,
         because the vmap width sets the round-off of every cell).
-      chunk_size: cells per chunk file, a multiple of ``batch`` (default: batch x all devices).
+      chunk_size: cells per chunk (the unit of work and of resume), a multiple of ``batch``
+        (default: batch x all devices).
       resume: continue a sweep in ``out`` (the manifest must match these arguments).
         Another run of the same sweep on ``out`` (started with ``resume``, or at the same
         time) shares the chunks: each is computed once, by the run that claims it.
@@ -92,7 +96,7 @@ def run(v, grid: Grid, out: str | Path, analysis: Analysis = Analysis(), *,  # n
     validate(grid, v, analysis)  # before any compute or file
     check_out(out)
     pid, nproc = _process_info()
-    manifest_path = out / "manifest.json"
+    manifest_path = out / MANIFEST
     if manifest_path.exists() and not resume and pid == 0:
         raise ConfigError(f"{out} already holds a sweep: pass --resume to continue it or "
                           "choose another --out")
@@ -156,17 +160,13 @@ def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devic
     if pid == 0:
         old = read_manifest(manifest_path) if manifest_path.exists() else None
         if old is None:
-            orphans = sorted((out / "chunks").glob("chunk_*.npz"))
+            orphans = remove_orphans(out)
             if orphans:  # of an unknown sweep: never reused
-                sys.stderr.write(f"[hphjax] note: {len(orphans)} chunk file(s) in "
+                sys.stderr.write(f"[hphjax] note: {orphans} chunk file(s) in "
                                  f"{out / 'chunks'} have no manifest: not reused (removed; "
                                  "every chunk is computed)\n")
-                for f in orphans:
-                    try:
-                        f.unlink()
-                    except OSError:
-                        pass
-            text = dumps(manifest, indent=2)  # strict JSON
+            text = dumps({"zarr_format": 3, "node_type": "group",
+                          "attributes": group_attrs(manifest)}, indent=2)  # strict JSON
             if not create_exclusive(manifest_path, text.encode()):
                 old = read_manifest(manifest_path)  # another run created it just now
         if old is not None:
@@ -189,13 +189,14 @@ def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devic
         old = read_manifest(manifest_path)
         if _manifest_key(old) != _manifest_key(manifest):
             raise ConfigError(f"process {pid}: the sweep in {out} has different arguments")
+    arrays = ensure_arrays(out, manifest)
     digest = store_hash(manifest)
 
     def size(k):
         return min(chunk_size, n_cells - k * chunk_size)
 
     mine = [k for k in range(n_chunks) if k % nproc == pid]
-    todo = [k for k in mine if not usable_chunk(out, k, manifest, digest)]
+    todo = [k for k in mine if not usable_chunk(out, k, manifest, digest, arrays)]
     done_cells = sum(size(k) for k in mine if k not in todo)
     my_cells = sum(size(k) for k in mine)
     values = grid.cell_values()
@@ -229,7 +230,7 @@ def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devic
         progressed = False
         holders = {}
         for k in list(pending):
-            if chunk_path(out, k).exists() and usable_chunk(out, k, manifest, digest):
+            if chunk_path(out, k).exists() and usable_chunk(out, k, manifest, digest, arrays):
                 pending.remove(k)  # finished by another run on this --out
                 report(k, True)
                 progressed = True
@@ -239,7 +240,7 @@ def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devic
                 holders[k] = who
                 continue
             try:
-                if chunk_path(out, k).exists() and usable_chunk(out, k, manifest, digest):
+                if chunk_path(out, k).exists() and usable_chunk(out, k, manifest, digest, arrays):
                     pending.remove(k)  # finished just before this claim
                     report(k, True)
                     progressed = True
@@ -253,9 +254,7 @@ def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devic
                     lambda e, k=k, f=detail: f({**e, "chunk": k, "chunks_todo": len(todo)})))
                 if compile_s is None:
                     compile_s = time.perf_counter() - tc
-                res["cell_index"] = np.arange(lo, hi)
-                res[STORE_HASH] = np.array(digest)
-                _atomic_write_npz(chunk_path(out, k), res)
+                write_chunk(out, k, manifest, arrays, res, digest)
             finally:
                 release(claim)
             if throttle:  # HPHJAX_SWEEP_THROTTLE_S: slow a sweep down (demos, kill tests)
@@ -291,7 +290,7 @@ def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devic
               "cells_per_s": computed / wall if wall > 0 and computed else None,
               "processes": nproc, "local_devices": len(ev.devices),
               "device": describe_device(ev.devices[0]), "resumed": resumed}
-    return assemble(out, timing=timing)
+    return finish(out, timing=timing)
 
 
 def _localise(sim):

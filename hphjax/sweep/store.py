@@ -1,29 +1,36 @@
-"""The sweep's chunk store: manifest, chunk files, claims, assembly and loading.
+"""The sweep's store: a zarr (v3) group written chunk by chunk, claims, capacity, loading.
 
-Layout of a sweep's ``OUT`` folder::
+Layout of a sweep's ``OUT`` folder (plain zarr: ``xarray.open_zarr(OUT)`` reads it)::
 
-    manifest.json             grid, vehicle, analysis, layout; created once, exclusively
-    chunks/chunk_NNNNN.npz    per-cell results of chunk NNNNN + its cell_index + store_hash
-    chunks/chunk_NNNNN.claim  while a process computes chunk NNNNN (pid, host, token)
-    results.npz, results.json the assembled arrays and their metadata
+    zarr.json                  the group; its attributes hold the provenance and the
+                               sweep's manifest; published once, exclusively
+    <field>/                   one array per result field: dims = the grid's (``cell`` for
+                               sampled grids) + the field's trailing dims, crc32c-checked
+    <parameter>/, thumb_time/  the coordinates (values in the parameter's units)
+    chunks/zarr.json           a group of no arrays, holding the bookkeeping below
+    chunks/chunk_NNNNN.done    the store hash, written after every array's data of sweep
+                               chunk NNNNN: the chunk is done (readers mask the others)
+    chunks/chunk_NNNNN.claim   while a process computes chunk NNNNN (pid, host, token)
+
+Every array is chunked so that sweep chunk k (flat cells ``k*chunk_size`` onwards, C order)
+is a whole number of zarr chunks; zarr writes each zarr chunk atomically (a temporary,
+then a rename) and checks its crc32c on read.
 
 Safety rules (tests/test_store.py):
 
-- A chunk is bound to its manifest by ``store_hash`` (a hash of the manifest's grid,
-  vehicle, analysis and layout) stored inside the chunk file; a chunk whose hash differs,
-  whose arrays do not match the manifest's fields, or that fails to load (empty, truncated,
-  bad CRC) is recomputed, and a line on stderr says so. Chunk files found without a
-  manifest are never reused.
-- Every file is written to a fresh temporary name created exclusively (``tempfile``: O_EXCL,
-  never through a link planted at a predictable name) in the destination folder, then moved
-  into place with ``os.replace``; the manifest and the claims are published with
-  ``os.link``, which fails when the name exists (exclusive creation of a complete file).
+- A done chunk is bound to its manifest by the store hash in its marker (a hash of the
+  manifest's grid, vehicle, analysis and layout); a chunk whose marker holds another hash,
+  whose data files are missing, or whose data fail to decode (empty, truncated, bad
+  checksum) is recomputed, and a line on stderr says so. Markers and arrays found without
+  a manifest are never reused.
+- The manifest (the group's ``zarr.json``) and the claims are published with ``os.link``
+  from a fresh, exclusively created temporary, which fails when the name exists.
 - Two runs on one ``OUT`` share the work: a run computes a chunk only after creating its
   claim file exclusively; claims of dead processes (pid not running on this host) are
   taken over, and so are claims of processes on another host (which cannot be checked)
   once `CLAIM_TIMEOUT_S` old, or at once with `claim_policy` ``force``.
 
-Numpy only: `load` and `summary` read a finished sweep without compiling anything.
+`load` and `summary` read a finished sweep without compiling anything.
 """
 
 from __future__ import annotations
@@ -39,18 +46,22 @@ import socket
 import sys
 import tempfile
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import zarr
+from zarr.codecs import Crc32cCodec, ZstdCodec
 
 from hphjax.analysis.verdicts import STATUS, VERDICTS_ID
 from hphjax.io.results import CLAIM_TIMEOUT_S, dumps
 from hphjax.sweep.grid import Grid
 from hphjax.vehicle.errors import ConfigError
 
-FORMAT = "hphjax-sweep/1"
-STORE_HASH = "store_hash"  # the array in every chunk file that binds it to its manifest
+FORMAT = "hphjax-sweep/2"
+STORE_HASH = "store_hash"  # the group attribute (and every done marker's content)
+MANIFEST = "zarr.json"  # the group's metadata: the manifest is one of its attributes
 
 # --------------------------------------------------------------------------- the store
 
@@ -79,20 +90,74 @@ def store_hash(manifest: dict) -> str:
 
 
 def read_manifest(path: Path) -> dict:
-    """The manifest at ``path``; a one-line `ConfigError` when it cannot be read."""
+    """The manifest in the group metadata at ``path`` (``OUT/zarr.json``); a one-line
+    `ConfigError` when it cannot be read."""
     try:
-        m = json.loads(Path(path).read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as err:
+        g = json.loads(Path(path).read_text())
+        m = json.loads(g["attributes"]["manifest"])
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as err:
         raise ConfigError(f"{path} is unreadable ({_why(err)}): remove the folder or choose "
                           "another --out") from None
     if not isinstance(m, dict) or m.get("format") != FORMAT or \
             not all(k in m for k in ("grid", "n_cells", "chunk_size", "n_chunks", "fields")):
-        raise ConfigError(f"{path} is not a {FORMAT} manifest: remove the folder or choose "
+        raise ConfigError(f"{path} is not a {FORMAT} store: remove the folder or choose "
                           "another --out")
     return m
 
 
-# ---- files: exclusive temporaries, atomic replace, exclusive publish
+def _toml_value(x: Any) -> str:
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, float):
+        return "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf") if math.isinf(x) \
+            else repr(x)
+    if isinstance(x, int):
+        return str(x)
+    if isinstance(x, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in x if v is not None) + "]"
+    return json.dumps(str(x))
+
+
+def to_toml(d: dict, prefix: str = "") -> str:
+    """A nested dict (the vehicle's `config.to_dict`) as TOML text; None values left out."""
+    lines, tables = [], []
+    for k, v in d.items():
+        if v is None:
+            continue
+        if isinstance(v, dict):
+            tables.append((k, v, False))
+        elif isinstance(v, list) and v and all(isinstance(e, dict) for e in v):
+            tables.extend((k, e, True) for e in v)
+        else:
+            lines.append(f"{k} = {_toml_value(v)}")
+    text = "\n".join(lines) + ("\n" if lines else "")
+    for k, v, many in tables:
+        name = f"{prefix}{k}"
+        text += f"\n[[{name}]]\n" if many else f"\n[{name}]\n"
+        text += to_toml(v, f"{name}.")
+    return text
+
+
+def group_attrs(manifest: dict) -> dict[str, Any]:
+    """The group's attributes (``ds.attrs``): the manifest (JSON) and its provenance as
+    strings and numbers (netCDF-safe)."""
+    m = manifest
+    return {
+        "title": f"hphjax stability map of {m['vehicle'].get('name', 'a vehicle')}",
+        "format": FORMAT, STORE_HASH: store_hash(m), "sampling": m["grid"]["sampling"],
+        "vehicle_toml": to_toml(m["vehicle"]), "grid": dumps(m["grid"]),
+        "analysis": dumps(m["analysis"]), "versions": dumps(m["versions"]),
+        "dtype": m["dtype"], "git_revision": m.get("git_revision") or "",
+        "batch": m["batch"], "chunk_size": m["chunk_size"], "n_cells": m["n_cells"],
+        "dt_sample": m["dt_sample"], "floquet_steps": m["floquet_steps"],
+        "identification": dumps(m["identification"]),
+        "status_codes": dumps(m["status_codes"]),
+        "floquet_verdict_codes": dumps(m["floquet_verdict_codes"]),
+        "run": dumps(m.get("run", {})), "manifest": dumps(m),
+    }
+
+
+# ---- files: exclusive temporaries, exclusive publish
 
 _HOST_TAG = hashlib.sha1(socket.gethostname().encode()).hexdigest()[:8]
 
@@ -127,6 +192,7 @@ def _write_tmp(path: Path, data: bytes | None = None, arrays: dict | None = None
 
 
 def _atomic_write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """``np.savez`` to a temporary, renamed into place (`hphjax.bench`'s store stage)."""
     os.replace(_write_tmp(Path(path), arrays=arrays), path)
 
 
@@ -180,71 +246,230 @@ def remove_leftovers(out: Path) -> None:
 
 
 def chunk_path(out: Path, k: int) -> Path:
-    return Path(out) / "chunks" / f"chunk_{k:05d}.npz"
+    """Sweep chunk ``k``'s done marker (its presence: the chunk's data are complete)."""
+    return Path(out) / "chunks" / f"chunk_{k:05d}.done"
 
 
 def claim_path(out: Path, k: int) -> Path:
     return Path(out) / "chunks" / f"chunk_{k:05d}.claim"
 
 
-# ---- chunk files
+def _name(k: int) -> str:
+    return f"chunk_{k:05d}"
 
 
-def check_chunk(out: Path, k: int, manifest: dict, digest: str | None = None) -> str | None:
-    """Why chunk ``k``'s file cannot be used by the sweep of ``manifest`` (None: it can).
+# ---- the arrays
 
-    It must load completely (every array read, so every CRC checked), carry this
-    manifest's ``store_hash``, hold the chunk's cells in order and every field of the
-    manifest with its shape and dtype, and nothing else.
+
+def store_dims(manifest: dict) -> list[str]:
+    """The stored arrays' grid dims: the parameters (factorial) or ``cell`` (sampled)."""
+    g = manifest["grid"]
+    return list(g["dims"]) if g["sampling"] == "factorial" else ["cell"]
+
+
+def grid_chunks(shape: tuple[int, ...], chunk_size: int) -> tuple[int, ...]:
+    """The zarr chunk shape over the grid dims: the largest C-order block (whole trailing
+    axes, then a divisor of the next) whose cell count divides ``chunk_size``, so that
+    every sweep chunk is a whole number of zarr chunks."""
+    c = [1] * len(shape)
+    size = 1
+    for i in range(len(shape) - 1, -1, -1):
+        if chunk_size % (size * shape[i]) == 0:
+            c[i] = shape[i]
+            size *= shape[i]
+            continue
+        c[i] = max(b for b in range(1, shape[i] + 1)
+                   if shape[i] % b == 0 and chunk_size % (size * b) == 0)
+        break
+    return tuple(c)
+
+
+def _blocks(manifest: dict, k: int) -> list[tuple[tuple[int, ...], int]]:
+    """(zarr block index over the grid dims, first flat cell) of sweep chunk ``k``."""
+    shape = tuple(manifest["grid"]["shape"])
+    gc = grid_chunks(shape, int(manifest["chunk_size"]))
+    per = math.prod(gc)
+    cs, n = int(manifest["chunk_size"]), int(manifest["n_cells"])
+    out = []
+    for lo in range(k * cs, min(n, (k + 1) * cs), per):
+        idx = np.unravel_index(lo, shape)
+        out.append((tuple(int(i) // c for i, c in zip(idx, gc)), lo))
+    return out
+
+
+def _fill(dtype: str):
+    kind = np.dtype(dtype).kind
+    return np.nan if kind in "fc" else False if kind == "b" else -1
+
+
+def _field_attrs(name: str, n_trailing: int, manifest: dict) -> dict:
+    return {"units": UNITS.get(name, "1"), "description": DESCRIPTIONS.get(name, name),
+            **({"coordinates": " ".join(ax["name"] for ax in manifest["grid"]["axes"])}
+               if manifest["grid"]["sampling"] != "factorial" else {})}
+
+
+def ensure_arrays(out: Path, manifest: dict) -> dict[str, zarr.Array]:
+    """Open every field's array of the store (creating those not yet there, and the
+    coordinates): idempotent, so runs sharing ``out`` may call it at once."""
+    store = zarr.storage.LocalStore(out)
+    chunks_group = Path(out) / "chunks" / MANIFEST
+    if not chunks_group.exists():
+        create_exclusive(chunks_group, json.dumps(
+            {"zarr_format": 3, "node_type": "group", "attributes": {
+                "description": "done markers and claims of the sweep's chunks"}}).encode())
+    shape = tuple(manifest["grid"]["shape"])
+    dims = store_dims(manifest)
+    gc = grid_chunks(shape, int(manifest["chunk_size"]))
+    arrays = {}
+    for name, spec in manifest["fields"].items():
+        trailing = tuple(spec["shape"])
+        arrays[name] = _open_or_create(
+            store, name, shape + trailing, gc + trailing, spec["dtype"],
+            _dims_of(name, trailing, dims), _field_attrs(name, len(trailing), manifest))
+    grid = Grid.from_dict(manifest["grid"])
+    coords = {n: (np.asarray(c, np.float64), [n] if grid.sampling == "factorial" else ["cell"])
+              for n, c in grid.coords().items()}
+    if manifest.get("thumb_time"):
+        coords["thumb_time"] = (np.asarray(manifest["thumb_time"], np.float64), ["thumb_time"])
+    for n, (values, cdims) in coords.items():
+        a = _open_or_create(store, n, values.shape, values.shape, "float64", cdims,
+                            {"units": COORD_UNITS.get(n, _param_unit(n, manifest)),
+                             "description": _param_description(n, manifest)})
+        if not np.array_equal(a[...], values):
+            a[...] = values
+    return arrays
+
+
+def _param_unit(name: str, manifest: dict) -> str:
+    for ax in manifest["grid"]["axes"]:
+        if ax["name"] == name:
+            return ax.get("unit") or _unit_of_name(name)
+    return ""
+
+
+def _unit_of_name(name: str) -> str:
+    tail = name.rsplit("_", 1)[-1] if "_" in name else ""
+    return {"deg": "deg", "m": "m", "scale": "1", "s": "s", "kg": "kg", "N": "N",
+            "rpm": "rpm", "W": "W"}.get(tail, "1")
+
+
+def _param_description(name: str, manifest: dict) -> str:
+    if name == "thumb_time":
+        return "time of each thumbnail sample from the start of the simulation"
+    return f"swept parameter {name} (grid axis, {manifest['grid']['sampling']} sampling)"
+
+
+def _open_or_create(store, name, shape, chunks, dtype, dims, attrs) -> zarr.Array:
+    try:
+        a = zarr.open_array(store, path=name, mode="r+")
+        if a.shape == tuple(shape) and str(a.dtype) == dtype and \
+                tuple(a.metadata.dimension_names or ()) == tuple(dims) and \
+                a.chunks == tuple(chunks):
+            return a
+        raise ConfigError(f"{Path(str(store.root)) / name} is an array of another layout "
+                          f"({a.dtype}{list(a.shape)}): remove the folder or choose another "
+                          "--out")
+    except (FileNotFoundError, zarr.errors.NodeTypeValidationError):
+        pass
+    try:
+        return zarr.create_array(store, name=name, shape=shape, chunks=chunks, dtype=dtype,
+                                 fill_value=_fill(dtype), dimension_names=dims,
+                                 attributes=attrs,
+                                 compressors=[ZstdCodec(level=1), Crc32cCodec()])
+    except zarr.errors.ContainsArrayError:  # another run created it just now
+        return zarr.open_array(store, path=name, mode="r+")
+
+
+def _block_key(name: str, block: tuple[int, ...], n_trailing: int) -> str:
+    return "/".join([name, "c", *map(str, block), *("0" * n_trailing)])
+
+
+def chunk_files(out: Path, k: int, manifest: dict) -> list[Path]:
+    """The data files of sweep chunk ``k`` (every field's zarr chunks)."""
+    return [Path(out) / _block_key(name, b, len(spec["shape"]))
+            for name, spec in manifest["fields"].items() for b, _ in _blocks(manifest, k)]
+
+
+def write_chunk(out: Path, k: int, manifest: dict, arrays: dict[str, zarr.Array],
+                res: dict[str, np.ndarray], digest: str) -> None:
+    """Write sweep chunk ``k``'s cells (``res``: (cells, ...) per field) into their zarr
+    chunks, then its done marker (the store hash)."""
+    gc = grid_chunks(tuple(manifest["grid"]["shape"]), int(manifest["chunk_size"]))
+    per = math.prod(gc)
+    lo0 = k * int(manifest["chunk_size"])
+    for f in chunk_files(out, k, manifest):  # zarr's temporaries of a killed writer
+        for t in f.parent.glob(f"{f.name}.*.partial"):
+            t.unlink(missing_ok=True)
+    for name, a in arrays.items():
+        v = np.asarray(res[name])
+        for b, lo in _blocks(manifest, k):
+            part = v[lo - lo0:lo - lo0 + per]
+            a.blocks[b] = part.reshape(gc + part.shape[1:])
+    _atomic_write_text(chunk_path(out, k), digest)
+
+
+def check_chunk(out: Path, k: int, manifest: dict, digest: str | None = None,
+                arrays: dict[str, zarr.Array] | None = None) -> str | None:
+    """Why sweep chunk ``k`` cannot be used by the sweep of ``manifest`` (None: it can).
+
+    Its marker must hold this manifest's store hash, every field's data files must be
+    there and decode (each zarr chunk's crc32c checked).
     """
     p = chunk_path(out, k)
     if not p.is_file():
         return "missing"
-    digest = digest or store_hash(manifest)
-    n, cs = int(manifest["n_cells"]), int(manifest["chunk_size"])
-    lo = k * cs
-    m = min(cs, n - lo)
-    fields = manifest["fields"]
     try:
-        with np.load(p, allow_pickle=False) as f:
-            names = set(f.files)
-            want = set(fields) | {"cell_index", STORE_HASH}
-            if STORE_HASH not in names:
-                return "has no store hash (written by an older version or another program)"
-            h = f[STORE_HASH]
-            if h.shape != () or str(h) != digest:
-                return "belongs to another sweep (its store hash differs from the manifest's)"
-            if names != want:
-                miss, extra = sorted(want - names), sorted(names - want)
-                return (f"holds other arrays (missing {', '.join(miss) or '-'}; "
-                        f"unexpected {', '.join(extra) or '-'})")
-            idx = f["cell_index"]
-            if idx.shape != (m,) or not np.array_equal(idx, np.arange(lo, lo + m)):
-                return f"does not hold cells {lo}..{lo + m - 1}"
-            for key, spec in fields.items():
-                a = f[key]
-                want_shape = (m, *spec["shape"])
-                if a.shape != want_shape or str(a.dtype) != spec["dtype"]:
-                    return (f"array {key} is {a.dtype}{list(a.shape)}, not "
-                            f"{spec['dtype']}{list(want_shape)}")
-    except Exception as err:  # empty, truncated, bad CRC, not a zip, ...
+        held = p.read_text()
+    except (OSError, UnicodeDecodeError) as err:
         return f"is unreadable ({_why(err)})"
+    if held != (digest or store_hash(manifest)):
+        return "belongs to another sweep (its store hash differs from the manifest's)"
+    missing = sorted({f.parts[len(Path(out).parts)] for f in chunk_files(out, k, manifest)
+                      if not f.is_file()})
+    if missing:
+        return f"is missing arrays ({', '.join(missing)})"
+    if arrays is None:
+        arrays = ensure_arrays(out, manifest)
+    for name, a in arrays.items():
+        for b, _ in _blocks(manifest, k):
+            try:
+                a.blocks[b]
+            except Exception as err:  # empty, truncated, bad checksum, ...
+                return f"is unreadable ({name}: {_why(err)})"
     return None
 
 
-def usable_chunk(out: Path, k: int, manifest: dict, digest: str | None = None) -> bool:
-    """True when chunk ``k`` is done; a present but unusable chunk file is removed (to be
-    recomputed) with a line on stderr saying why."""
-    why = check_chunk(out, k, manifest, digest)
+def usable_chunk(out: Path, k: int, manifest: dict, digest: str | None = None,
+                 arrays: dict[str, zarr.Array] | None = None) -> bool:
+    """True when chunk ``k`` is done; an unusable one loses its marker (to be recomputed)
+    with a line on stderr saying why."""
+    why = check_chunk(out, k, manifest, digest, arrays)
     if why is None:
         return True
     if why != "missing":
-        _note(f"{chunk_path(out, k).name} {why}: recomputing it")
+        _note(f"{_name(k)} {why}: recomputing it")
         try:
             chunk_path(out, k).unlink()
         except OSError:
             pass
     return False
+
+
+def remove_orphans(out: Path) -> int:
+    """Before a manifest is published: remove done markers and arrays left in ``out``
+    without one (never reused); returns how many markers there were."""
+    out = Path(out)
+    markers = sorted((out / "chunks").glob("chunk_*.done")) if (out / "chunks").is_dir() else []
+    for f in markers:
+        f.unlink(missing_ok=True)
+    for meta in out.glob(f"*/{MANIFEST}"):
+        try:
+            node = json.loads(meta.read_text()).get("node_type")
+        except (OSError, ValueError, AttributeError):
+            continue
+        if node == "array":
+            shutil.rmtree(meta.parent, ignore_errors=True)
+    return len(markers)
 
 
 # ---- claims: one process computes a chunk at a time
@@ -422,9 +647,6 @@ def remove_stale_claims(out: Path) -> None:
                 _note(f"{c.name}: the claim of {who} ({why}) is taken over")
 
 
-# ---- the output folder and what fits
-
-
 def _gib(b: float) -> str:
     return f"{b / 2**30:,.2f} GiB"
 
@@ -468,18 +690,33 @@ def available_memory() -> int:
 
 
 def cell_store_bytes(fields: dict) -> int:
-    """Bytes of one cell in a chunk file / in results.npz (its fields and cell index)."""
+    """Bytes of one cell's results, uncompressed (its fields and a flat cell index)."""
     return 8 + sum(math.prod(spec["shape"]) * np.dtype(spec["dtype"]).itemsize
                    for spec in fields.values())
+
+
+def _stored_bytes(out: Path, fields: dict) -> int:
+    """Bytes of the arrays' data files already in ``out`` (a resumed sweep's)."""
+    have = 0
+    for name in fields:
+        d = Path(out) / name / "c"
+        if d.is_dir():
+            for root, _, files in os.walk(d):
+                for f in files:
+                    try:
+                        have += os.lstat(os.path.join(root, f)).st_size
+                    except OSError:
+                        pass
+    return have
 
 
 def check_capacity(out: Path, n_cells: int, n_params: int, chunk_size: int, fields: dict,
                    step_cells: int, step_bytes: int) -> None:
     """Refuse (one line, with the numbers) a sweep that cannot fit, before anything is
     written: a chunk (its results twice, + one device step of ``step_cells`` cells of
-    ``step_bytes`` working memory each) or the assembly (every cell's results and
-    parameter values) beyond the available memory, or the store (the chunks and
-    results.npz) beyond the free disk."""
+    ``step_bytes`` working memory each) or loading the map (every cell's results and
+    parameter values) beyond the available memory, or the store (every cell's results,
+    uncompressed) beyond the free disk."""
     per = cell_store_bytes(fields)
     mem = available_memory()
     step = step_cells * step_bytes
@@ -498,26 +735,20 @@ def check_capacity(out: Path, n_cells: int, n_params: int, chunk_size: int, fiel
             f"of memory ({cc:,} x {per:,} B of results, twice, + a step of {step_cells:,} cells "
             f"x {step_bytes:,} B), more than the {_gib(mem)} available: allowed at most "
             f"{most:,} cells per chunk here (lower --chunk or --batch)")
-    chunks = Path(out) / "chunks"
-    have = 0
-    for f in chunks.glob("chunk_*.npz") if chunks.is_dir() else ():
-        try:
-            have += f.lstat().st_size
-        except OSError:
-            pass
-    disk = max(0, 2 * n_cells * per - have)
+    have = _stored_bytes(out, fields) if Path(out).is_dir() else 0
+    disk = max(0, n_cells * per - have)
     anc = _existing_ancestor(Path(out))
     free = shutil.disk_usage(anc).free
     if disk > free:
         raise ConfigError(
             f"grid of {n_cells:,} cells is too large: its store needs {_gib(disk)} on disk "
-            f"({n_cells:,} x {per:,} B, in chunks and again in results.npz), more than the "
-            f"{_gib(free)} free in {anc}: allowed at most {(free + have) // (2 * per):,} cells "
-            "here (a smaller grid or another --out)")
+            f"({n_cells:,} x {per:,} B, uncompressed), more than the {_gib(free)} free in "
+            f"{anc}: allowed at most {(free + have) // per:,} cells here (a smaller grid or "
+            "another --out)")
     asm = n_cells * (per + 8 * n_params) + cc * per
     if asm > mem:
         raise ConfigError(
-            f"grid of {n_cells:,} cells is too large: assembling its results needs "
+            f"grid of {n_cells:,} cells is too large: loading its results needs "
             f"{_gib(asm)} of memory ({n_cells:,} x ({per:,} B + {8 * n_params} B of "
             f"parameters)), more than the {_gib(mem)} available: allowed at most "
             f"{mem // (per + 8 * n_params):,} cells here")
@@ -525,7 +756,8 @@ def check_capacity(out: Path, n_cells: int, n_params: int, chunk_size: int, fiel
 
 @dataclasses.dataclass
 class SweepResult:
-    """Assembled results: ``arrays`` shaped by the grid dims (+ trailing dims), ``meta``."""
+    """Loaded results: ``arrays`` shaped by the grid dims (+ trailing dims), ``meta``, the
+    store's ``path`` (`hphjax.sweep.load_dataset` reads it as an `xarray.Dataset`)."""
 
     arrays: dict[str, np.ndarray]
     meta: dict
@@ -566,54 +798,147 @@ UNITS = {
     "sigma_hi_xid": "1/s", "dt_xid": "s", "exc_u": "unit input signal",
     "exc_y": "m/s, rad/s (excited minus reference)",
 }
+COORD_UNITS = {"thumb_time": "s"}
 
-def assemble(out: str | Path, timing: dict | None = None) -> SweepResult:
-    """Chunk files -> ``results.npz`` (arrays shaped by the grid dims) + ``results.json``.
+DESCRIPTIONS = {
+    "status": "cell status code (attrs status_codes: ok, diverged, left box, not identified)",
+    "stable_id": "identified verdict: spectral radius of the identified A below 1",
+    "finite": "the whole trajectory stayed finite",
+    "runaway": "speed or body rate passed the runaway limit",
+    "left_box": "the vehicle left the box centred on the start",
+    "below_ground": "the vehicle went below the ground plane",
+    "identified": "N4SID returned a finite model (free response)",
+    "rho_id": "spectral radius of the identified discrete-time A (free response)",
+    "sigma_id": "growth rate ln(rho_id) / dt_sample of the identified model",
+    "eig_id": "eigenvalues of the identified discrete-time A (free response)",
+    "rho_id_repeats": "identified spectral radius of each repeat of the identification",
+    "rho_id_spread": "max minus min identified spectral radius over the repeats",
+    "rho_fl": "spectral radius of the exact Floquet multipliers of the hover orbit",
+    "rho_fl_per_sample": "Floquet spectral radius as its per-sample equivalent",
+    "sigma_fl": "growth rate ln(rho_fl) / period of the exact Floquet multipliers",
+    "floquet_mu": "exact Floquet multipliers of the hover orbit (per rotor period)",
+    "floquet_residual": "residual of the periodic-orbit solve",
+    "floquet_verdict": "exact verdict code (attrs floquet_verdict_codes)",
+    "steady_thrust_N": "mean total rotor thrust over the analysis window",
+    "steady_power_W": "mean rider power over the analysis window",
+    "steady_height_m": "mean height over the analysis window",
+    "min_height_m": "lowest height reached", "max_height_m": "highest height reached",
+    "max_drift_m": "largest horizontal distance from the start",
+    "final_drift_m": "horizontal distance from the start at the end",
+    "final_speed_m_s": "speed at the end of the simulation",
+    "max_attitude_deg": "largest roll or pitch angle reached",
+    "max_rate_rad_s": "largest body angular rate reached",
+    "peak_torque_Nm": "largest rotor drive torque", "steady_rpm": "mean rotor speed",
+    "box_exit_time_s": "time the vehicle left the box (NaN: never)",
+    "thumb_pos": "position at the thumbnail times", "thumb_euler": "roll, pitch, yaw at the "
+    "thumbnail times",
+    "identified_xid": "N4SID returned a finite model (designed excitation)",
+    "rho_xid": "spectral radius of the model identified from the designed excitation",
+    "sigma_xid": "growth rate of the excited identification",
+    "sigma_lo_xid": "lower end of the excited growth-rate band",
+    "sigma_hi_xid": "upper end of the excited growth-rate band",
+    "z_xid": "eigenvalues identified from the designed excitation (discrete time)",
+    "s_xid": "continuous-time eigenvalues ln(z_xid) / dt_xid",
+    "s_xid_match": "the exact Floquet exponent nearest each excited eigenvalue",
+    "dominant_xid": "index order of the excited modes, most dominant first",
+    "dt_xid": "sample time of the excited identification",
+    "order_xid": "model order chosen by cross-validation (excited)",
+    "order_gap_xid": "singular-value gap at the chosen order (excited)",
+    "cv_error_xid": "cross-validation error of each candidate order (excited)",
+    "singular_values_xid": "singular values of the block Hankel matrix (excited)",
+    "verdict_xid": "excited verdict code (attrs excited_verdicts)",
+    "exc_u": "designed excitation inputs of each record",
+    "exc_y": "excited minus reference outputs of each record",
+}
 
-    Checks that every cell is present exactly once and that every chunk belongs to the
-    manifest (its store hash); a chunk that cannot be read is a one-line `ConfigError`
-    (resuming the sweep recomputes it).
+
+def finish(out: str | Path, timing: dict | None = None) -> SweepResult:
+    """After the last chunk: the run's timing, device and status counts into the group's
+    attributes, consolidated metadata (``xarray.open_zarr(out)`` opens it at once), and
+    the loaded result."""
+    out = Path(out)
+    res = load(out)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # zarr: consolidated metadata is not in the v3 spec
+        g = zarr.open_group(zarr.storage.LocalStore(out), mode="r+", use_consolidated=False)
+        g.attrs.update({"timing": dumps(timing or {}),
+                        "device": (timing or {}).get("device", ""),
+                        "status_counts": dumps(res.meta["status_counts"])})
+        zarr.consolidate_metadata(zarr.storage.LocalStore(out))
+    res.meta["timing"] = timing or {}
+    return res
+
+
+def done_mask(out: Path, manifest: dict) -> np.ndarray:
+    """Grid-shaped: whether each cell's chunk is done (its marker holds the store hash)."""
+    digest = store_hash(manifest)
+    done = np.zeros(int(manifest["n_cells"]), bool)
+    cs = int(manifest["chunk_size"])
+    for k in range(int(manifest["n_chunks"])):
+        try:
+            done[k * cs:(k + 1) * cs] = chunk_path(out, k).read_text() == digest
+        except (OSError, UnicodeDecodeError):
+            pass
+    return done.reshape(tuple(manifest["grid"]["shape"]))
+
+
+def read(out: Path, manifest: dict) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Every field's array (unfinished chunks masked: NaN, False or -1) and the per-cell
+    done mask, grid-shaped; a one-line `ConfigError` for data that do not decode."""
+    shape = tuple(manifest["grid"]["shape"])
+    done = done_mask(out, manifest)
+    store = zarr.storage.LocalStore(out, read_only=True)
+    arrays = {}
+    for name, spec in manifest["fields"].items():
+        try:
+            a = zarr.open_array(store, path=name, mode="r", use_consolidated=False)[...]
+        except Exception as err:  # a missing array, a bad checksum, ...
+            raise ConfigError(f"{out / name} is unreadable ({_why(err)}): run the sweep "
+                              "again with --resume to recompute it") from None
+        if not done.all():
+            a = np.where(done.reshape(shape + (1,) * len(spec["shape"])), a,
+                         np.asarray(_fill(spec["dtype"]), a.dtype))
+        arrays[name] = a
+    return arrays, done
+
+
+def load(out: str | Path) -> SweepResult:
+    """Read a finished sweep's store; numpy (and zarr) only.
+
+    Raises a one-line `ConfigError` when the folder holds no finished sweep or its files
+    cannot be read (missing, truncated, bad checksum, not a sweep).
     """
     out = Path(out)
-    m = read_manifest(out / "manifest.json")
-    digest = store_hash(m)
-    n, cs = m["n_cells"], m["chunk_size"]
-    flat: dict[str, np.ndarray] = {}
-    seen = np.zeros(n, np.int64)
-    for k in range(m["n_chunks"]):
-        p = chunk_path(out, k)
-        try:
-            with np.load(p, allow_pickle=False) as f:
-                if STORE_HASH not in f.files or str(f[STORE_HASH]) != digest:
-                    raise ConfigError(f"{p} belongs to another sweep (store hash): resume the "
-                                      "sweep to recompute it")
-                idx = f["cell_index"]
-                if idx[0] != k * cs or len(idx) != min(cs, n - k * cs):
-                    raise ConfigError(f"{p} holds cells {idx[0]}..{idx[-1]}, not "
-                                      f"those of chunk {k}: the store is inconsistent")
-                seen[idx] += 1
-                for key in f.files:
-                    if key in ("cell_index", STORE_HASH):
-                        continue
-                    a = f[key]
-                    if key not in flat:
-                        flat[key] = np.empty((n, *a.shape[1:]), a.dtype)
-                    flat[key][idx] = a
-        except ConfigError:
-            raise
-        except Exception as err:  # truncated, bad CRC, missing arrays, ...
-            raise ConfigError(f"{p} is unreadable ({_why(err)}): resume the sweep to "
-                              "recompute it") from None
-    if not np.all(seen == 1):
-        raise ConfigError(f"{out}: cells missing or duplicated in the chunks")
+    again = "run the sweep again with --resume to assemble it anew"
+    mpath = out / MANIFEST
+    if not out.is_dir() or not any(out.iterdir()):
+        raise ConfigError(f"{out}: no sweep results ({MANIFEST}) in this folder")
+    if not mpath.exists():
+        raise ConfigError(f"{out}: {MANIFEST} is missing (no sweep store here): {again}")
+    try:
+        g = json.loads(mpath.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        raise ConfigError(f"{mpath} is unreadable ({_why(err)}): {again}") from None
+    if not isinstance(g, dict) or not isinstance(g.get("attributes"), dict) or \
+            "manifest" not in g["attributes"]:
+        raise ConfigError(f"{mpath} is not a sweep's {MANIFEST} (no manifest): {again}")
+    m = read_manifest(mpath)
+    arrays, done = read(out, m)
+    if not done.all():
+        raise ConfigError(f"{out}: the sweep is not finished ({int(done.sum())} of "
+                          f"{done.size} cells done); resume it")
+    attrs = g["attributes"]
     shape = tuple(m["grid"]["shape"])
-    arrays = {k: a.reshape(shape + a.shape[1:]) for k, a in flat.items()}
     grid = Grid.from_dict(m["grid"])
     for name, c in grid.coords().items():
         arrays[f"coord:{name}"] = np.asarray(c)
     if m.get("thumb_time"):
         arrays["coord:thumb_time"] = np.asarray(m["thumb_time"])
     gd = list(m["grid"]["dims"])
+    try:
+        timing = json.loads(attrs.get("timing", "{}"))
+    except ValueError:
+        timing = {}
     meta = {
         "format": FORMAT, "dims": gd, "shape": list(shape), "grid": m["grid"],
         "coords": {name: ("sample" if grid.sampling != "factorial" else name)
@@ -625,58 +950,12 @@ def assemble(out: str | Path, timing: dict | None = None) -> SweepResult:
         "status_counts": {name: int(np.sum(arrays["status"] == int(c)))
                           for c, name in m["status_codes"].items()},
         "vehicle": m["vehicle"], "analysis": m["analysis"], "batch": m["batch"],
-        "chunk_size": cs, "n_cells": n, "dt_sample": m["dt_sample"],
+        "chunk_size": m["chunk_size"], "n_cells": m["n_cells"], "dt_sample": m["dt_sample"],
         "floquet_steps": m["floquet_steps"], "identification": m["identification"],
         "versions": m["versions"], "git_revision": m["git_revision"], "run": m.get("run", {}),
-        "timing": timing or {},
+        "timing": timing,
     }
-    _atomic_write_npz(out / "results.npz", arrays)
-    _atomic_write_text(out / "results.json", dumps(meta, indent=2))  # strict JSON
-    return SweepResult(arrays, meta, out / "results.npz")
-
-
-_META_KEYS = ("dims", "shape", "n_cells", "grid", "status_codes", "floquet_verdict_codes",
-              "status_counts", "vehicle", "analysis", "dt_sample")
-
-
-def load(out: str | Path) -> SweepResult:
-    """Read an assembled sweep (``results.npz`` + ``results.json``); numpy only.
-
-    Raises a one-line `ConfigError` when the folder holds no finished sweep or its files
-    cannot be read (missing, truncated, not JSON, inconsistent).
-    """
-    out = Path(out)
-    npz, js = out / "results.npz", out / "results.json"
-    if not npz.exists() and (out / "manifest.json").exists():
-        raise ConfigError(f"{out}: the sweep is not finished (no results.npz); resume it")
-    if not npz.exists():
-        raise ConfigError(f"{out}: no sweep results (results.npz) in this folder")
-    again = "run the sweep again with --resume to assemble it anew"
-    try:
-        with np.load(npz, allow_pickle=False) as f:
-            arrays = {k: f[k] for k in f.files}
-    except Exception as err:  # truncated, bad CRC, not a zip, ...
-        raise ConfigError(f"{npz} is unreadable ({_why(err)}): {again}") from None
-    if not js.exists():
-        raise ConfigError(f"{out}: results.json is missing beside results.npz: {again}")
-    try:
-        meta = json.loads(js.read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as err:
-        raise ConfigError(f"{js} is unreadable ({_why(err)}): {again}") from None
-    missing = [k for k in _META_KEYS if not isinstance(meta, dict) or k not in meta]
-    if missing:
-        raise ConfigError(f"{js} is not a sweep's results.json (no {', '.join(missing)}): "
-                          f"{again}")
-    try:
-        shape = tuple(int(x) for x in meta["shape"])
-    except (TypeError, ValueError):
-        shape = None
-    st = arrays.get("status")
-    if shape is None or st is None or st.shape != shape:
-        raise ConfigError(f"{out}: results.npz and results.json disagree (status array "
-                          f"{None if st is None else list(st.shape)}, shape "
-                          f"{meta['shape']}): {again}")
-    return SweepResult(arrays, meta, npz)
+    return SweepResult(arrays, meta, out)
 
 
 def _json(x):

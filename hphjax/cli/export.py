@@ -1,0 +1,45 @@
+"""``hphjax export OUT --netcdf FILE``: a sweep's store as one netCDF file.
+
+The file holds the Dataset of `hphjax.load_sweep` (complex fields as real and imaginary
+parts along a trailing ``complex`` dim, see `hphjax.sweep.dataset.to_netcdf`). It needs
+scipy (``pip install 'hphjax[netcdf]'``); without it the command is one line, exit 2.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+from hphjax.vehicle.errors import ConfigError
+
+
+def cmd_export(args) -> dict:
+    if importlib.util.find_spec("scipy") is None:
+        raise ConfigError("--netcdf needs the scipy package (missing): pip install "
+                          "'hphjax[netcdf]'")
+    if not Path(args.dir).is_dir():
+        raise ConfigError(f"OUT={args.dir!r} is invalid: allowed a sweep's --out folder")
+    target = Path(args.netcdf)
+    if target.is_dir():
+        raise ConfigError(f"--netcdf {target} is a folder: allowed a file name")
+    if not target.parent.is_dir():
+        raise ConfigError(f"--netcdf {target} is invalid: the folder {target.parent} does not "
+                          "exist")
+    from hphjax.sweep import dataset
+
+    ds = dataset.load_dataset(args.dir)
+    try:
+        path = dataset.to_netcdf(ds, target)
+    except OSError as err:
+        raise ConfigError(f"--netcdf {target} cannot be written ({err.strerror or err})") \
+            from None
+    return {"netcdf": str(path), "dims": {k: int(v) for k, v in ds.sizes.items()},
+            "variables": sorted(ds.data_vars), "cells_done": int(ds.attrs["cells_done"])}
+
+
+def register(sub) -> None:
+    s = sub.add_parser("export", help="a sweep's store as one netCDF file")
+    s.add_argument("dir", metavar="OUT", help="a sweep's --out folder")
+    s.add_argument("--netcdf", required=True, metavar="FILE", help="the netCDF file to write")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_export)
