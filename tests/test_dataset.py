@@ -66,7 +66,7 @@ def synthetic_store(out, grid_specs, chunk_size=2, sampling="factorial", n_sampl
         res["rho_id"] = np.abs(res["rho_id"])
         store.write_chunk(out, k, m, arrays, res, digest)
     if chunks is None:
-        store.finish(out, {"device": "cpu", "wall_s": 0.0})
+        sweep.finish(out, {"device": "cpu", "wall_s": 0.0})
     return m
 
 

@@ -21,7 +21,6 @@ import subprocess
 import sys
 import threading
 import time
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -79,10 +78,11 @@ def reference(vehicle, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def other(vehicle, reference, tmp_path_factory):
-    """Grid B run over the chunks of the reference left without their manifest."""
+    """Grid B run over the chunks of the reference left without their manifest (the
+    group's zarr.json)."""
     out = tmp_path_factory.mktemp("orphans") / "b"
-    out.mkdir()
-    shutil.copytree(reference[1] / "chunks", out / "chunks")
+    shutil.copytree(reference[1], out)
+    (out / store.MANIFEST).unlink()
     res, events, err = _run(vehicle, out, grid=GRID_B)
     return res, out, events, err
 
@@ -95,8 +95,14 @@ def _copy(src: Path, dst: Path, drop=()) -> Path:
 
 
 def _leftovers(out: Path) -> list[str]:
+    """Temporary files (ours, zarr's) and claims left in a store."""
     return sorted(p.name for p in [*out.glob("*.tmp"), *(out / "chunks").glob("*.tmp"),
-                                   *(out / "chunks").glob("*.claim")])
+                                   *(out / "chunks").glob("*.claim"), *out.rglob("*.partial")])
+
+
+def _files(out: Path, k: int) -> list[Path]:
+    """The data files of sweep chunk ``k`` (every field's zarr chunks)."""
+    return store.chunk_files(out, k, store.read_manifest(out / store.MANIFEST))
 
 
 # --------------------------------------------------------------------------- no compute
@@ -246,30 +252,29 @@ def test_capacity_numbers():
 
 
 @pytest.mark.parametrize("damage, needle", [
-    ("no_json", "results.json is missing"),
-    ("bad_json", "results.json is unreadable (JSONDecodeError"),
-    ("json_list", "is not a sweep's results.json"),
-    ("truncated_npz", "results.npz is unreadable"),
-    ("empty_npz", "results.npz is unreadable"),
+    ("no_json", "zarr.json is missing"),
+    ("bad_json", "zarr.json is unreadable (JSONDecodeError"),
+    ("json_list", "is not a sweep's zarr.json"),
+    ("truncated_chunk", "rho_id is unreadable"),
+    ("empty_chunk", "rho_id is unreadable"),
 ])
 def test_plot_broken_results_one_line(damage, needle, reference, tmp_path, capsys):
-    """`hphjax plot DIR` with a broken results folder: one line, exit 2."""
+    """`hphjax plot DIR` with a broken store: one line, exit 2."""
     src = reference[1]
-    d = tmp_path / "r"
-    d.mkdir()
-    for name in ("results.npz", "results.json"):
-        shutil.copy(src / name, d / name)
-    npz, js = d / "results.npz", d / "results.json"
+    d = shutil.copytree(src, tmp_path / "r")
+    js = d / store.MANIFEST
+    data = d / "rho_id" / "c" / "1" / "0"
+    assert data.is_file()
     if damage == "no_json":
         js.unlink()
     elif damage == "bad_json":
         js.write_text(js.read_text()[:200])
     elif damage == "json_list":
         js.write_text("[1, 2]")
-    elif damage == "truncated_npz":
-        npz.write_bytes(npz.read_bytes()[: npz.stat().st_size // 2])
+    elif damage == "truncated_chunk":
+        data.write_bytes(data.read_bytes()[: data.stat().st_size // 2])
     else:
-        npz.write_bytes(b"")
+        data.write_bytes(b"")
     rc = cli_mod.main(["plot", str(d), "--out", str(tmp_path / "fig")])
     lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert rc == 2 and len(lines) == 1 and needle in lines[0], lines
@@ -281,14 +286,13 @@ def test_plot_broken_results_one_line(damage, needle, reference, tmp_path, capsy
 
 def test_reference_chunks_carry_the_store_hash(reference):
     res, out = reference
-    m = json.loads((out / "manifest.json").read_text())
+    m = store.read_manifest(out / store.MANIFEST)
     assert m["store_hash"] == store.store_hash(m) and len(m["store_hash"]) == 64
     for k in range(3):
-        with np.load(sweep.chunk_path(out, k)) as f:
-            assert str(f[store.STORE_HASH]) == m["store_hash"]
+        assert sweep.chunk_path(out, k).read_text() == m["store_hash"]
         assert store.check_chunk(out, k, m) is None
     assert _leftovers(out) == []  # no temporary or claim file left
-    for name in ("manifest.json", "results.json"):  # strict JSON: no bare NaN / Infinity
+    for name in (store.MANIFEST, "rho_id/zarr.json"):  # strict JSON: no bare NaN / Infinity
         json.loads((out / name).read_text(),
                    parse_constant=lambda c, name=name: pytest.fail(f"{name}: bare {c}"))
 
@@ -310,23 +314,11 @@ def test_orphan_chunks_are_not_reused(other, reference):
 
 
 def _flip_byte(p: Path, rng=None) -> None:
-    """Flip one byte inside the stored data of one array (its CRC no longer matches)."""
-    with zipfile.ZipFile(p) as z:
-        infos = sorted(z.infolist(), key=lambda i: -i.compress_size)
-    info = infos[0 if rng is None else rng.integers(len(infos))]
+    """Flip one byte of a zarr chunk file (its crc32c no longer matches)."""
     b = bytearray(p.read_bytes())
-    name_len, extra_len = (int.from_bytes(b[info.header_offset + o:info.header_offset + o + 2],
-                                          "little") for o in (26, 28))
-    start = info.header_offset + 30 + name_len + extra_len
-    at = start + (info.compress_size // 2 if rng is None else rng.integers(info.compress_size))
+    at = len(b) // 2 if rng is None else rng.integers(len(b))
     b[at] ^= 0xFF
     p.write_bytes(bytes(b))
-
-
-def _drop_array(p: Path, key: str) -> None:
-    with np.load(p) as f:
-        arrays = {k: f[k] for k in f.files if k != key}
-    np.savez(p, **arrays)
 
 
 def test_foreign_and_broken_chunks_recomputed(vehicle, reference, other, tmp_path):
@@ -335,23 +327,27 @@ def test_foreign_and_broken_chunks_recomputed(vehicle, reference, other, tmp_pat
     naming it (never a traceback, never '0 chunks to compute'), and the resumed arrays
     equal the reference."""
     ref, src = reference
-    out = _copy(src, tmp_path / "a", drop=["results.npz", "results.json"])
-    shutil.copy(sweep.chunk_path(other[1], 0), sweep.chunk_path(out, 0))
-    c1, c2 = sweep.chunk_path(out, 1), sweep.chunk_path(out, 2)
+    out = _copy(src, tmp_path / "a")
+    for f, g in zip([sweep.chunk_path(other[1], 0), *_files(other[1], 0)],
+                    [sweep.chunk_path(out, 0), *_files(out, 0)]):
+        shutil.copy(f, g)  # chunk 0 of another sweep: its data and its marker
+    c1, c2 = _files(out, 1)[0], _files(out, 2)[-1]
     c1.write_bytes(c1.read_bytes()[: c1.stat().st_size // 2])
     c2.write_bytes(b"")
     res, events, err = _run(vehicle, out, resume=True)
-    assert "chunk_00000.npz belongs to another sweep (its store hash differs" in err, err
-    assert "chunk_00001.npz is unreadable (" in err and "chunk_00002.npz is unreadable (" in err
+    assert "chunk_00000 belongs to another sweep (its store hash differs" in err, err
+    assert "chunk_00001 is unreadable (" in err and "chunk_00002 is unreadable (" in err
     assert err.count("recomputing it") == 3
     assert events[0]["chunks_todo"] == 3 and res.meta["timing"]["cells_computed"] == 6
     _assert_same(res.arrays, ref.arrays)
 
     _flip_byte(c1)
-    _drop_array(c2, "rho_id")
+    for f in _files(out, 2):
+        if f.parts[len(out.parts)] == "rho_id":
+            f.unlink()  # an array's data of chunk 2 gone
     res, events, err = _run(vehicle, out, resume=True)
-    assert "chunk_00001.npz is unreadable (BadZipFile: Bad CRC-32" in err, err
-    assert "chunk_00002.npz holds other arrays (missing rho_id" in err, err
+    assert "chunk_00001 is unreadable (" in err and "checksum do not match" in err, err
+    assert "chunk_00002 is missing arrays (rho_id)" in err, err
     assert events[0]["chunks_todo"] == 2 and res.meta["timing"]["cells_computed"] == 4
     _assert_same(res.arrays, ref.arrays)
     _assert_same(sweep.load(out).arrays, ref.arrays)
@@ -359,16 +355,19 @@ def test_foreign_and_broken_chunks_recomputed(vehicle, reference, other, tmp_pat
 
 
 def test_no_write_through_planted_links(vehicle, reference, tmp_path):
-    """Links planted at predictable temporary names (``results.tmp.npz``, ``NAME.tmp<pid>``),
-    at a claim and at the results' own name: their targets outside --out are untouched,
-    the results are regular files, nothing temporary is left."""
+    """Links planted at predictable temporary names (``NAME.tmp<pid>``), at a claim, at
+    the done marker's and at the chunk data files' own names: their targets outside --out
+    are untouched, the written files are regular files, nothing temporary is left."""
     ref, src = reference
-    out = _copy(src, tmp_path / "l", drop=["results.npz", "results.json",
-                                           "chunks/chunk_00001.npz"])
+    out = _copy(src, tmp_path / "l", drop=["chunks/chunk_00001.done"])
+    data = _files(out, 1)
+    for f in data:
+        f.unlink()
     victims = []
-    for i, name in enumerate(["results.tmp.npz", "results.npz", "results.json",
-                              f"chunks/chunk_00001.npz.tmp{os.getpid()}",
-                              f"manifest.json.tmp{os.getpid()}", "chunks/chunk_00001.claim"]):
+    names = [*(str(f.relative_to(out)) for f in data[:3]), "chunks/chunk_00001.done",
+             f"chunks/chunk_00001.done.tmp{os.getpid()}", f"zarr.json.tmp{os.getpid()}",
+             "chunks/chunk_00001.claim"]
+    for i, name in enumerate(names):
         v = tmp_path / f"victim{i}"
         v.write_text(f"precious {i}")
         (out / name).symlink_to(v)
@@ -376,8 +375,8 @@ def test_no_write_through_planted_links(vehicle, reference, tmp_path):
     res, _, err = _run(vehicle, out, resume=True)
     for i, v in enumerate(victims):
         assert v.read_text() == f"precious {i}"
-    for name in ("results.npz", "results.json", "chunks/chunk_00001.npz"):
-        assert (out / name).is_file() and not (out / name).is_symlink()
+    for f in [*data, sweep.chunk_path(out, 1), out / store.MANIFEST]:
+        assert f.is_file() and not f.is_symlink(), f
     assert not sweep.claim_path(out, 1).is_symlink()  # the planted claim was removed
     assert res.meta["timing"]["cells_computed"] == 2
     _assert_same(res.arrays, ref.arrays)
@@ -416,8 +415,7 @@ def test_claims_live_waited_for_dead_taken_over(vehicle, reference, tmp_path):
     """A chunk claimed by a live process is waited for (and a timeout is one
     line); once that process is gone its claim is taken over and the chunk computed."""
     ref, src = reference
-    out = _copy(src, tmp_path / "c", drop=["results.npz", "results.json",
-                                           "chunks/chunk_00001.npz"])
+    out = _copy(src, tmp_path / "c", drop=["chunks/chunk_00001.done"])
     sleeper = subprocess.Popen(["sleep", "120"])
     try:
         _claim(out, 1, sleeper.pid)
@@ -454,7 +452,7 @@ def test_claims_live_waited_for_dead_taken_over(vehicle, reference, tmp_path):
     assert res.meta["timing"]["cells_computed"] == 2
     _assert_same(res.arrays, ref.arrays)
     # a dead process's claim: taken over at once
-    out2 = _copy(src, tmp_path / "d", drop=["results.npz", "chunks/chunk_00002.npz"])
+    out2 = _copy(src, tmp_path / "d", drop=["chunks/chunk_00002.done"])
     dead = _dead_pid()
     _claim(out2, 2, dead)
     res, _, err = _run(vehicle, out2, resume=True)
@@ -501,14 +499,14 @@ def test_kill9_at_random_points_corrupt_resume(reference, tmp_path):
     args = ["sweep", *CLI_ARGS, "--out", str(out), "--batch", "2", "--chunk", "2",
             "--host-devices", "1", "--resume"]
     env = {**ENV, "HPHJAX_SWEEP_THROTTLE_S": "0.5"}
-    chunks = lambda: sorted((out / "chunks").glob("chunk_*.npz"))  # noqa: E731
+    chunks = lambda: sorted((out / "chunks").glob("chunk_*.done"))  # noqa: E731
     log = []
     for rnd, (wait_for, delay) in enumerate([("start", (1.0, 12.0)), ("manifest", (0.0, 2.0)),
                                              ("chunk", (0.0, 1.0))]):
         p = _popen(args, env)
         t0 = time.monotonic()
         while True:
-            ready = {"start": True, "manifest": (out / "manifest.json").exists(),
+            ready = {"start": True, "manifest": (out / store.MANIFEST).exists(),
                      "chunk": len(chunks()) > 0}[wait_for]
             if ready or p.poll() is not None:
                 break
@@ -522,7 +520,9 @@ def test_kill9_at_random_points_corrupt_resume(reference, tmp_path):
         assert "Traceback" not in err, err
         log.append((rnd, round(time.monotonic() - t0, 2), len(chunks()), finished))
     assert chunks(), log
-    victim = chunks()[rng.integers(len(chunks()))]
+    k = int(chunks()[rng.integers(len(chunks()))].stem.split("_")[1])
+    files = _files(out, k)
+    victim = files[rng.integers(len(files))]  # one data file of done chunk k
     how = ["truncate", "flip", "empty"][rng.integers(3)]
     if how == "truncate":
         victim.write_bytes(victim.read_bytes()[: rng.integers(1, victim.stat().st_size)])
@@ -533,11 +533,11 @@ def test_kill9_at_random_points_corrupt_resume(reference, tmp_path):
     r = subprocess.run([sys.executable, "-m", "hphjax.cli", *args], env=ENV, cwd=ROOT,
                        capture_output=True, text=True, timeout=400)
     assert r.returncode == 0, r.stderr
-    assert f"{victim.name} is unreadable (" in r.stderr and "recomputing it" in r.stderr, \
+    assert f"chunk_{k:05d} is unreadable (" in r.stderr and "recomputing it" in r.stderr, \
         (how, r.stderr)
     resumed = sweep.load(out)
     _assert_same(resumed.arrays, reference[0].arrays)
     assert resumed.meta["n_cells"] == 6 and len(chunks()) == 3
     assert _leftovers(out) == [], _leftovers(out)
     print(f"kill rounds (round, s after start, chunks on disk, finished): {log}; "
-          f"corrupted {victim.name} ({how})")
+          f"corrupted {victim.relative_to(out)} ({how})")

@@ -8,8 +8,9 @@ One subpackage, split by concern:
 - `hphjax.sweep.evaluate`: the compiled stages (`Evaluator`, `make_evaluator`, memory
   sizing);
 - `hphjax.sweep.store`: the store on disk, a zarr (v3) group (manifest, chunk markers,
-  claims, capacity, `load`, `summary`: nothing compiled);
-- `hphjax.sweep.dataset`: the store as an `xarray.Dataset` (`load_dataset`, `to_netcdf`);
+  claims, capacity, `summary`: nothing compiled);
+- `hphjax.sweep.dataset`: the store read back (`load_dataset`: an `xarray.Dataset`; `load`:
+  numpy arrays + metadata; `to_netcdf`);
 - `hphjax.sweep.run`: `run` (chunks -> store, resume, multi-process).
 
 Every name is re-exported here: ``from hphjax import sweep; sweep.run(...)``.
@@ -53,7 +54,7 @@ another cell.
 
 # the private helpers too: tests and other modules use them as ``sweep._name``
 from hphjax.analysis.verdicts import DIVERGED, FLOQUET_VERDICT, LEFT_BOX, NOT_IDENTIFIED, OK, STATUS
-from hphjax.sweep.dataset import load_dataset, to_netcdf
+from hphjax.sweep.dataset import finish, load, load_dataset, to_netcdf
 from hphjax.sweep.evaluate import (  # noqa: F401
     MIN_BATCH,
     Evaluator,
@@ -96,8 +97,6 @@ from hphjax.sweep.store import (  # noqa: F401
     chunk_files,
     chunk_path,
     claim_path,
-    finish,
-    load,
     read_manifest,
     store_hash,
     summary,

@@ -18,6 +18,7 @@ from hphjax.io import results as results_lib
 from hphjax.io.results import dumps
 from hphjax.model import rollout
 from hphjax.model._mjx import mjx
+from hphjax.sweep.dataset import finish
 from hphjax.sweep.evaluate import MIN_BATCH, cell_bytes, default_batch, make_evaluator
 from hphjax.sweep.grid import Grid, validate
 from hphjax.sweep.options import Analysis, check_analysis
@@ -32,7 +33,6 @@ from hphjax.sweep.store import (
     claim_path,
     create_exclusive,
     ensure_arrays,
-    finish,
     group_attrs,
     read_manifest,
     release,

@@ -46,7 +46,6 @@ import socket
 import sys
 import tempfile
 import time
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -360,6 +359,11 @@ def _param_description(name: str, manifest: dict) -> str:
 
 
 def _open_or_create(store, name, shape, chunks, dtype, dims, attrs) -> zarr.Array:
+    with zarr.config.set({"array.write_empty_chunks": True}):  # every chunk a file
+        return _open_or_create_array(store, name, shape, chunks, dtype, dims, attrs)
+
+
+def _open_or_create_array(store, name, shape, chunks, dtype, dims, attrs) -> zarr.Array:
     try:
         a = zarr.open_array(store, path=name, mode="r+")
         if a.shape == tuple(shape) and str(a.dtype) == dtype and \
@@ -852,23 +856,6 @@ DESCRIPTIONS = {
 }
 
 
-def finish(out: str | Path, timing: dict | None = None) -> SweepResult:
-    """After the last chunk: the run's timing, device and status counts into the group's
-    attributes, consolidated metadata (``xarray.open_zarr(out)`` opens it at once), and
-    the loaded result."""
-    out = Path(out)
-    res = load(out)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # zarr: consolidated metadata is not in the v3 spec
-        g = zarr.open_group(zarr.storage.LocalStore(out), mode="r+", use_consolidated=False)
-        g.attrs.update({"timing": dumps(timing or {}),
-                        "device": (timing or {}).get("device", ""),
-                        "status_counts": dumps(res.meta["status_counts"])})
-        zarr.consolidate_metadata(zarr.storage.LocalStore(out))
-    res.meta["timing"] = timing or {}
-    return res
-
-
 def done_mask(out: Path, manifest: dict) -> np.ndarray:
     """Grid-shaped: whether each cell's chunk is done (its marker holds the store hash)."""
     digest = store_hash(manifest)
@@ -880,82 +867,6 @@ def done_mask(out: Path, manifest: dict) -> np.ndarray:
         except (OSError, UnicodeDecodeError):
             pass
     return done.reshape(tuple(manifest["grid"]["shape"]))
-
-
-def read(out: Path, manifest: dict) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """Every field's array (unfinished chunks masked: NaN, False or -1) and the per-cell
-    done mask, grid-shaped; a one-line `ConfigError` for data that do not decode."""
-    shape = tuple(manifest["grid"]["shape"])
-    done = done_mask(out, manifest)
-    store = zarr.storage.LocalStore(out, read_only=True)
-    arrays = {}
-    for name, spec in manifest["fields"].items():
-        try:
-            a = zarr.open_array(store, path=name, mode="r", use_consolidated=False)[...]
-        except Exception as err:  # a missing array, a bad checksum, ...
-            raise ConfigError(f"{out / name} is unreadable ({_why(err)}): run the sweep "
-                              "again with --resume to recompute it") from None
-        if not done.all():
-            a = np.where(done.reshape(shape + (1,) * len(spec["shape"])), a,
-                         np.asarray(_fill(spec["dtype"]), a.dtype))
-        arrays[name] = a
-    return arrays, done
-
-
-def load(out: str | Path) -> SweepResult:
-    """Read a finished sweep's store; numpy (and zarr) only.
-
-    Raises a one-line `ConfigError` when the folder holds no finished sweep or its files
-    cannot be read (missing, truncated, bad checksum, not a sweep).
-    """
-    out = Path(out)
-    again = "run the sweep again with --resume to assemble it anew"
-    mpath = out / MANIFEST
-    if not out.is_dir() or not any(out.iterdir()):
-        raise ConfigError(f"{out}: no sweep results ({MANIFEST}) in this folder")
-    if not mpath.exists():
-        raise ConfigError(f"{out}: {MANIFEST} is missing (no sweep store here): {again}")
-    try:
-        g = json.loads(mpath.read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as err:
-        raise ConfigError(f"{mpath} is unreadable ({_why(err)}): {again}") from None
-    if not isinstance(g, dict) or not isinstance(g.get("attributes"), dict) or \
-            "manifest" not in g["attributes"]:
-        raise ConfigError(f"{mpath} is not a sweep's {MANIFEST} (no manifest): {again}")
-    m = read_manifest(mpath)
-    arrays, done = read(out, m)
-    if not done.all():
-        raise ConfigError(f"{out}: the sweep is not finished ({int(done.sum())} of "
-                          f"{done.size} cells done); resume it")
-    attrs = g["attributes"]
-    shape = tuple(m["grid"]["shape"])
-    grid = Grid.from_dict(m["grid"])
-    for name, c in grid.coords().items():
-        arrays[f"coord:{name}"] = np.asarray(c)
-    if m.get("thumb_time"):
-        arrays["coord:thumb_time"] = np.asarray(m["thumb_time"])
-    gd = list(m["grid"]["dims"])
-    try:
-        timing = json.loads(attrs.get("timing", "{}"))
-    except ValueError:
-        timing = {}
-    meta = {
-        "format": FORMAT, "dims": gd, "shape": list(shape), "grid": m["grid"],
-        "coords": {name: ("sample" if grid.sampling != "factorial" else name)
-                   for name in grid.names},
-        "fields": {k: {"dims": _dims_of(k, a.shape[len(shape):], gd),
-                       "unit": UNITS.get(k, "")}
-                   for k, a in arrays.items() if not k.startswith("coord:")},
-        "status_codes": m["status_codes"], "floquet_verdict_codes": m["floquet_verdict_codes"],
-        "status_counts": {name: int(np.sum(arrays["status"] == int(c)))
-                          for c, name in m["status_codes"].items()},
-        "vehicle": m["vehicle"], "analysis": m["analysis"], "batch": m["batch"],
-        "chunk_size": m["chunk_size"], "n_cells": m["n_cells"], "dt_sample": m["dt_sample"],
-        "floquet_steps": m["floquet_steps"], "identification": m["identification"],
-        "versions": m["versions"], "git_revision": m["git_revision"], "run": m.get("run", {}),
-        "timing": timing,
-    }
-    return SweepResult(arrays, meta, out)
 
 
 def _json(x):
