@@ -298,15 +298,17 @@ def exact_source(name: str, path: str, every: int, axes) -> dict:
     """The exact (and thesis-method) values of a study's grid from an earlier run: a
     thesis_studies JSON (1-D: its ``fine`` grid), an identification_study JSON (any grid:
     the study's stored values, the exact ones from that run's Floquet sweep) or a sweep store
-    folder of the same axes (``hphjax sweep --floquet``: its results.npz). Every
+    folder of the same axes (``hphjax sweep --floquet``, read with `hphjax.sweep.load`). Every
     ``every``-th point along each axis. Returns axis values, sigma_fl, sigma_id (grid
     shape), floquet_verdict codes and the earlier run's timing."""
     sl = (slice(None, None, every),) * len(axes)
     if Path(path).is_dir():  # a sweep store (hphjax sweep --floquet) of the study's grid
-        meta = json.loads((Path(path) / "results.json").read_text())
+        from hphjax import sweep
+
+        res = sweep.load(path)
+        meta, a = res.meta, res.arrays
         if meta["dims"] != [q for q, _, _ in axes]:
             raise SystemExit(f"--exact {path}: its axes {meta['dims']} are not {name}'s")
-        a = np.load(Path(path) / "results.npz")
         names = {int(k): v for k, v in meta["floquet_verdict_codes"].items()}
         return {"axes": [np.asarray(a[f"coord:{q}"], float)[::every] for q, _, _ in axes],
                 "sigma_fl": np.asarray(a["sigma_fl"], float)[sl],
