@@ -280,7 +280,7 @@ def register(sub) -> None:
     s.add_argument("--samples", type=int, default=None, help="N for --sampling random|lhs")
     s.add_argument("--seed", type=int, default=None,
                    help="random seed of --sampling random|lhs (default 0)")
-    s.add_argument("--out", required=True, help="output folder (the chunk store)")
+    s.add_argument("--out", required=True, help="output folder (the sweep's zarr store)")
     s.add_argument("--resume", action="store_true",
                    help="continue the sweep in --out (same arguments): finished chunks are kept")
     s.add_argument("--force-claims", action="store_true",
@@ -290,7 +290,8 @@ def register(sub) -> None:
     s.add_argument("--batch", type=int, default=None,
                    help="cells per device per step (default: sized to memory)")
     s.add_argument("--chunk", type=int, default=None,
-                   help="cells per chunk file, a multiple of --batch (default: batch x devices)")
+                   help="cells per chunk (the unit of resume), a multiple of --batch (default: "
+                        "batch x devices)")
     s.add_argument("--order", type=int, default=3, help="N4SID order (thesis: 3)")
     s.add_argument("--t-start", type=float, default=5.0, help="identification window start, s")
     s.add_argument("--t-stop", type=float, default=None, help="identification window end, s")
