@@ -40,7 +40,7 @@ def synthetic_store(out, grid_specs, chunk_size=2, sampling="factorial", n_sampl
          "fields": {k: {"shape": s, "dtype": t} for k, (s, t) in FIELDS.items()},
          "status_codes": {str(k): s for k, s in STATUS.items()},
          "floquet_verdict_codes": {str(k): s for k, s in FLOQUET_VERDICT.items()},
-         "floquet_steps": 0, "dt_sample": 0.04, "thumb_time": [0.0, 1.0, 2.0, 3.0],
+         "floquet_steps": None, "dt_sample": 0.04, "thumb_time": [0.0, 1.0, 2.0, 3.0],
          "identification": {"inputs": []}, "versions": {"numpy": np.__version__},
          "git_revision": None, "run": {}}
     out.mkdir(parents=True)

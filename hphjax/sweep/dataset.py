@@ -140,6 +140,8 @@ def netcdf_ready(ds: xr.Dataset) -> xr.Dataset:
     """``ds`` as netCDF-3 can hold it: complex variables as real and imaginary parts along
     `COMPLEX_DIM`, 64-bit integers as 32-bit (their values fit: codes and orders)."""
     out = ds.copy()
+    out.attrs = {k: v if isinstance(v, str | int | float) else dumps(v)
+                 for k, v in ds.attrs.items()}  # netCDF attributes: strings and numbers
     for name, v in ds.data_vars.items():
         if np.iscomplexobj(v):
             parts = xr.concat([v.real, v.imag], dim=COMPLEX_DIM).transpose(..., COMPLEX_DIM)

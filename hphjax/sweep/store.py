@@ -109,7 +109,7 @@ def group_attrs(manifest: dict) -> dict[str, Any]:
     """The group's attributes (``ds.attrs``): the manifest (JSON) and its provenance as
     strings and numbers (netCDF-safe)."""
     m = manifest
-    return {
+    attrs = {
         "title": f"hphjax stability map of {m['vehicle'].get('name', 'a vehicle')}",
         "format": FORMAT, STORE_HASH: store_hash(m), "sampling": m["grid"]["sampling"],
         "vehicle_toml": to_toml(m["vehicle"]), "grid": dumps(m["grid"]),
@@ -122,6 +122,7 @@ def group_attrs(manifest: dict) -> dict[str, Any]:
         "floquet_verdict_codes": dumps(m["floquet_verdict_codes"]),
         "run": dumps(m.get("run", {})), "manifest": dumps(m),
     }
+    return {k: v for k, v in attrs.items() if v is not None}  # (floquet_steps without Floquet)
 
 
 # ---- files: exclusive temporaries, exclusive publish
