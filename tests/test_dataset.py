@@ -18,6 +18,7 @@ from hphjax import sweep
 from hphjax.analysis.verdicts import FLOQUET_VERDICT, STATUS
 from hphjax.io.results import dumps
 from hphjax.sweep import store
+from hphjax.vehicle import config
 from hphjax.vehicle.errors import ConfigError
 
 FIELDS = {"status": ([], "int8"), "stable_id": ([], "bool"), "identified": ([], "bool"),
@@ -175,3 +176,25 @@ def test_unfinished_chunks_are_masked(tmp_path):
     assert np.isnan(ds["eig_id"].values[1]).all()
     with pytest.raises(ConfigError, match="the sweep is not finished"):
         sweep.load(out)
+
+
+def test_a_store_of_the_earlier_npz_format_is_named(tmp_path, capsys):
+    """A folder written by the .npz store: one line naming the format, exit 2."""
+    d = tmp_path / "old"
+    d.mkdir()
+    np.savez(d / "results.npz", status=np.zeros(2, np.int8))
+    (d / "results.json").write_text("{}")
+    rc = cli_mod.main(["plot", str(d), "--out", str(tmp_path / "fig")])
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1 and "earlier .npz format" in lines[0], lines
+
+
+def test_a_sweep_into_a_store_of_the_earlier_npz_format_is_refused(tmp_path):
+    d = tmp_path / "old"
+    (d / "chunks").mkdir(parents=True)
+    (d / "manifest.json").write_text("{}")
+    v = config.load(preset="gamera")
+    with pytest.raises(ConfigError, match=r"earlier \.npz format") as e:
+        sweep.run(v, sweep.make_grid(["dihedral_deg=0,1"]), d, resume=True)
+    assert "\n" not in str(e.value) and sorted(p.name for p in d.iterdir()) == [
+        "chunks", "manifest.json"]

@@ -37,6 +37,9 @@ def _open(out: Path) -> tuple[dict, xr.Dataset, np.ndarray]:
     mpath = out / store.MANIFEST
     if not out.is_dir() or not any(out.iterdir()):
         raise ConfigError(f"{out}: no sweep results ({store.MANIFEST}) in this folder")
+    if not mpath.is_file() and (out / "results.npz").is_file():
+        raise ConfigError(f"{out} holds a sweep in the earlier .npz format (results.npz): "
+                          "read it with numpy.load, or run the sweep again into another --out")
     if not mpath.is_file():
         raise ConfigError(f"{out}: {store.MANIFEST} is missing (no sweep store here): {AGAIN}")
     try:

@@ -97,6 +97,9 @@ def run(v, grid: Grid, out: str | Path, analysis: Analysis = Analysis(), *,  # n
     check_out(out)
     pid, nproc = _process_info()
     manifest_path = out / MANIFEST
+    if (out / "manifest.json").exists():
+        raise ConfigError(f"{out} holds a sweep in the earlier .npz format (manifest.json, "
+                          "chunks/*.npz): choose another --out")
     if manifest_path.exists() and not resume and pid == 0:
         raise ConfigError(f"{out} already holds a sweep: pass --resume to continue it or "
                           "choose another --out")
