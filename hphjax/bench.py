@@ -5,8 +5,10 @@ returning a JSON-able dict; `plot_suite` draws the figures.
   simulated vehicle-seconds per wall second; compile time apart from run time.
 * `peers`: the MJX rollout against the plain-MuJoCo-C peers of `hphjax.bench_peers` (a
   Python loop with a numpy BEMT; B ``MjData`` in lockstep with one vectorised numpy call per
-  step; ``mujoco.rollout`` without aero as the ceiling of C stepping), side by side in one
-  run, same vehicle, same loads; the C peer's trajectory is checked against the MJX rollout.
+  step; with numba installed, the same lockstep compiled by numba, parallel over vehicles
+  and elements; ``mujoco.rollout`` without aero as the ceiling of C stepping), side by side
+  in one run, same vehicle, same loads; the C peer's trajectory is checked against the MJX
+  rollout, and the host's load average is recorded before and after (the peers share it).
 * `map_stages`: a stability map with the time split by stage: every stage a separately
   jitted function timed with ``block_until_ready`` (rollout + reduction, identification:
   Hankel / QR / SVD / realisation, eigenvalues, orbit solve, monodromy + multipliers, host
@@ -28,7 +30,9 @@ warm-up call, each ended by ``jax.block_until_ready``.
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import os
 import tempfile
 import time
 from collections.abc import Callable, Sequence
@@ -225,7 +229,9 @@ def peers(sim, batch: int = 64, steps: int = 2000, repeat: int = 2, devices=None
     """MJX vs the plain-C peers at one batch, side by side in one run (suite 2).
 
     The naive peer runs one vehicle (its rate per vehicle does not depend on the batch);
-    the lockstep peer and ``mujoco.rollout`` (no aero) run ``batch`` vehicles; MJX runs
+    the lockstep peers (numpy; numba when installed: ``numba`` holds its threads, compile
+    time and final-position differences, or why it was skipped) and ``mujoco.rollout``
+    (no aero) run ``batch`` vehicles; MJX runs
     ``batch`` vehicles on ``devices``. Rates are simulated vehicle-seconds per wall second.
     Returns rows per peer, ``ratios`` (MJX / peer) and the trajectory ``check``; with
     ``bare_mjx`` also the diagnostic row ``mjx_no_aero`` (`mjx_bare_row`) and
@@ -235,7 +241,8 @@ def peers(sim, batch: int = 64, steps: int = 2000, repeat: int = 2, devices=None
 
     steps = _round_steps(sim, steps)
     dt = sim.dt
-    out: dict = {"batch": batch, "steps": steps, "dt": dt}
+    out: dict = {"batch": batch, "steps": steps, "dt": dt,
+                 "load_average_before": os.getloadavg() if hasattr(os, "getloadavg") else None}
     f64 = str(sim.default_design().height.dtype) == "float64"
     out["check"] = (check_c_peer(sim, check_steps) if check_steps and f64 else
                     {"skipped": "the check needs float64 (the numpy peer is float64)"}
@@ -255,6 +262,22 @@ def peers(sim, batch: int = 64, steps: int = 2000, repeat: int = 2, devices=None
                  for _ in range(max(1, repeat))), key=lambda r: r["wall_s"])
     lock = min((bp.lockstep_rollout(sim, loads, q0, v0, pid0, steps)
                 for _ in range(max(1, repeat))), key=lambda r: r["wall_s"])
+    nb = None
+    if importlib.util.find_spec("numba") is None:
+        out["numba"] = {"skipped": "numba is not installed (pip install 'hphjax[bench]')"}
+    else:
+        try:
+            nl = bp.numba_loads(loads)
+        except ValueError as e:
+            out["numba"] = {"skipped": str(e)}
+        else:
+            nb = min((bp.numba_lockstep_rollout(sim, loads, q0, v0, pid0, steps, nl=nl)
+                      for _ in range(max(1, repeat))), key=lambda r: r["wall_s"])
+            out["numba"] = {
+                "threads": nb["threads"], "compile_s": nb["compile_s"],
+                "final_pos_mjx_vs_numba": float(np.abs(nb["qpos"][:, :3] - final).max())
+                if sim.index.carrier_free else None,
+                "final_qpos_numpy_vs_numba": float(np.abs(nb["qpos"] - lock["qpos"]).max())}
     # the lockstep peer ran the same vehicles as MJX: same final positions
     final_diff = float(np.abs(lock["qpos"][:, :3] - final).max()) if sim.index.carrier_free \
         else None
@@ -271,6 +294,8 @@ def peers(sim, batch: int = 64, steps: int = 2000, repeat: int = 2, devices=None
                 compile_s=mjx["compile_s"]),
             row("c_naive_numpy", 1, ns, naive["wall_s"]),
             row("c_lockstep_numpy", B, steps, lock["wall_s"])]
+    if nb is not None:
+        rows.append(row("c_lockstep_numba", B, steps, nb["wall_s"], threads=nb["threads"]))
     if bare is not None:
         rows.append(row("c_mujoco_rollout_no_aero", B, steps, bare["wall_s"],
                         nthread=bare["nthread"]))
@@ -282,6 +307,8 @@ def peers(sim, batch: int = 64, steps: int = 2000, repeat: int = 2, devices=None
               for k, r in by.items() if k != "mjx"}
     if "mjx_no_aero" in by:  # the share of the MJX step that is the loads (BEMT + ground + PID)
         out["mjx_loads_fraction"] = 1.0 - by["mjx_no_aero"]["wall_s"] / by["mjx"]["wall_s"]
+    out["load_average_after"] = os.getloadavg() if hasattr(os, "getloadavg") else None
+    out["cpu_count"] = os.cpu_count()
     out.update(rows=rows, ratios=ratios, final_pos_mjx_vs_lockstep=final_diff,
                lockstep_profile=prof,
                targets={"mjx_over_c_naive_numpy": 60.0, "mjx_over_c_lockstep_numpy": 8.0})
@@ -548,7 +575,8 @@ def grad_cost(sim, cells: int = 2, params: str = "dihedral_deg", newton_iters: i
     -> (max |mu|, d max |mu| / d theta) per cell (forward mode + implicit function
     theorem, `hphjax.optimize.gradients`). ``cells`` designs with the parameters spread over
     +-``spread`` (user units) around the vehicle's values. Returns per path compile_s,
-    run_s, XLA temp/argument/output bytes (``compiled.memory_analysis()``), and the
+    first_run_s (the first call after the compile), run_s (best of ``repeat`` after it),
+    XLA temp/argument/output bytes (``compiled.memory_analysis()``), and the
     ratios gradient / forward.
     """
     import jax
@@ -582,9 +610,15 @@ def grad_cost(sim, cells: int = 2, params: str = "dihedral_deg", newton_iters: i
     for name, fn in (("forward", fwd), ("gradient", grd)):
         mem = gradients.compiled_memory(fn, thetas)
         c = mem.pop("compiled")
+        if progress:
+            progress(f"grad: {name} of {cells} cells compiled in {mem['compile_s']:.1f} s")
+        t0 = time.perf_counter()
         jax.block_until_ready(c(thetas))
+        first = time.perf_counter() - t0
         best, out = _best_of(c, thetas, repeat=repeat)
-        res[name] = {"run_s": best, "cells_per_s": cells / best, **mem}
+        res[name] = {"run_s": best, "first_run_s": first, "cells_per_s": cells / best, **mem}
+        if progress:
+            progress(f"grad: {name} first call {first:.2f} s, best of {repeat} {best:.2f} s")
         if name == "gradient":
             res["gradient"]["d_radius"] = np.asarray(out[1]).tolist()
             res["radius"] = np.asarray(out[0]).tolist()

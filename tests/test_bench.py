@@ -109,13 +109,9 @@ def sim_cb():
     return rollout.make_simulator(v)
 
 
-@pytest.mark.parametrize("which", ["sim", "sim_cb"])
-def test_numpy_loads_match_jax_loads_with_ground(request, which):
-    """xfrc_applied (aero + ground) and ctrl of the numpy loads == Simulator.loads at a
-    spinning, tilted, moving state pressed 2 mm into the ground (Atlas kG, and
-    Cheeseman-Bennett at its floor with a cambered section)."""
-    sim = request.getfixturevalue(which)
-
+def _pressed_state(sim, seed=1):
+    """A spinning, tilted, moving state pressed 2 mm into the ground, after ``mj_step1``:
+    (the JAX model, element props, design, initial rollout state, the `mujoco.MjData`)."""
     design = sim.default_design()
     mx, props = sim.model(design)
     st = sim.init_state(mx, design)
@@ -125,19 +121,70 @@ def test_numpy_loads_match_jax_loads_with_ground(request, which):
     d.qpos[2] = -0.002
     d.qpos[3:7] = np.array([0.999, 0.03, -0.02, 0.01]) / np.linalg.norm([0.999, 0.03, -0.02,
                                                                           0.01])
-    rng = np.random.default_rng(1)
+    rng = np.random.default_rng(seed)
     d.qvel[:] = rng.normal(0.0, 0.2, m.nv)
     d.qvel[sim.index.hub_dof] = sim.index.spin * 2.0  # rad/s, spinning
     mujoco.mj_step1(m, d)
+    return mx, props, design, st, d
+
+
+def _jax_loads(sim, mx, props, design, st, d):
+    xj, cj, _, out, _ = jax.jit(lambda dx: sim.loads(mx, props, design, st, dx))(
+        mjx.put_data(sim.built.mj_model, d))
+    assert float(np.max(np.asarray(out["ground_normal"]))) > 1.0  # the ground pushes
+    return np.asarray(xj), np.asarray(cj)
+
+
+@pytest.mark.parametrize("which", ["sim", "sim_cb"])
+def test_numpy_loads_match_jax_loads_with_ground(request, which):
+    """xfrc_applied (aero + ground) and ctrl of the numpy loads == Simulator.loads at a
+    spinning, tilted, moving state pressed 2 mm into the ground (Atlas kG, and
+    Cheeseman-Bennett at its floor with a cambered section)."""
+    sim = request.getfixturevalue(which)
+    mx, props, design, st, d = _pressed_state(sim)
     loads = bp.numpy_loads(sim)
     pid = (np.asarray(st.pid.integral), np.asarray(st.pid.prev_error))
     xfrc, ctrl, _ = loads(bp.gather(d), pid)
-    xj, cj, _, out, _ = jax.jit(lambda dx: sim.loads(mx, props, design, st, dx))(
-        mjx.put_data(m, d))
-    assert float(np.max(np.asarray(out["ground_normal"]))) > 1.0  # the ground pushes
-    scale = np.abs(np.asarray(xj)).max()
-    np.testing.assert_allclose(xfrc, np.asarray(xj), rtol=0, atol=FORCE_RTOL * scale)
-    np.testing.assert_allclose(ctrl, np.asarray(cj), rtol=1e-13, atol=1e-10)
+    xj, cj = _jax_loads(sim, mx, props, design, st, d)
+    scale = np.abs(xj).max()
+    np.testing.assert_allclose(xfrc, xj, rtol=0, atol=FORCE_RTOL * scale)
+    np.testing.assert_allclose(ctrl, cj, rtol=1e-13, atol=1e-10)
+
+
+@pytest.mark.parametrize("which", ["sim", "sim_cb"])
+def test_numba_loads_match_jax_loads_with_ground(request, which):
+    """The numba peer's loads (read from the MjData arrays in place, two vehicles in one
+    call) == Simulator.loads of each, as the numpy loads are: xfrc_applied to 1e-12 of the
+    largest load, ctrl and the PID state to round-off."""
+    pytest.importorskip("numba")
+    sim = request.getfixturevalue(which)
+    states = [_pressed_state(sim, seed) for seed in (1, 2)]
+    nl = bp.numba_loads(bp.numpy_loads(sim))
+    st = states[0][3]
+    pid = tuple(np.stack([np.asarray(x)] * 2) for x in (st.pid.integral, st.pid.prev_error))
+    xfrc, ctrl, (integ, prev) = bp.numba_loads_call(nl, [s[4] for s in states], pid)
+    _, _, pid_np = bp.numpy_loads(sim)(bp.gather([s[4] for s in states]), pid)
+    for b, (mx, props, design, st, d) in enumerate(states):
+        xj, cj = _jax_loads(sim, mx, props, design, st, d)
+        scale = np.abs(xj).max()
+        np.testing.assert_allclose(xfrc[b], xj, rtol=0, atol=FORCE_RTOL * scale)
+        np.testing.assert_allclose(ctrl[b], cj, rtol=1e-13, atol=1e-10)
+    np.testing.assert_allclose(integ, pid_np[0], rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(prev, pid_np[1], rtol=1e-14, atol=1e-14)
+
+
+def test_numba_lockstep_reproduces_mjx_trajectory(sim):
+    """`PEER_STEPS` steps of the numba lockstep peer (MuJoCo C through ctypes inside the
+    compiled loop) end where the MJX rollout ends, two designs, within `bench.PEER_TOL`."""
+    pytest.importorskip("numba")
+    designs = bench.batch_designs(sim, 2)
+    q0, v0, pid0 = bp.initial_states(sim, designs)
+    r = bp.numba_lockstep_rollout(sim, bp.numpy_loads(sim), q0, v0, pid0, PEER_STEPS)
+    f = jax.jit(jax.vmap(lambda d: sim.rollout(d, n_steps=PEER_STEPS, sample_every=1,
+                                               checkpoint=False).qpos))
+    qj = np.asarray(f(designs))
+    assert np.abs(qj[:, -1, :3] - qj[:, 0, :3]).max() > 0.01  # it moved
+    assert np.abs(r["qpos"] - qj[:, -1]).max() < bench.PEER_TOL
 
 
 def test_c_peer_reproduces_mjx_trajectory(sim):
