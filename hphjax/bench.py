@@ -229,8 +229,10 @@ def peers(sim, batch: int = 64, steps: int = 2000, repeat: int = 2, devices=None
     """MJX vs the plain-C peers at one batch, side by side in one run (suite 2).
 
     The naive peer runs one vehicle (its rate per vehicle does not depend on the batch);
-    the lockstep peers (numpy; numba when installed: ``numba`` holds its threads, compile
-    time and final-position differences, or why it was skipped) and ``mujoco.rollout``
+    the lockstep peers (numpy; numba when installed, in both layouts of
+    `hphjax.bench_peers.numba_lockstep_rollout` with numba's threads and with one thread:
+    ``numba`` holds each variant's compile time and final-position differences, the best
+    variant and the threading layer, or why it was skipped) and ``mujoco.rollout``
     (no aero) run ``batch`` vehicles; MJX runs
     ``batch`` vehicles on ``devices``. Rates are simulated vehicle-seconds per wall second.
     Returns rows per peer, ``ratios`` (MJX / peer) and the trajectory ``check``; with
@@ -262,7 +264,7 @@ def peers(sim, batch: int = 64, steps: int = 2000, repeat: int = 2, devices=None
                  for _ in range(max(1, repeat))), key=lambda r: r["wall_s"])
     lock = min((bp.lockstep_rollout(sim, loads, q0, v0, pid0, steps)
                 for _ in range(max(1, repeat))), key=lambda r: r["wall_s"])
-    nb = None
+    numba_runs: dict[str, dict] = {}
     if importlib.util.find_spec("numba") is None:
         out["numba"] = {"skipped": "numba is not installed (pip install 'hphjax[bench]')"}
     else:
@@ -271,13 +273,28 @@ def peers(sim, batch: int = 64, steps: int = 2000, repeat: int = 2, devices=None
         except ValueError as e:
             out["numba"] = {"skipped": str(e)}
         else:
-            nb = min((bp.numba_lockstep_rollout(sim, loads, q0, v0, pid0, steps, nl=nl)
-                      for _ in range(max(1, repeat))), key=lambda r: r["wall_s"])
-            out["numba"] = {
-                "threads": nb["threads"], "compile_s": nb["compile_s"],
-                "final_pos_mjx_vs_numba": float(np.abs(nb["qpos"][:, :3] - final).max())
-                if sim.index.carrier_free else None,
-                "final_qpos_numpy_vs_numba": float(np.abs(nb["qpos"] - lock["qpos"]).max())}
+            import numba
+
+            out["numba"] = {"threading_layer": None, "variants": {}}
+            for layout in bp.NUMBA_LAYOUTS:
+                for th in dict.fromkeys((numba.config.NUMBA_NUM_THREADS, 1)):
+                    nb = min((bp.numba_lockstep_rollout(sim, loads, q0, v0, pid0, steps,
+                                                        nl=nl, layout=layout, threads=th)
+                              for _ in range(max(1, repeat))), key=lambda r: r["wall_s"])
+                    name = f"c_lockstep_numba_{layout}_{nb['threads']}t"
+                    numba_runs[name] = nb
+                    out["numba"]["variants"][name] = {
+                        "layout": layout, "threads": nb["threads"],
+                        "compile_s": nb["compile_s"],
+                        "final_pos_mjx_vs_numba": float(np.abs(nb["qpos"][:, :3] - final)
+                                                        .max())
+                        if sim.index.carrier_free else None,
+                        "final_qpos_numpy_vs_numba": float(np.abs(nb["qpos"] - lock["qpos"])
+                                                           .max())}
+            try:
+                out["numba"]["threading_layer"] = numba.threading_layer()
+            except ValueError:  # no parallel region ran
+                pass
     # the lockstep peer ran the same vehicles as MJX: same final positions
     final_diff = float(np.abs(lock["qpos"][:, :3] - final).max()) if sim.index.carrier_free \
         else None
@@ -294,8 +311,9 @@ def peers(sim, batch: int = 64, steps: int = 2000, repeat: int = 2, devices=None
                 compile_s=mjx["compile_s"]),
             row("c_naive_numpy", 1, ns, naive["wall_s"]),
             row("c_lockstep_numpy", B, steps, lock["wall_s"])]
-    if nb is not None:
-        rows.append(row("c_lockstep_numba", B, steps, nb["wall_s"], threads=nb["threads"]))
+    for name, nb in numba_runs.items():
+        rows.append(row(name, B, steps, nb["wall_s"], threads=nb["threads"],
+                        layout=nb["layout"]))
     if bare is not None:
         rows.append(row("c_mujoco_rollout_no_aero", B, steps, bare["wall_s"],
                         nthread=bare["nthread"]))
@@ -305,6 +323,11 @@ def peers(sim, batch: int = 64, steps: int = 2000, repeat: int = 2, devices=None
     by = {r["peer"]: r for r in rows}
     ratios = {f"mjx_over_{k}": by["mjx"]["vehicle_s_per_s"] / r["vehicle_s_per_s"]
               for k, r in by.items() if k != "mjx"}
+    if numba_runs:  # the strongest C peer with loads: the fastest numba variant
+        best = min(numba_runs, key=lambda k: numba_runs[k]["wall_s"])
+        out["numba"]["best"] = best
+        ratios["mjx_over_c_lockstep_numba_best"] = (by["mjx"]["vehicle_s_per_s"]
+                                                    / by[best]["vehicle_s_per_s"])
     if "mjx_no_aero" in by:  # the share of the MJX step that is the loads (BEMT + ground + PID)
         out["mjx_loads_fraction"] = 1.0 - by["mjx_no_aero"]["wall_s"] / by["mjx"]["wall_s"]
     out["load_average_after"] = os.getloadavg() if hasattr(os, "getloadavg") else None

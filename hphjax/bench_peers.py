@@ -532,13 +532,13 @@ _KERNELS: dict = {}
 def _numba_kernels() -> dict:
     """The numba functions of the numba peer (compiled on first call; numba imported here).
 
-    ``loads(views..., out_xfrc, out_ctrl, pid...)``: the loads of `NumpyLoads.__call__` for B
-    vehicles, read straight from each ``MjData``'s arrays (typed lists of its views): one
-    ``prange`` over every (vehicle, element) pair for the BEMT, one over the vehicles for the
-    sums onto bodies, the ground points and the PID loop. ``rollout(...)``: ``n_steps``
-    lockstep steps, each a ``prange`` of ``mj_step1`` over the vehicles (MuJoCo C, called
-    through ``ctypes``), ``loads``, and a ``prange`` that writes ``xfrc_applied`` / ``ctrl``
-    and calls ``mj_step2``.
+    ``loads``: the loads of `NumpyLoads.__call__` for B vehicles, read straight from each
+    ``MjData``'s arrays (typed lists of its views): one ``prange`` over every (vehicle,
+    element) pair for the BEMT (``element``), one over the vehicles for the sums onto bodies,
+    the ground points and the PID loop (``vehicle``). ``rollout_vehicles`` /
+    ``rollout_elements``: ``n_steps`` lockstep steps with ``mj_step1`` / ``mj_step2`` of
+    MuJoCo C called through ``ctypes`` and the same two functions, in one ``prange`` over
+    the vehicles per step, or in three (vehicles, (vehicle, element) pairs, vehicles).
     """
     if _KERNELS:
         return _KERNELS
@@ -619,162 +619,197 @@ def _numba_kernels() -> dict:
     def sigmoid(x):
         return 0.5 * (1.0 + np.tanh(0.5 * x))
 
-    @pjit
-    def loads(sxp, sxm, cvel, scom, xipos, xpos, xmat, qvel, iprm, fprm, P, el, gli, glf,
-              gpar, pidi, pidf, tz, tk, pid_i, pid_p, out_x, out_c):
-        """out_x (B, nbody, 6), out_c (B, nu) <- the loads; pid_i, pid_p (B, nr) updated.
-
-        iprm: inflow code, kG code, ground-effect momentum mode (0/1), iterations,
-        momentum tip loss (0/1), ground contact on (0/1), carrier body, torque limit on
-        (0/1). fprm: rho, ground_z, kG min ratio, CB floor, kp, ki, kd, torque limit, dt.
-        P (12, ne): r, dr, chord, pitch, cl_alpha, cd0, k, cl_max, cd90, radius, n_blades,
-        alpha0. el (4, ne) ints: site, body, root body, spin sign. Ground points: gli
-        (4, nc) ints (reference body, COM flag, force body, root body), glf (3, nc) the point
-        in the reference body's frame; gpar: stiffness, damping, smoothing, friction, slip
-        velocity, ground z. PID: pidi (3, nr) ints (hub dof, actuator, driven), pidf (2, nr)
-        (spin sign, commanded speed). tz, tk: the ``table`` kG curve.
-        """
-        B = out_x.shape[0]
-        ne = P.shape[1]
+    @njit
+    def element(sxp, sxm, cvel, scom, xipos, e, iprm, fprm, P, el, tz, tk, out):
+        """out (6,) <- force and torque of element e of one vehicle (its MjData arrays)."""
         inflow, kgc, gem, iters, mtl = iprm[0], iprm[1], iprm[2], iprm[3], iprm[4]
         rho, gz, kg_min, cbf = fprm[0], fprm[1], fprm[2], fprm[3]
-        fe = np.empty((B, ne, 6))
-        for i in numba.prange(B * ne):
-            b, e = np.int64(i) // ne, np.int64(i) % ne
-            st, bd, rt = el[0, e], el[1, e], el[2, e]
-            p0, p1, p2 = sxp[b][st, 0], sxp[b][st, 1], sxp[b][st, 2]
-            R = sxm[b][st]
-            w0, w1, w2 = cvel[b][bd, 0], cvel[b][bd, 1], cvel[b][bd, 2]
-            d0, d1, d2 = p0 - scom[b][rt, 0], p1 - scom[b][rt, 1], p2 - scom[b][rt, 2]
-            v0 = cvel[b][bd, 3] + (w1 * d2 - w2 * d1)
-            v1 = cvel[b][bd, 4] + (w2 * d0 - w0 * d2)
-            v2 = cvel[b][bd, 5] + (w0 * d1 - w1 * d0)
-            UT = R[0] * v0 + R[3] * v1 + R[6] * v2  # R^T v (R row-major 3 x 3)
-            UR = R[1] * v0 + R[4] * v1 + R[7] * v2
-            Vn = R[2] * v0 + R[5] * v1 + R[8] * v2
-            radius = P[9, e]
-            omega_r = el[3, e] * (w0 * R[2] + w1 * R[5] + w2 * R[8]) * radius
-            kg = kg_of((p2 - gz) / radius, kgc, kg_min, cbf, tz, tk)
-            r, chord, theta, cla, nb = P[0, e], P[2, e], P[3, e], P[4, e], P[10, e]
-            theta_zl = theta - P[11, e]
-            ge = 1.0 / (kg * kg) if gem == 1 else 1.0
-            sigma = nb * chord / (np.pi * radius)
-            if inflow == 2:  # momentum
-                a = sigma * cla
-                om = max(omega_r, 0.0)
-                bb = a * om / (16.0 * 1.0 * ge)
-                up = root_momentum(bb - 0.5 * Vn, 2.0 * bb * theta_zl * r * om)
-                if mtl == 1:
-                    for _ in range(iters):
-                        F = max(prandtl(nb, r, up / max(om, 1e-6)), 1e-6)
-                        bb = a * om / (16.0 * F * ge)
-                        up = root_momentum(bb - 0.5 * Vn, 2.0 * bb * theta_zl * r * om)
-                vi = (up if gem == 1 else Vn + kg * (up - Vn)) - Vn
-            else:  # local, tiploss
-                lam = lam_closed(sigma, cla, theta_zl, r, ge)
-                if inflow == 1:
-                    for _ in range(iters):
-                        F = prandtl(nb, r, lam)
-                        lam = lam_closed(sigma, cla, theta_zl, r, F * ge)
-                lam = lam if gem == 1 else kg * lam
-                vi = lam * omega_r
-            Fx, Fz = section(theta, UT, UR, vi + Vn, chord, P[1, e], cla, P[5, e], P[6, e],
-                             P[7, e], P[8, e], P[11, e], rho)
-            F0 = R[0] * Fx + R[2] * Fz
-            F1 = R[3] * Fx + R[5] * Fz
-            F2 = R[6] * Fx + R[8] * Fz
-            c0, c1, c2 = p0 - xipos[b][bd, 0], p1 - xipos[b][bd, 1], p2 - xipos[b][bd, 2]
-            fe[b, e, 0], fe[b, e, 1], fe[b, e, 2] = F0, F1, F2
-            fe[b, e, 3] = c1 * F2 - c2 * F1
-            fe[b, e, 4] = c2 * F0 - c0 * F2
-            fe[b, e, 5] = c0 * F1 - c1 * F0
-        nbody = out_x.shape[1]
-        nc = gli.shape[1]
-        nr = pid_i.shape[1]
-        for bu in numba.prange(B):
-            b = np.int64(bu)
-            ox = out_x[b]
-            ox[:, :] = 0.0
-            for e in range(ne):
+        st, bd, rt = el[0, e], el[1, e], el[2, e]
+        p0, p1, p2 = sxp[st, 0], sxp[st, 1], sxp[st, 2]
+        R = sxm[st]
+        w0, w1, w2 = cvel[bd, 0], cvel[bd, 1], cvel[bd, 2]
+        d0, d1, d2 = p0 - scom[rt, 0], p1 - scom[rt, 1], p2 - scom[rt, 2]
+        v0 = cvel[bd, 3] + (w1 * d2 - w2 * d1)
+        v1 = cvel[bd, 4] + (w2 * d0 - w0 * d2)
+        v2 = cvel[bd, 5] + (w0 * d1 - w1 * d0)
+        UT = R[0] * v0 + R[3] * v1 + R[6] * v2  # R^T v (R row-major 3 x 3)
+        UR = R[1] * v0 + R[4] * v1 + R[7] * v2
+        Vn = R[2] * v0 + R[5] * v1 + R[8] * v2
+        radius = P[9, e]
+        omega_r = el[3, e] * (w0 * R[2] + w1 * R[5] + w2 * R[8]) * radius
+        kg = kg_of((p2 - gz) / radius, kgc, kg_min, cbf, tz, tk)
+        r, chord, theta, cla, nb = P[0, e], P[2, e], P[3, e], P[4, e], P[10, e]
+        theta_zl = theta - P[11, e]
+        ge = 1.0 / (kg * kg) if gem == 1 else 1.0
+        sigma = nb * chord / (np.pi * radius)
+        if inflow == 2:  # momentum
+            a = sigma * cla
+            om = max(omega_r, 0.0)
+            bb = a * om / (16.0 * 1.0 * ge)
+            up = root_momentum(bb - 0.5 * Vn, 2.0 * bb * theta_zl * r * om)
+            if mtl == 1:
+                for _ in range(iters):
+                    F = max(prandtl(nb, r, up / max(om, 1e-6)), 1e-6)
+                    bb = a * om / (16.0 * F * ge)
+                    up = root_momentum(bb - 0.5 * Vn, 2.0 * bb * theta_zl * r * om)
+            vi = (up if gem == 1 else Vn + kg * (up - Vn)) - Vn
+        else:  # local, tiploss
+            lam = lam_closed(sigma, cla, theta_zl, r, ge)
+            if inflow == 1:
+                for _ in range(iters):
+                    F = prandtl(nb, r, lam)
+                    lam = lam_closed(sigma, cla, theta_zl, r, F * ge)
+            lam = lam if gem == 1 else kg * lam
+            vi = lam * omega_r
+        Fx, Fz = section(theta, UT, UR, vi + Vn, chord, P[1, e], cla, P[5, e], P[6, e],
+                         P[7, e], P[8, e], P[11, e], rho)
+        F0 = R[0] * Fx + R[2] * Fz
+        F1 = R[3] * Fx + R[5] * Fz
+        F2 = R[6] * Fx + R[8] * Fz
+        c0, c1, c2 = p0 - xipos[bd, 0], p1 - xipos[bd, 1], p2 - xipos[bd, 2]
+        out[0], out[1], out[2] = F0, F1, F2
+        out[3] = c1 * F2 - c2 * F1
+        out[4] = c2 * F0 - c0 * F2
+        out[5] = c0 * F1 - c1 * F0
+
+    @njit
+    def vehicle(fe, cvel, scom, xipos, xpos, xmat, qvel, iprm, fprm, el, gli, glf, gpar,
+                pidi, pidf, pid_i, pid_p, ox, oc):
+        """One vehicle's ox (nbody, 6) <- the element loads fe (ne, 6) summed onto their
+        bodies + the smooth ground (`NumpyLoads.ground`); oc (nu,) <- the PID drive
+        (`NumpyLoads.pid`), its state pid_i, pid_p (nr,) updated."""
+        ne = fe.shape[0]
+        nbody = ox.shape[0]
+        ox[:, :] = 0.0
+        for e in range(ne):
+            for j in range(6):
+                ox[el[1, e], j] += fe[e, j]
+        if iprm[5] == 1:
+            k, c, s = gpar[0], gpar[1], gpar[2]
+            mu, ve, g_z = gpar[3], gpar[4], gpar[5]
+            gx = np.zeros((nbody, 6))
+            for j in range(gli.shape[1]):
+                rb, com, fb, rt = gli[0, j], gli[1, j], gli[2, j], gli[3, j]
+                if com == 1:
+                    cb = iprm[6]
+                    q0, q1, q2 = xipos[cb, 0], xipos[cb, 1], xipos[cb, 2]
+                else:
+                    M = xmat[rb]
+                    a0, a1, a2 = glf[0, j], glf[1, j], glf[2, j]
+                    q0 = xpos[rb, 0] + (M[0] * a0 + M[1] * a1 + M[2] * a2)
+                    q1 = xpos[rb, 1] + (M[3] * a0 + M[4] * a1 + M[5] * a2)
+                    q2 = xpos[rb, 2] + (M[6] * a0 + M[7] * a1 + M[8] * a2)
+                w0, w1, w2 = cvel[fb, 0], cvel[fb, 1], cvel[fb, 2]
+                d0, d1, d2 = q0 - scom[rt, 0], q1 - scom[rt, 1], q2 - scom[rt, 2]
+                v0 = cvel[fb, 3] + (w1 * d2 - w2 * d1)
+                v1 = cvel[fb, 4] + (w2 * d0 - w0 * d2)
+                v2 = cvel[fb, 5] + (w0 * d1 - w1 * d0)
+                x = (g_z - q2) / s
+                spring = k * s * softplus(x)
+                ratio = 1.0 if x < -30.0 else sigmoid(x) / softplus(x)
+                u = 1.0 + c * (-v2) / (k * s) * ratio
+                n = spring * 0.1 * softplus(u / 0.1)
+                speed = np.sqrt(v0 * v0 + v1 * v1 + 0.0 * 0.0 + (1e-6 * ve) ** 2)
+                t = mu * n * np.tanh(speed / ve) / speed
+                f0, f1, f2 = -t * v0, -t * v1, -t * 0.0 + n
+                e0, e1, e2 = q0 - xipos[fb, 0], q1 - xipos[fb, 1], q2 - xipos[fb, 2]
+                gx[fb, 0] += f0
+                gx[fb, 1] += f1
+                gx[fb, 2] += f2
+                gx[fb, 3] += e1 * f2 - e2 * f1
+                gx[fb, 4] += e2 * f0 - e0 * f2
+                gx[fb, 5] += e0 * f1 - e1 * f0
+            for i in range(nbody):
                 for j in range(6):
-                    ox[el[1, e], j] += fe[b, e, j]
-            if iprm[5] == 1:  # the smooth penalty ground (`NumpyLoads.ground`)
-                k, c, s = gpar[0], gpar[1], gpar[2]
-                mu, ve, g_z = gpar[3], gpar[4], gpar[5]
-                gx = np.zeros((nbody, 6))
-                for j in range(nc):
-                    rb, com, fb, rt = gli[0, j], gli[1, j], gli[2, j], gli[3, j]
-                    if com == 1:
-                        cb = iprm[6]
-                        q0, q1, q2 = xipos[b][cb, 0], xipos[b][cb, 1], xipos[b][cb, 2]
-                    else:
-                        M = xmat[b][rb]
-                        a0, a1, a2 = glf[0, j], glf[1, j], glf[2, j]
-                        q0 = xpos[b][rb, 0] + (M[0] * a0 + M[1] * a1 + M[2] * a2)
-                        q1 = xpos[b][rb, 1] + (M[3] * a0 + M[4] * a1 + M[5] * a2)
-                        q2 = xpos[b][rb, 2] + (M[6] * a0 + M[7] * a1 + M[8] * a2)
-                    w0, w1, w2 = cvel[b][fb, 0], cvel[b][fb, 1], cvel[b][fb, 2]
-                    d0, d1, d2 = q0 - scom[b][rt, 0], q1 - scom[b][rt, 1], q2 - scom[b][rt, 2]
-                    v0 = cvel[b][fb, 3] + (w1 * d2 - w2 * d1)
-                    v1 = cvel[b][fb, 4] + (w2 * d0 - w0 * d2)
-                    v2 = cvel[b][fb, 5] + (w0 * d1 - w1 * d0)
-                    x = (g_z - q2) / s
-                    spring = k * s * softplus(x)
-                    if x < -30.0:
-                        ratio = 1.0
-                    else:
-                        ratio = sigmoid(x) / softplus(x)
-                    u = 1.0 + c * (-v2) / (k * s) * ratio
-                    n = spring * 0.1 * softplus(u / 0.1)
-                    speed = np.sqrt(v0 * v0 + v1 * v1 + 0.0 * 0.0 + (1e-6 * ve) ** 2)
-                    t = mu * n * np.tanh(speed / ve) / speed
-                    f0, f1, f2 = -t * v0, -t * v1, -t * 0.0 + n
-                    e0, e1, e2 = q0 - xipos[b][fb, 0], q1 - xipos[b][fb, 1], q2 - xipos[b][fb, 2]
-                    gx[fb, 0] += f0
-                    gx[fb, 1] += f1
-                    gx[fb, 2] += f2
-                    gx[fb, 3] += e1 * f2 - e2 * f1
-                    gx[fb, 4] += e2 * f0 - e0 * f2
-                    gx[fb, 5] += e0 * f1 - e1 * f0
-                for i2 in range(nbody):
-                    for j in range(6):
-                        ox[i2, j] += gx[i2, j]
-            oc = out_c[b]
-            oc[:] = 0.0
-            for j in range(nr):  # PID speed loop (`NumpyLoads.pid`)
-                omega = pidf[0, j] * qvel[b][pidi[0, j]]
-                err = pidf[1, j] - omega
-                i0 = pid_i[b, j]
-                integ = i0 + err * fprm[8]
-                tq = fprm[4] * err + fprm[5] * integ + fprm[6] * (err - pid_p[b, j]) / fprm[8]
-                if iprm[7] == 1:
-                    if abs(tq) > fprm[7]:
-                        integ = i0
-                    tq = min(max(tq, -fprm[7]), fprm[7])
-                if pidi[2, j] == 0:
-                    tq = 0.0
-                pid_i[b, j] = integ
-                pid_p[b, j] = err
-                oc[pidi[1, j]] = pidf[0, j] * tq
+                    ox[i, j] += gx[i, j]
+        oc[:] = 0.0
+        for j in range(pid_i.shape[0]):
+            omega = pidf[0, j] * qvel[pidi[0, j]]
+            err = pidf[1, j] - omega
+            i0 = pid_i[j]
+            integ = i0 + err * fprm[8]
+            tq = fprm[4] * err + fprm[5] * integ + fprm[6] * (err - pid_p[j]) / fprm[8]
+            if iprm[7] == 1:
+                if abs(tq) > fprm[7]:
+                    integ = i0
+                tq = min(max(tq, -fprm[7]), fprm[7])
+            if pidi[2, j] == 0:
+                tq = 0.0
+            pid_i[j] = integ
+            pid_p[j] = err
+            oc[pidi[1, j]] = pidf[0, j] * tq
 
     @pjit
-    def rollout(mptr, dptr, sxp, sxm, cvel, scom, xipos, xpos, xmat, qvel, xfrc, ctrl, iprm,
-                fprm, P, el, gli, glf, gpar, pidi, pidf, tz, tk, pid_i, pid_p, out_x, out_c,
-                n_steps):
-        """``n_steps`` lockstep steps of the B ``MjData`` at addresses ``dptr``."""
-        B = dptr.shape[0]
+    def loads(sxp, sxm, cvel, scom, xipos, xpos, xmat, qvel, iprm, fprm, P, el, gli, glf,
+              gpar, pidi, pidf, tz, tk, pid_i, pid_p, fe, out_x, out_c):
+        """out_x (B, nbody, 6), out_c (B, nu) <- the loads of B vehicles (typed lists of
+        their MjData arrays); pid_i, pid_p (B, nr) updated; fe (B, ne, 6) scratch.
+
+        A ``prange`` over every (vehicle, element) pair (`element`), then one over the
+        vehicles (`vehicle`). iprm: inflow code, kG code, ground-effect momentum mode
+        (0/1), iterations, momentum tip loss (0/1), ground contact on (0/1), carrier body,
+        torque limit on (0/1). fprm: rho, ground z, kG min ratio, CB floor, kp, ki, kd,
+        torque limit, dt. P (12, ne): r, dr, chord, pitch, cl_alpha, cd0, k, cl_max, cd90,
+        radius, n_blades, alpha0. el (4, ne) ints: site, body, root body, spin sign. Ground
+        points: gli (4, nc) ints (reference body, COM flag, force body, root body), glf
+        (3, nc) the point in the reference body's frame; gpar: stiffness, damping,
+        smoothing, friction, slip velocity, ground z. PID: pidi (3, nr) ints (hub dof,
+        actuator, driven), pidf (2, nr) (spin sign, commanded speed). tz, tk: the
+        ``table`` kG curve.
+        """
+        B, ne = fe.shape[0], fe.shape[1]
+        for i in numba.prange(B * ne):
+            b, e = np.int64(i) // ne, np.int64(i) % ne
+            element(sxp[b], sxm[b], cvel[b], scom[b], xipos[b], e, iprm, fprm, P, el, tz, tk,
+                    fe[b, e])
+        for bu in numba.prange(B):
+            b = np.int64(bu)
+            vehicle(fe[b], cvel[b], scom[b], xipos[b], xpos[b], xmat[b], qvel[b], iprm, fprm,
+                    el, gli, glf, gpar, pidi, pidf, pid_i[b], pid_p[b], out_x[b], out_c[b])
+
+    @pjit
+    def rollout_vehicles(mptr, dptr, sxp, sxm, cvel, scom, xipos, xpos, xmat, qvel, xfrc,
+                         ctrl, iprm, fprm, P, el, gli, glf, gpar, pidi, pidf, tz, tk, pid_i,
+                         pid_p, fe, n_steps):
+        """``n_steps`` lockstep steps of the B ``MjData`` at addresses ``dptr``, one
+        ``prange`` over the vehicles per step: mj_step1, the vehicle's elements, its sums,
+        ground and PID written into xfrc_applied / ctrl, mj_step2."""
+        B, ne = fe.shape[0], fe.shape[1]
+        for _ in range(n_steps):
+            for bu in numba.prange(B):
+                b = np.int64(bu)
+                step1_c(mptr, dptr[b])
+                s_, m_, c_, sc_, xi_ = sxp[b], sxm[b], cvel[b], scom[b], xipos[b]
+                for e in range(ne):
+                    element(s_, m_, c_, sc_, xi_, e, iprm, fprm, P, el, tz, tk, fe[b, e])
+                vehicle(fe[b], c_, sc_, xi_, xpos[b], xmat[b], qvel[b], iprm, fprm, el, gli,
+                        glf, gpar, pidi, pidf, pid_i[b], pid_p[b], xfrc[b], ctrl[b])
+                step2_c(mptr, dptr[b])
+
+    @pjit
+    def rollout_elements(mptr, dptr, sxp, sxm, cvel, scom, xipos, xpos, xmat, qvel, xfrc,
+                         ctrl, iprm, fprm, P, el, gli, glf, gpar, pidi, pidf, tz, tk, pid_i,
+                         pid_p, fe, n_steps):
+        """As `rollout_vehicles` with three ``prange`` per step: mj_step1 over the vehicles,
+        the BEMT over every (vehicle, element) pair, sums + ground + PID + mj_step2 over
+        the vehicles."""
+        B, ne = fe.shape[0], fe.shape[1]
         for _ in range(n_steps):
             for bu in numba.prange(B):
                 step1_c(mptr, dptr[np.int64(bu)])
-            loads(sxp, sxm, cvel, scom, xipos, xpos, xmat, qvel, iprm, fprm, P, el, gli, glf,
-                  gpar, pidi, pidf, tz, tk, pid_i, pid_p, out_x, out_c)
+            for i in numba.prange(B * ne):
+                b, e = np.int64(i) // ne, np.int64(i) % ne
+                element(sxp[b], sxm[b], cvel[b], scom[b], xipos[b], e, iprm, fprm, P, el, tz,
+                        tk, fe[b, e])
             for bu in numba.prange(B):
                 b = np.int64(bu)
-                xfrc[b][:, :] = out_x[b]
-                ctrl[b][:] = out_c[b]
+                vehicle(fe[b], cvel[b], scom[b], xipos[b], xpos[b], xmat[b], qvel[b], iprm,
+                        fprm, el, gli, glf, gpar, pidi, pidf, pid_i[b], pid_p[b], xfrc[b],
+                        ctrl[b])
                 step2_c(mptr, dptr[b])
 
-    _KERNELS.update(loads=loads, rollout=rollout)
+    _KERNELS.update(loads=loads, rollout_vehicles=rollout_vehicles,
+                    rollout_elements=rollout_elements)
     return _KERNELS
 
 
@@ -873,19 +908,28 @@ def numba_loads_call(nl: NumbaLoads, datas, pid) -> tuple[np.ndarray, np.ndarray
     B = len(datas)
     pid_i, pid_p = (np.array(x, np.float64, copy=True) for x in pid)
     out_x, out_c = np.zeros((B, nl.nbody, 6)), np.zeros((B, nl.nu))
-    k["loads"](*v[:8], *_args(nl), pid_i, pid_p, out_x, out_c)
+    fe = np.zeros((B, nl.P.shape[1], 6))
+    k["loads"](*v[:8], *_args(nl), pid_i, pid_p, fe, out_x, out_c)
     return out_x, out_c, (pid_i, pid_p)
 
 
+NUMBA_LAYOUTS = ("vehicles", "elements")
+
+
 def numba_lockstep_rollout(sim, loads: NumpyLoads, qpos0: np.ndarray, qvel0: np.ndarray, pid0,
-                           n_steps: int, nl: NumbaLoads | None = None) -> dict:
-    """B MjData in lockstep, the whole loop compiled with numba: per step a ``prange`` of
-    ``mj_step1`` (MuJoCo C through ``ctypes``), the numba loads (`numba_loads_call`'s
-    kernel, parallel over vehicles and elements), a ``prange`` of the loads' write and
-    ``mj_step2``. The kernels are compiled (and run once on copies) before the clock starts.
+                           n_steps: int, nl: NumbaLoads | None = None, layout: str = "vehicles",
+                           threads: int | None = None) -> dict:
+    """B MjData in lockstep, the whole loop compiled with numba, ``mj_step1`` / ``mj_step2``
+    of MuJoCo C called through ``ctypes`` and the loads of `numba_loads_call` (the same
+    element and vehicle functions), reading and writing the MjData arrays in place.
+    ``layout="vehicles"``: one ``prange`` over the vehicles per step (each thread steps its
+    vehicles whole); ``"elements"``: three per step (mj_step1 over the vehicles, the BEMT
+    over every (vehicle, element) pair, sums + ground + PID + mj_step2 over the vehicles).
+    The kernels are compiled (and run once on copies) before the clock starts.
 
     Args: qpos0 (B, nq), qvel0 (B, nv), pid0 ((B, nr), (B, nr)); nl: the `NumbaLoads`
-    (default ``numba_loads(loads)``).
+    (default ``numba_loads(loads)``); threads: numba threads (default: numba's, one per
+    core), restored after.
     Returns: ``wall_s``, ``steps``, ``batch``, ``threads`` (numba's), ``compile_s`` (the
     first call, compile and one step, 0-ish once compiled), final ``qpos`` (B, nq),
     ``qvel`` (B, nv).
@@ -903,17 +947,27 @@ def numba_lockstep_rollout(sim, loads: NumpyLoads, qpos0: np.ndarray, qvel0: np.
         pid = tuple(np.array(x, np.float64, copy=True) for x in pid0)
         return datas, ptr, _views(datas), pid
 
-    def go(datas, ptr, v, pid, n):
-        k["rollout"](np.uint64(m._address), ptr, *v, *_args(nl), pid[0], pid[1],
-                     np.zeros((B, nl.nbody, 6)), np.zeros((B, nl.nu)), n)
+    if layout not in NUMBA_LAYOUTS:
+        raise ValueError(f"layout={layout!r} is invalid: allowed {' | '.join(NUMBA_LAYOUTS)}")
+    kern = k[f"rollout_{layout}"]
 
-    t0 = time.perf_counter()
-    go(*setup(), 1)  # compile (first call in the process) and one step on copies
-    compile_s = time.perf_counter() - t0
-    datas, ptr, v, pid = setup()
-    t0 = time.perf_counter()
-    go(datas, ptr, v, pid, n_steps)
-    wall = time.perf_counter() - t0
-    return {"wall_s": wall, "steps": n_steps, "batch": B, "threads": numba.get_num_threads(),
+    def go(datas, ptr, v, pid, n):
+        kern(np.uint64(m._address), ptr, *v, *_args(nl), pid[0], pid[1],
+             np.zeros((B, nl.P.shape[1], 6)), n)
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(before if threads is None else int(threads))
+    try:
+        used = numba.get_num_threads()
+        t0 = time.perf_counter()
+        go(*setup(), 1)  # compile (first call in the process) and one step on copies
+        compile_s = time.perf_counter() - t0
+        datas, ptr, v, pid = setup()
+        t0 = time.perf_counter()
+        go(datas, ptr, v, pid, n_steps)
+        wall = time.perf_counter() - t0
+    finally:
+        numba.set_num_threads(before)
+    return {"wall_s": wall, "steps": n_steps, "batch": B, "threads": used, "layout": layout,
             "compile_s": compile_s,
             "qpos": np.stack([d.qpos for d in datas]), "qvel": np.stack([d.qvel for d in datas])}

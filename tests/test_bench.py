@@ -173,13 +173,16 @@ def test_numba_loads_match_jax_loads_with_ground(request, which):
     np.testing.assert_allclose(prev, pid_np[1], rtol=1e-14, atol=1e-14)
 
 
-def test_numba_lockstep_reproduces_mjx_trajectory(sim):
+@pytest.mark.parametrize("layout", ["vehicles", "elements"])
+def test_numba_lockstep_reproduces_mjx_trajectory(sim, layout):
     """`PEER_STEPS` steps of the numba lockstep peer (MuJoCo C through ctypes inside the
-    compiled loop) end where the MJX rollout ends, two designs, within `bench.PEER_TOL`."""
+    compiled loop), in both layouts, end where the MJX rollout ends, two designs, within
+    `bench.PEER_TOL`."""
     pytest.importorskip("numba")
     designs = bench.batch_designs(sim, 2)
     q0, v0, pid0 = bp.initial_states(sim, designs)
-    r = bp.numba_lockstep_rollout(sim, bp.numpy_loads(sim), q0, v0, pid0, PEER_STEPS)
+    r = bp.numba_lockstep_rollout(sim, bp.numpy_loads(sim), q0, v0, pid0, PEER_STEPS,
+                                  layout=layout)
     f = jax.jit(jax.vmap(lambda d: sim.rollout(d, n_steps=PEER_STEPS, sample_every=1,
                                                checkpoint=False).qpos))
     qj = np.asarray(f(designs))
