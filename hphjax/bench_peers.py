@@ -545,9 +545,9 @@ def _numba_kernels() -> dict:
     import ctypes
     import os
 
-    # OpenMP's default active wait spins each thread at a parallel region's end: on a shared
-    # host a descheduled thread then stalls every region, one per step (measured on 2 shared
-    # cores: 2 threads 5-10 times slower than 1); passive waiting sleeps instead. Read by the
+    # OpenMP's default active wait spins each thread at a parallel region's end: on an
+    # oversubscribed host a descheduled thread then stalls every region (one or three per
+    # step), and 2 threads run slower than 1; passive waiting sleeps instead. Read by the
     # OpenMP runtime when numba first starts it; a value the user set is kept.
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     import numba
