@@ -387,7 +387,7 @@ def map_stages(sim, grid_specs: Sequence[str], analysis=None, batch: int | None 
     import jax.numpy as jnp
 
     from hphjax import sweep
-    from hphjax.analysis import orbit, sysid
+    from hphjax.analysis import linalg, orbit, sysid, sysid_data
     from hphjax.sweep.store import _atomic_write_npz
 
     analysis = sweep.Analysis(thumb_samples=0) if analysis is None else analysis
@@ -421,19 +421,19 @@ def map_stages(sim, grid_specs: Sequence[str], analysis=None, batch: int | None 
     def hankel(u, y):  # sysid._factor, steps 1 (pre-processing and Hankel rows)
         T, m = u.shape
         l = y.shape[1]
-        ok_u, ok_y = sysid._channel_ok(u, y, True)
+        ok_u, ok_y = sysid_data._channel_ok(u, y, True)
         ok = jnp.all(jnp.isfinite(u)) & jnp.all(jnp.isfinite(y)) & jnp.all(ok_u) & \
             jnp.any(ok_y)
-        su = jnp.where(ok_u, jnp.std(sysid._detrend(u, True), axis=0), 1.0)
-        sy = jnp.where(ok_y, jnp.std(sysid._detrend(y, True), axis=0), 1.0)
+        su = jnp.where(ok_u, jnp.std(sysid_data._detrend(u, True), axis=0), 1.0)
+        sy = jnp.where(ok_y, jnp.std(sysid_data._detrend(y, True), axis=0), 1.0)
         u, y = u / su, y / sy
         i = i_rows
         j = T - 2 * i + 1
-        hu = sysid._block_hankel(u, 2 * i, j)
-        hy = sysid._block_hankel(y, 2 * i, j)
+        hu = sysid_data._block_hankel(u, 2 * i, j)
+        hy = sysid_data._block_hankel(y, 2 * i, j)
         mi, li = m * i, l * i
         h = jnp.concatenate([hu[mi:], hu[:mi], hy[:li], hy[li:]], axis=0)
-        h = sysid._detrend(h.T, True).T / math.sqrt(j)
+        h = sysid_data._detrend(h.T, True).T / math.sqrt(j)
         return h, su, sy, ok
 
     def qr(h):
@@ -444,7 +444,7 @@ def map_stages(sim, grid_specs: Sequence[str], analysis=None, batch: int | None 
         l = L.shape[0] // (2 * i) - m
         mi, li = m * i, l * i
         c = 2 * mi + li
-        return sysid._svd(L[c:, mi:c])  # as sysid._factor: LAPACK on the CPU, else Jacobi
+        return linalg._svd(L[c:, mi:c])  # as sysid._factor: LAPACK on the CPU, else Jacobi
 
     def realise(L, U, s, su, sy, ok):
         A, B, C, D, sv = sysid._finish(sysid._Factor(L, U, s, su, sy, ok), order, i_rows)

@@ -93,7 +93,6 @@ from hphjax.analysis.sysid_data import (
     _block_hankel,
     _channel_ok,
     _check_concrete,
-    _detrend,  # noqa: F401 - hphjax.bench reads sysid._detrend
     _detrend_records,
     _is_traced,
     _records,
