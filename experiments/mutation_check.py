@@ -144,9 +144,9 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/test_excitation.py", "tests/test_identification.py")),
     Mutation(
         "store_hash_check", "hphjax/sweep/store.py",
-        "if h.shape != () or str(h) != digest:",
-        "if h.shape != () and str(h) != digest:",
-        "resume: a chunk with another sweep's store hash is reused (or -> and)",
+        "if held != (digest or store_hash(manifest)):",
+        "if not held:",
+        "resume: a chunk whose done marker holds another sweep's store hash is reused",
         ("tests/test_store.py", "tests/test_sweep.py")),
     Mutation(
         "config_rpm_bound", "hphjax/vehicle/validation.py",
