@@ -44,50 +44,14 @@ OUT=${1:?usage: gpu_run.sh OUT [STAGE ...]}
 shift
 STAGES=${*:-id256 fl256 xid64 f32 grad cmp4 prof split_id split_fl f64}
 W=${GPU_RUN_WORK:-/tmp/gpu_run}
-mkdir -p "$W" "$OUT" "$W/bin" "$W/svdcheck" "$W/xidsplit"
-START=$(date +%s)
-DEADLINE=${DEADLINE_S:-560}
-export PYTHONUNBUFFERED=1
+mkdir -p "$W/svdcheck" "$W/xidsplit"
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
-export PYTHONPATH="$ROOT${PYTHONPATH:+:$PYTHONPATH}"
-# `hphjax` as installed by pip (console script), without the install
-if ! command -v hphjax >/dev/null 2>&1; then
-  printf '#!/bin/sh\nexec python3 -m hphjax.cli "$@"\n' > "$W/bin/hphjax"
-  chmod +x "$W/bin/hphjax"
-  export PATH="$W/bin:$PATH"
-fi
+. "$ROOT/experiments/gpu_stages.sh"
 
 S="--preset gamera --set ground.enabled=false --set initial.roll_deg=5"
 G256="--grid dihedral_deg=-5:5:256 --grid carrier_z_m=-1:1:256"
 G64="--grid dihedral_deg=-5:5:64 --grid carrier_z_m=-1:1:64"
 G4="--grid dihedral_deg=-5:5:4 --grid carrier_z_m=-1:1:4"
-
-python3 - > "$W/env.json" <<'EOF'
-import json, platform, subprocess
-from importlib.metadata import version
-v = {k: version(k) for k in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy")}
-import jax
-v["devices"] = [str(d) for d in jax.devices()]
-v["device_kind"] = jax.devices()[0].device_kind
-v["python"] = platform.python_version()
-try:
-    v["nvidia_smi"] = subprocess.run(
-        ["nvidia-smi", "--query-gpu=name,memory.total,driver_version,clocks.max.sm",
-         "--format=csv,noheader"], capture_output=True, text=True).stdout.strip()
-except OSError:
-    pass
-print(json.dumps(v, indent=1))
-EOF
-cat "$W/env.json"
-cp "$W/env.json" "$OUT/"
-
-pack() {
-  (cd "$W" && find . -type f ! -path './bin/*' ! -path '*/chunks/*' ! -path './cache_*' \
-     -size -3M | sort | tar czf "$OUT/results.tar.gz" -T -)
-  cp "$W/stages.jsonl" "$OUT/" 2>/dev/null
-  [ -f "$W/prof/bench_profile.png" ] && cp "$W/prof/bench_profile.png" "$OUT/"
-  return 0
-}
 
 cmd_of() {  # the stage's command line
   case $1 in
@@ -111,8 +75,6 @@ cmd_of() {  # the stage's command line
 }
 
 cap_of() {  # seconds a stage may take at most (enough for a map of about 2 minutes to end)
-  v="CAP_$1"  # CAP_<stage>=seconds overrides
-  if [ -n "${!v:-}" ]; then echo "${!v}"; return; fi
   case $1 in
     id256) echo 150 ;; fl256) echo 200 ;; xid64) echo 150 ;; f32) echo 65 ;; grad) echo 120 ;;
     cmp4) echo 60 ;; prof) echo 35 ;; f32b) echo 60 ;; f64) echo 60 ;;
@@ -121,28 +83,4 @@ cap_of() {  # seconds a stage may take at most (enough for a map of about 2 minu
   esac
 }
 
-for st in $STAGES; do
-  c=$(cmd_of "$st") || { echo "unknown stage $st"; continue; }
-  left=$((DEADLINE - ($(date +%s) - START)))
-  cap=$(cap_of "$st")
-  lim=$(( cap < left ? cap : left ))
-  if [ "$lim" -lt 30 ]; then
-    echo "=== $st: skipped ($left s left)"
-    echo "{\"stage\": \"$st\", \"skipped\": true, \"left_s\": $left}" >> "$W/stages.jsonl"
-    continue
-  fi
-  echo "=== $st (limit $lim s): $c"
-  export HPHJAX_JAX_CACHE="$W/cache_$st"  # cold: the wall includes the compile
-  t0=$(date +%s.%N)
-  timeout -k 10 "$lim" $c > "$W/$st.stdout"
-  rc=$?
-  t1=$(date +%s.%N)
-  wall=$(python3 -c "print(round($t1 - $t0, 2))")
-  echo "=== $st: rc=$rc wall=${wall} s"
-  tail -c 1500 "$W/$st.stdout"; echo
-  printf '{"stage": "%s", "rc": %d, "wall_s": %s, "limit_s": %d, "command": "%s"}\n' \
-    "$st" "$rc" "$wall" "$lim" "$c" >> "$W/stages.jsonl"
-  pack
-done
-echo "=== done in $(( $(date +%s) - START )) s"
-pack
+run_stages

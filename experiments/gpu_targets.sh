@@ -28,47 +28,11 @@ OUT=${1:?usage: gpu_targets.sh OUT [STAGE ...]}
 shift
 STAGES=${*:-grad f32 prof id256 fl64 f64}
 W=${GPU_RUN_WORK:-/tmp/gpu_targets}
-mkdir -p "$W" "$OUT" "$W/bin"
-START=$(date +%s)
-DEADLINE=${DEADLINE_S:-560}
-export PYTHONUNBUFFERED=1
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
-export PYTHONPATH="$ROOT${PYTHONPATH:+:$PYTHONPATH}"
-if ! command -v hphjax >/dev/null 2>&1; then  # the console script, without the install
-  printf '#!/bin/sh\nexec python3 -m hphjax.cli "$@"\n' > "$W/bin/hphjax"
-  chmod +x "$W/bin/hphjax"
-  export PATH="$W/bin:$PATH"
-fi
+. "$ROOT/experiments/gpu_stages.sh"
 
 S="--preset gamera --set ground.enabled=false --set initial.roll_deg=5"
 BATCHES="1 4 16 64 256 1024 4096 16384 65536 131072"
-
-python3 - > "$W/env.json" <<'EOF'
-import json, os, platform, subprocess
-from importlib.metadata import version
-v = {k: version(k) for k in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy")}
-import jax
-v["devices"] = [str(d) for d in jax.devices()]
-v["device_kind"] = jax.devices()[0].device_kind
-v["python"] = platform.python_version()
-v["cpu_count"] = os.cpu_count()
-try:
-    v["nvidia_smi"] = subprocess.run(
-        ["nvidia-smi", "--query-gpu=name,memory.total,driver_version,clocks.max.sm",
-         "--format=csv,noheader"], capture_output=True, text=True).stdout.strip()
-except OSError:
-    pass
-print(json.dumps(v, indent=1))
-EOF
-cat "$W/env.json"
-cp "$W/env.json" "$OUT/"
-
-pack() {
-  (cd "$W" && find . -type f ! -path './bin/*' ! -path '*/chunks/*' ! -path './cache_*' \
-     -size -3M | sort | tar czf "$OUT/results.tar.gz" -T -)
-  cp "$W/stages.jsonl" "$OUT/" 2>/dev/null
-  return 0
-}
 
 cmd_of() {  # the stage's command line
   case $1 in
@@ -84,35 +48,10 @@ cmd_of() {  # the stage's command line
 }
 
 cap_of() {
-  v="CAP_$1"
-  if [ -n "${!v:-}" ]; then echo "${!v}"; return; fi
   case $1 in
     grad) echo 330 ;; f32) echo 130 ;; f64) echo 160 ;; prof) echo 60 ;;
     id256) echo 160 ;; fl64) echo 250 ;; *) echo 60 ;;
   esac
 }
 
-for st in $STAGES; do
-  c=$(cmd_of "$st") || { echo "unknown stage $st"; continue; }
-  left=$((DEADLINE - ($(date +%s) - START)))
-  cap=$(cap_of "$st")
-  lim=$(( cap < left ? cap : left ))
-  if [ "$lim" -lt 30 ]; then
-    echo "=== $st: skipped ($left s left)"
-    echo "{\"stage\": \"$st\", \"skipped\": true, \"left_s\": $left}" >> "$W/stages.jsonl"
-    continue
-  fi
-  echo "=== $st (limit $lim s): $c"
-  export HPHJAX_JAX_CACHE="$W/cache_$st"  # cold: the wall includes the compile
-  t0=$(date +%s.%N)
-  timeout -k 10 "$lim" $c > "$W/$st.stdout"
-  rc=$?
-  t1=$(date +%s.%N)
-  wall=$(python3 -c "print(round($t1 - $t0, 2))")
-  echo "=== $st: rc=$rc wall=${wall} s"
-  printf '{"stage": "%s", "rc": %d, "wall_s": %s, "limit_s": %d, "command": "%s"}\n' \
-    "$st" "$rc" "$wall" "$lim" "$c" >> "$W/stages.jsonl"
-  pack
-done
-echo "=== done in $(( $(date +%s) - START )) s"
-pack
+run_stages
