@@ -344,13 +344,14 @@ def grid_floquet(sim: Simulator, base: Design, params: Sequence[G.Param],
         cell = jax.jit(f)
         trim_start = G.trim_start_fn(sim, params)
         x_prev = None
-        for i, th in enumerate(thetas):
-            o, x = cell(jnp.asarray(th), base, trim_start(jnp.asarray(th), base))
+        for i, row in enumerate(thetas):
+            th = jnp.asarray(row)
+            o, x = cell(th, base, trim_start(th, base))
             o = jax.tree.map(np.asarray, o)
             cold_ok = bool(o["residual"] < orbit_tol)
             attempts = 1
             if not cold_ok and continuation and x_prev is not None:
-                o2, x2 = cell(jnp.asarray(th), base, x_prev)
+                o2, x2 = cell(th, base, x_prev)
                 attempts = 2
                 if float(o2["residual"]) < orbit_tol:
                     o, x = jax.tree.map(np.asarray, o2), x2
