@@ -2,7 +2,8 @@
 
 ``HPHJAX_COMPILE_REPORT=DIR pytest ...`` writes, per worker, ``DIR/compile_<worker>.json``:
 for every test the seconds JAX spent tracing, lowering and compiling (backend), and the
-names of the programs it compiled, so the tests that pay for compiles can be found.
+name and compile seconds of every program it compiled, so the tests that pay for compiles
+can be found.
 """
 
 import collections
@@ -47,7 +48,7 @@ def _on_compile_event(event: str, duration: float, **kw) -> None:
     rec[key] += duration
     if key == "compile_s":
         rec.setdefault("programs", [])
-        rec["programs"].append(str(kw.get("fun_name", "?")))
+        rec["programs"].append([str(kw.get("fun_name", "?")), round(duration, 3)])
 
 
 if os.environ.get("HPHJAX_COMPILE_REPORT"):
