@@ -17,12 +17,12 @@ import numpy as np
 import pytest
 from shapes import TINY, cli_sets
 
-from hphjax import bench, cli
-from hphjax import bench_peers as bp
+from hphjax import cli
 from hphjax.model import aero, rollout
 from hphjax.model._mjx import mjx
 from hphjax.model.aero import bemt
 from hphjax.vehicle import config
+from hphjax_bench import op_profile, peers, peers_c, peers_numba, peers_numpy, timing
 
 # numpy vs XLA on the same float64 formulas: operation order and libm (arctan2, exp, sqrt,
 # arccos) differ by a few ulp, so element forces agree to ~1e-15 relative; 1e-12 of the
@@ -61,13 +61,13 @@ def test_numpy_bemt_matches_jax_element_by_element(sim, inflow, mode):
     Fx, Fz, _ = bemt.element_forces(props, props.pitch, *(jnp.asarray(k) for k in kin),
                                     idx.el_rotor, idx.n_rotors, opts)
     onehot = np.eye(idx.n_rotors)[idx.el_rotor]
-    fx, fz = bp.element_forces(bp.np_props(props), *kin, onehot, opts)
+    fx, fz = peers_numpy.element_forces(peers_numpy.np_props(props), *kin, onehot, opts)
     scale = max(np.abs(np.asarray(Fx)).max(), np.abs(np.asarray(Fz)).max())
     np.testing.assert_allclose(fx, np.asarray(Fx), rtol=0, atol=FORCE_RTOL * scale)
     np.testing.assert_allclose(fz, np.asarray(Fz), rtol=0, atol=FORCE_RTOL * scale)
     # batched (B, ne) broadcasting, as the lockstep peer calls it: row b == one vehicle
     kin2 = [np.stack([k, k[::-1]]) for k in kin]
-    fx2, _ = bp.element_forces(bp.np_props(props), *kin2, onehot, opts)
+    fx2, _ = peers_numpy.element_forces(peers_numpy.np_props(props), *kin2, onehot, opts)
     np.testing.assert_allclose(fx2[0], fx, rtol=0, atol=FORCE_RTOL * scale)
 
 
@@ -88,13 +88,13 @@ def test_numpy_bemt_matches_jax_for_the_ground_effect_family_and_camber(sim, gro
     kg = np.asarray(aero.ground_factor(jnp.asarray(kin[4]), ground_effect, opts.ge_z_over_r,
                                        opts.ge_kg, opts.ge_min_height_ratio, 0.2))
     # the same closed forms (one home) in numpy and XLA: equal to a few ulp
-    np.testing.assert_allclose(bp.ground_factor(kin[4], opts), kg, rtol=1e-14, atol=0)
+    np.testing.assert_allclose(peers_numpy.ground_factor(kin[4], opts), kg, rtol=1e-14, atol=0)
     if ground_effect == "cheeseman_bennett":
         assert np.any(kg == 0.2) and np.any(kg > 0.2)  # on and off the floor
     Fx, Fz, _ = bemt.element_forces(props, props.pitch, *(jnp.asarray(k) for k in kin),
                                     idx.el_rotor, idx.n_rotors, opts)
     onehot = np.eye(idx.n_rotors)[idx.el_rotor]
-    fx, fz = bp.element_forces(bp.np_props(props), *kin, onehot, opts)
+    fx, fz = peers_numpy.element_forces(peers_numpy.np_props(props), *kin, onehot, opts)
     scale = max(np.abs(np.asarray(Fx)).max(), np.abs(np.asarray(Fz)).max())
     np.testing.assert_allclose(fx, np.asarray(Fx), rtol=0, atol=FORCE_RTOL * scale)
     np.testing.assert_allclose(fz, np.asarray(Fz), rtol=0, atol=FORCE_RTOL * scale)
@@ -142,9 +142,9 @@ def test_numpy_loads_match_jax_loads_with_ground(request, which):
     Cheeseman-Bennett at its floor with a cambered section)."""
     sim = request.getfixturevalue(which)
     mx, props, design, st, d = _pressed_state(sim)
-    loads = bp.numpy_loads(sim)
+    loads = peers_numpy.numpy_loads(sim)
     pid = (np.asarray(st.pid.integral), np.asarray(st.pid.prev_error))
-    xfrc, ctrl, _ = loads(bp.gather(d), pid)
+    xfrc, ctrl, _ = loads(peers_numpy.gather(d), pid)
     xj, cj = _jax_loads(sim, mx, props, design, st, d)
     scale = np.abs(xj).max()
     np.testing.assert_allclose(xfrc, xj, rtol=0, atol=FORCE_RTOL * scale)
@@ -159,11 +159,11 @@ def test_numba_loads_match_jax_loads_with_ground(request, which):
     pytest.importorskip("numba")
     sim = request.getfixturevalue(which)
     states = [_pressed_state(sim, seed) for seed in (1, 2)]
-    nl = bp.numba_loads(bp.numpy_loads(sim))
+    nl = peers_numba.numba_loads(peers_numpy.numpy_loads(sim))
     st = states[0][3]
     pid = tuple(np.stack([np.asarray(x)] * 2) for x in (st.pid.integral, st.pid.prev_error))
-    xfrc, ctrl, (integ, prev) = bp.numba_loads_call(nl, [s[4] for s in states], pid)
-    _, _, pid_np = bp.numpy_loads(sim)(bp.gather([s[4] for s in states]), pid)
+    xfrc, ctrl, (integ, prev) = peers_numba.numba_loads_call(nl, [s[4] for s in states], pid)
+    _, _, pid_np = peers_numpy.numpy_loads(sim)(peers_numpy.gather([s[4] for s in states]), pid)
     for b, (mx, props, design, st, d) in enumerate(states):
         xj, cj = _jax_loads(sim, mx, props, design, st, d)
         scale = np.abs(xj).max()
@@ -177,27 +177,27 @@ def test_numba_loads_match_jax_loads_with_ground(request, which):
 def test_numba_lockstep_reproduces_mjx_trajectory(sim, layout):
     """`PEER_STEPS` steps of the numba lockstep peer (MuJoCo C through ctypes inside the
     compiled loop), in both layouts, end where the MJX rollout ends, two designs, within
-    `bench.PEER_TOL`."""
+    `peers.PEER_TOL`."""
     pytest.importorskip("numba")
-    designs = bench.batch_designs(sim, 2)
-    q0, v0, pid0 = bp.initial_states(sim, designs)
-    r = bp.numba_lockstep_rollout(sim, bp.numpy_loads(sim), q0, v0, pid0, PEER_STEPS,
-                                  layout=layout)
+    designs = timing.batch_designs(sim, 2)
+    q0, v0, pid0 = peers_c.initial_states(sim, designs)
+    r = peers_numba.numba_lockstep_rollout(sim, peers_numpy.numpy_loads(sim), q0, v0, pid0,
+                                           PEER_STEPS, layout=layout)
     f = jax.jit(jax.vmap(lambda d: sim.rollout(d, n_steps=PEER_STEPS, sample_every=1,
                                                checkpoint=False).qpos))
     qj = np.asarray(f(designs))
     assert np.abs(qj[:, -1, :3] - qj[:, 0, :3]).max() > 0.01  # it moved
-    assert np.abs(r["qpos"] - qj[:, -1]).max() < bench.PEER_TOL
+    assert np.abs(r["qpos"] - qj[:, -1]).max() < peers.PEER_TOL
 
 
 def test_c_peer_reproduces_mjx_trajectory(sim):
     """`PEER_STEPS` steps (1 s of spin-up and drop) of the naive and lockstep C peers == the
-    MJX rollout within `bench.PEER_TOL` (reasoned there), every step, two designs."""
-    c = bench.check_c_peer(sim, steps=PEER_STEPS, batch=2)
+    MJX rollout within `peers.PEER_TOL` (reasoned there), every step, two designs."""
+    c = peers.check_c_peer(sim, steps=PEER_STEPS, batch=2)
     print(c)
     assert c["moved"] > 0.01  # the vehicle moved: the comparison means something
-    assert c["max_abs_qpos_diff"] < bench.PEER_TOL, c
-    assert c["lockstep_max_abs_diff"] < bench.PEER_TOL, c
+    assert c["max_abs_qpos_diff"] < peers.PEER_TOL, c
+    assert c["lockstep_max_abs_diff"] < peers.PEER_TOL, c
     assert c["ok"]
 
 
@@ -208,7 +208,7 @@ def test_step_profile_attributes_the_step_to_its_functions(sim):
     BEMT is found in the ops it was fused into, and the shares add up. Nothing here depends
     on which ops the timings rank first (that is the CPU's and XLA's fusion's business)."""
     steps = 20
-    p = bench.step_profile(sim, batch=2, steps=steps, top=None)
+    p = op_profile.step_profile(sim, batch=2, steps=steps, top=None)
     assert p["steps"] == steps and p["run_s"] > 0 and p["traced_run_s"] > 0
     samples = steps // sim.sample_every
     assert samples > 1  # the three counts below are distinct
@@ -258,7 +258,7 @@ def test_hlo_sources_reads_frames_and_falls_back_to_operands():
     """A hand-written module: the negate's stack frame names its function; the dot, which
     (like the dots XLA's CPU passes make) carries no metadata, gets its operands' sources;
     the parameter has none."""
-    src = bench._hlo_sources(HLO_TINY)
+    src = op_profile._hlo_sources(HLO_TINY)
     assert src["neg.1"] == {"sources": ["hphjax/model/aero/forces.py:element_kinematics"],
                             "scope": "neg", "sources_from": "self"}
     assert src["dot.9"]["sources"] == ["hphjax/model/aero/forces.py:element_kinematics"]
@@ -292,7 +292,7 @@ def test_cli_suite_tiny_writes_valid_json(tmp_path, capsys):
     assert pe["check"]["ok"]
     assert {r["peer"] for r in pe["rows"]} >= {"mjx", "c_naive_numpy", "c_lockstep_numpy"}
     assert set(pe["ratios"]) >= {"mjx_over_c_naive_numpy", "mjx_over_c_lockstep_numpy"}
-    assert pe["final_pos_mjx_vs_lockstep"] < bench.PEER_TOL
+    assert pe["final_pos_mjx_vs_lockstep"] < peers.PEER_TOL
     assert res["scaling"]["batch_curve"]["rows"]
     for f in ("bench_peers.png", "bench_scaling.png"):
         assert (out / f).stat().st_size > 1000

@@ -1,4 +1,4 @@
-"""``hphjax bench``: the benchmark suite (`hphjax.bench`), JSON + figures, device named.
+"""``hphjax bench``: the benchmark suite (`hphjax_bench`), JSON + figures, device named.
 
     hphjax bench --preset gamera --float32 --batch 1024 8192            # rollout steps/s
     hphjax bench --suite rollout,peers,map,grad,scaling --batch 1 64 256 --steps 2000 \\
@@ -68,7 +68,7 @@ def check_bench_args(args) -> list[str]:
     if args.host_devices is not None and not 1 <= args.host_devices <= MAX_HOST_DEVICES:
         raise ConfigError(f"--host-devices={args.host_devices} is invalid: allowed "
                           f"1..{MAX_HOST_DEVICES}")
-    from hphjax.bench import SUITES
+    from hphjax_bench import SUITES
 
     suites = [s.strip() for s in args.suite.split(",") if s.strip()]
     bad = [s for s in suites if s not in SUITES]
@@ -113,7 +113,8 @@ def cmd_bench(args) -> dict:
     setup_jax(not args.float32)
     import jax
 
-    from hphjax import bench, sweep
+    from hphjax import sweep
+    from hphjax_bench import plots, suite
     devs = jax.local_devices() if args.sharded else jax.local_devices()[:1]
     check_batch_memory(args, v, devs)
     if args.out:
@@ -123,7 +124,7 @@ def cmd_bench(args) -> dict:
     analysis = sweep.Analysis(thumb_samples=0, floquet=args.map_floquet,
                               floquet_newton=args.floquet_newton,
                               floquet_steps=args.floquet_steps)
-    res = bench.run_suite(
+    res = suite.run_suite(
         v, suites, batches=args.batch, steps=args.steps, repeat=args.repeat, devices=devs,
         peer_batch=args.peer_batch, naive_steps=args.naive_steps,
         check_steps=args.check_steps, map_grid=args.map_grid or ["dihedral_deg=-5:5:4"],
@@ -149,7 +150,7 @@ def cmd_bench(args) -> dict:
 
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        files = [str(p) for p in bench.plot_suite({**res, "device": info}, out)]
+        files = [str(p) for p in plots.plot_suite({**res, "device": info}, out)]
         res["files"] = [str(out / "bench.json"), *files]
         (out / "bench.json").write_text(dumps(res, indent=1))
     return res
