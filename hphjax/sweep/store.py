@@ -160,7 +160,7 @@ def _write_tmp(path: Path, data: bytes | None = None, arrays: dict | None = None
 
 
 def _atomic_write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """``np.savez`` to a temporary, renamed into place (`hphjax.bench`'s store stage)."""
+    """``np.savez`` to a temporary, renamed into place (`hphjax_bench.map_stages`'s store stage)."""
     os.replace(_write_tmp(Path(path), arrays=arrays), path)
 
 

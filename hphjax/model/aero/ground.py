@@ -32,7 +32,7 @@ Curves (``aero.ground_effect``; z = hub height above the ground, R = rotor radiu
 Every curve's argument is clamped below at ``aero.ge_min_height_ratio`` [0.02].
 
 The functions take the array module ``xp`` (default ``jax.numpy``; ``numpy`` for the plain
-numpy BEMT of `hphjax.bench_peers`), so that both evaluate the same closed forms.
+numpy BEMT of `hphjax_bench.peers_numpy`), so that both evaluate the same closed forms.
 
 How kG enters (`hphjax.vehicle.schema.Aero.ground_effect_mode`):
 - ``scale_inflow`` (thesis eq. 2.55): the out-of-ground-effect inflow is solved first and then
