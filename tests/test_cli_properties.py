@@ -335,7 +335,8 @@ def _remote_claim(tmp_path: Path, age_s: float) -> Path:
     return path
 
 
-def test_a_claim_from_another_host_is_taken_over_after_the_timeout(tmp_path, capsys):
+def test_a_claim_from_another_host_is_taken_over_after_the_timeout(tmp_path, caplog):
+    caplog.set_level(logging.INFO, logger="hphjax")
     path = _remote_claim(tmp_path, 120.0)
     claim, who = store.try_claim(tmp_path, 0)
     assert claim is None and path.exists()
@@ -346,12 +347,13 @@ def test_a_claim_from_another_host_is_taken_over_after_the_timeout(tmp_path, cap
     claim, _ = store.try_claim(tmp_path, 0)
     assert claim is not None
     store.release(claim)
-    err = capsys.readouterr().err
+    err = caplog.text
     assert "chunk 0: the claim of process 4242 on another-host (claimed 1h01m ago, cannot be " \
            "checked from this host) is taken over" in err, err
 
 
-def test_force_claims_takes_a_fresh_remote_claim_over(tmp_path, capsys):
+def test_force_claims_takes_a_fresh_remote_claim_over(tmp_path, caplog):
+    caplog.set_level(logging.INFO, logger="hphjax")
     _remote_claim(tmp_path, 5.0)
     try:
         store.claim_policy(force=True)
@@ -361,4 +363,4 @@ def test_force_claims_takes_a_fresh_remote_claim_over(tmp_path, capsys):
     assert not store.claim_path(tmp_path, 0).exists()
     assert "chunk_00000.claim: the claim of process 4242 on another-host (claimed 5s ago, " \
            "cannot be checked from this host, --force-claims) is taken over" in \
-        capsys.readouterr().err
+        caplog.text

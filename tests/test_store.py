@@ -38,7 +38,8 @@ GRID_B = ["dihedral_deg=-2:2:3", "carrier_z_m=-0.5,0.5"]  # same names, other va
 
 
 def _run(v, out, grid=GRID, resume=False, on_event=None, **kw):
-    """sweep.run with the reference layout; (result, progress events, stderr).
+    """sweep.run with the reference layout; (result, progress events, its logged lines as
+    the CLI writes them on stderr).
     ``on_event``: also called with every progress event, as it happens."""
     events: list[dict] = []
     err = io.StringIO()
@@ -47,7 +48,7 @@ def _run(v, out, grid=GRID, resume=False, on_event=None, **kw):
         events.append(e)
         if on_event:
             on_event(e)
-    with contextlib.redirect_stderr(err):
+    with contextlib.redirect_stderr(err), cli_mod._stderr_logging():  # its logged lines
         res = sweep.run(v, sweep.make_grid(grid), out, ANALYSIS, batch=2, chunk_size=2,
                         resume=resume, progress=progress, **kw)
     return res, events, err.getvalue()

@@ -7,8 +7,10 @@ One subpackage, split by concern:
 - `hphjax.sweep.options`: the per-cell analysis options (`Analysis`, `check_analysis`);
 - `hphjax.sweep.evaluate`: the compiled stages (`Evaluator`, `make_evaluator`, memory
   sizing);
-- `hphjax.sweep.store`: the store on disk, a zarr (v3) group (manifest, chunk markers,
-  claims, capacity, `summary`: nothing compiled);
+- `hphjax.sweep.store`: the store on disk, a zarr (v3) group (manifest, arrays, chunk
+  markers: nothing compiled), with its parts `hphjax.sweep.files` (exclusive temporaries,
+  atomic publishing), `hphjax.sweep.claims` (chunk claims), `hphjax.sweep.capacity`
+  (``--out``, memory and disk checks) and `hphjax.sweep.report` (`SweepResult`, `summary`);
 - `hphjax.sweep.dataset`: the store read back (`load_dataset`: an `xarray.Dataset`; `load`:
   numpy arrays + metadata; `to_netcdf`);
 - `hphjax.sweep.run`: `run` (chunks -> store, resume, multi-process).

@@ -4,8 +4,8 @@
 from __future__ import annotations
 
 import dataclasses
+import logging
 import os
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -46,6 +46,8 @@ from hphjax.sweep.store import (
 )
 from hphjax.vehicle import config as config_lib
 from hphjax.vehicle.errors import ConfigError
+
+log = logging.getLogger(__name__)
 
 
 def _process_info() -> tuple[int, int]:
@@ -165,9 +167,8 @@ def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devic
         if old is None:
             orphans = remove_orphans(out)
             if orphans:  # of an unknown sweep: never reused
-                sys.stderr.write(f"[hphjax] note: {orphans} chunk file(s) in "
-                                 f"{out / 'chunks'} have no manifest: not reused (removed; "
-                                 "every chunk is computed)\n")
+                log.info("note: %d chunk file(s) in %s have no manifest: not reused (removed; "
+                         "every chunk is computed)", orphans, out / "chunks")
             text = dumps({"zarr_format": 3, "node_type": "group",
                           "attributes": group_attrs(manifest)}, indent=2)  # strict JSON
             if not create_exclusive(manifest_path, text.encode()):
@@ -181,8 +182,8 @@ def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devic
                                   "arguments or choose another --out")
             if old.get("git_revision") != manifest["git_revision"] or \
                     old.get("versions") != manifest["versions"]:
-                sys.stderr.write("[hphjax] note: resuming a sweep started with another code "
-                                 "revision or package versions\n")
+                log.info("note: resuming a sweep started with another code revision or "
+                         "package versions")
             manifest = old
             resumed = True
         remove_leftovers(out)  # temporary files of killed runs
@@ -272,8 +273,8 @@ def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devic
         if waiting_since is None:
             waiting_since = time.monotonic()
             ks = sorted(holders)
-            sys.stderr.write(f"[hphjax] waiting for {len(ks)} chunk(s) claimed by other "
-                             f"runs on {out} (chunk {ks[0]}: {holders[ks[0]]})\n")
+            log.info("waiting for %d chunk(s) claimed by other runs on %s (chunk %d: %s)",
+                     len(ks), out, ks[0], holders[ks[0]])
             if progress:
                 progress({"event": "waiting", "chunks": ks, "holders": dict(holders)})
         elif time.monotonic() - waiting_since > wait_timeout:

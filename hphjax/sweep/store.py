@@ -1,4 +1,4 @@
-"""The sweep's store: a zarr (v3) group written chunk by chunk, claims, capacity, loading.
+"""The sweep's store: a zarr (v3) group written chunk by chunk: manifest, arrays, done chunks.
 
 Layout of a sweep's ``OUT`` folder (plain zarr: ``xarray.open_zarr(OUT)`` reads it)::
 
@@ -21,7 +21,7 @@ Safety rules (tests/test_store.py):
 - A done chunk is bound to its manifest by the store hash in its marker (a hash of the
   manifest's grid, vehicle, analysis and layout); a chunk whose marker holds another hash,
   whose data files are missing, or whose data fail to decode (empty, truncated, bad
-  checksum) is recomputed, and a line on stderr says so. Markers and arrays found without
+  checksum) is recomputed, and a line is logged that says so. Markers and arrays found without
   a manifest are never reused.
 - The manifest (the group's ``zarr.json``) and the claims are published with ``os.link``
   from a fresh, exclusively created temporary, which fails when the name exists.
@@ -30,22 +30,21 @@ Safety rules (tests/test_store.py):
   taken over, and so are claims of processes on another host (which cannot be checked)
   once `CLAIM_TIMEOUT_S` old, or at once with `claim_policy` ``force``.
 
-`load` and `summary` read a finished sweep without compiling anything.
+The parts of the store live in their own modules, their names importable from here too:
+`hphjax.sweep.files` (exclusive temporaries, atomic publishing, the chunk file names),
+`hphjax.sweep.claims` (claims and the processes that hold them), `hphjax.sweep.capacity`
+(the ``--out`` folder, memory and disk checks) and `hphjax.sweep.report` (the loaded
+results, their summary and per-cell table). `load` and `summary` read a finished sweep
+without compiling anything.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
+import logging
 import math
-import os
-import secrets
 import shutil
-import socket
-import sys
-import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
@@ -53,22 +52,50 @@ import numpy as np
 import zarr
 from zarr.codecs import Crc32cCodec, ZstdCodec
 
-from hphjax.analysis.verdicts import STATUS, VERDICTS_ID
-from hphjax.io.results import CLAIM_TIMEOUT_S, dumps
+from hphjax.io.results import CLAIM_TIMEOUT_S, dumps  # noqa: F401
+from hphjax.sweep.capacity import (  # noqa: F401
+    _existing_ancestor,
+    _gib,
+    _stored_bytes,
+    available_memory,
+    cell_store_bytes,
+    check_capacity,
+    check_out,
+)
+from hphjax.sweep.claims import (  # noqa: F401
+    Claim,
+    _alive,
+    _claim_stale,
+    _proc_stat,
+    _read_claim,
+    claim_policy,
+    release,
+    remove_leftovers,
+    remove_stale_claims,
+    try_claim,
+)
+from hphjax.sweep.files import (  # noqa: F401
+    _HOST_TAG,
+    _atomic_write_npz,
+    _atomic_write_text,
+    _name,
+    _pid_of_tmp,
+    _umask,
+    _write_tmp,
+    chunk_path,
+    claim_path,
+    create_exclusive,
+)
 from hphjax.sweep.grid import Grid
 from hphjax.sweep.labels import DESCRIPTIONS, UNITS, _dims_of, coord_attrs, to_toml
+from hphjax.sweep.report import CELL_TABLE_MAX, SweepResult, _json, cell_table, summary  # noqa: F401
 from hphjax.vehicle.errors import ConfigError
+
+log = logging.getLogger(__name__)
 
 FORMAT = "hphjax-sweep/2"
 STORE_HASH = "store_hash"  # the group attribute (and every done marker's content)
 MANIFEST = "zarr.json"  # the group's metadata: the manifest is one of its attributes
-
-# --------------------------------------------------------------------------- the store
-
-
-def _note(msg: str) -> None:
-    sys.stderr.write(f"[hphjax] {msg}\n")
-    sys.stderr.flush()
 
 
 def _why(err: BaseException) -> str:
@@ -125,116 +152,6 @@ def group_attrs(manifest: dict) -> dict[str, Any]:
     return {k: v for k, v in attrs.items() if v is not None}  # (floquet_steps without Floquet)
 
 
-# ---- files: exclusive temporaries, exclusive publish
-
-_HOST_TAG = hashlib.sha1(socket.gethostname().encode()).hexdigest()[:8]
-
-
-def _umask() -> int:
-    m = os.umask(0o022)
-    os.umask(m)
-    return m
-
-
-def _write_tmp(path: Path, data: bytes | None = None, arrays: dict | None = None) -> Path:
-    """A complete new file beside ``path`` under a fresh, exclusively created name
-    (``tempfile.mkstemp``: O_CREAT | O_EXCL, so a planted link is never followed)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f"{path.name}.{_HOST_TAG}-{os.getpid()}.",
-                               suffix=".tmp")
-    try:
-        os.fchmod(fd, 0o666 & ~_umask())  # as an ordinary file, not mkstemp's 0600
-        with os.fdopen(fd, "wb") as f:
-            if arrays is not None:
-                np.savez(f, **arrays)
-            else:
-                f.write(data or b"")
-            f.flush()
-            os.fsync(f.fileno())
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return Path(tmp)
-
-
-def _atomic_write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """``np.savez`` to a temporary, renamed into place (`hphjax.bench`'s store stage)."""
-    os.replace(_write_tmp(Path(path), arrays=arrays), path)
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    os.replace(_write_tmp(Path(path), data=text.encode()), path)
-
-
-def create_exclusive(path: Path, data: bytes) -> bool:
-    """Publish a complete file at ``path`` unless the name exists (then False)."""
-    path = Path(path)
-    tmp = _write_tmp(path, data=data)
-    try:
-        os.link(tmp, path)  # atomic; fails when the name exists (a link included)
-        return True
-    except FileExistsError:
-        return False
-    except OSError:  # no hard links on this file system: O_EXCL, written in place
-        try:
-            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o666)
-        except FileExistsError:
-            return False
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        return True
-    finally:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-
-
-def _pid_of_tmp(name: str) -> tuple[str, int] | None:
-    """(host tag, pid) of a temporary file named by `_write_tmp`."""
-    parts = name.split(".")
-    if len(parts) < 4 or parts[-1] != "tmp" or "-" not in parts[-3]:
-        return None
-    tag, _, pid = parts[-3].rpartition("-")
-    return (tag, int(pid)) if pid.isdigit() else None
-
-
-def remove_leftovers(out: Path) -> None:
-    """Delete temporary files of dead processes of this host (killed mid-write), and
-    zarr's temporary metadata files (``*.partial``) older than a minute (a write takes
-    milliseconds; those of chunk data go when the chunk is written again)."""
-    for folder in (Path(out), Path(out) / "chunks"):
-        for t in folder.glob("*.tmp"):
-            who = _pid_of_tmp(t.name)
-            if who is not None and who[0] == _HOST_TAG and not _alive(who[1], None):
-                try:
-                    t.unlink()
-                except OSError:
-                    pass
-    for t in [*Path(out).glob("*.partial"), *Path(out).glob("*/*.partial")]:
-        try:
-            if time.time() - t.lstat().st_mtime > 60.0:
-                t.unlink()
-        except OSError:
-            pass
-
-
-def chunk_path(out: Path, k: int) -> Path:
-    """Sweep chunk ``k``'s done marker (its presence: the chunk's data are complete)."""
-    return Path(out) / "chunks" / f"chunk_{k:05d}.done"
-
-
-def claim_path(out: Path, k: int) -> Path:
-    return Path(out) / "chunks" / f"chunk_{k:05d}.claim"
-
-
-def _name(k: int) -> str:
-    return f"chunk_{k:05d}"
-
-
-# ---- the arrays
 
 
 def store_dims(manifest: dict) -> list[str]:
@@ -403,12 +320,12 @@ def check_chunk(out: Path, k: int, manifest: dict, digest: str | None = None,
 def usable_chunk(out: Path, k: int, manifest: dict, digest: str | None = None,
                  arrays: dict[str, zarr.Array] | None = None) -> bool:
     """True when chunk ``k`` is done; an unusable one loses its marker (to be recomputed)
-    with a line on stderr saying why."""
+    with a logged line saying why."""
     why = check_chunk(out, k, manifest, digest, arrays)
     if why is None:
         return True
     if why != "missing":
-        _note(f"{_name(k)} {why}: recomputing it")
+        log.info("%s %s: recomputing it", _name(k), why)
         try:
             chunk_path(out, k).unlink()
         except OSError:
@@ -433,305 +350,6 @@ def remove_orphans(out: Path) -> int:
     return len(markers)
 
 
-# ---- claims: one process computes a chunk at a time
-
-_HELD: set[str] = set()  # tokens of the claims this process holds
-
-
-def _proc_stat(pid: int) -> list[str] | None:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            text = f.read()
-    except OSError:
-        return None
-    return text[text.rindex(")") + 2:].split()  # fields from the state on
-
-
-def _alive(pid: int, start: str | None) -> bool:
-    """Whether process ``pid`` of this host still runs (and is the one that started at
-    ``start``, when known: pids are reused)."""
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        pass
-    except OSError:
-        return True
-    st = _proc_stat(pid)
-    if st is not None:
-        if st[0] in ("Z", "X"):  # killed, not yet reaped
-            return False
-        if start is not None and len(st) > 19 and st[19] != start:
-            return False
-    return True
-
-
-def _read_claim(path: Path):
-    """The claim's content (dict), None when it is unreadable, or "missing"."""
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)
-    except FileNotFoundError:
-        return "missing"
-    except OSError:  # a planted link (ELOOP), ...
-        return None
-    try:
-        with os.fdopen(fd, "rb") as f:
-            d = json.loads(f.read(4096))
-        return d if isinstance(d, dict) else None
-    except (OSError, ValueError):
-        return None
-
-
-_FORCE_CLAIMS = False  # `claim_policy`: take such claims over at once
-
-
-def claim_policy(force: bool = False) -> None:
-    """How this process treats claims it cannot check: with ``force`` they are taken over at
-    once (``hphjax sweep --resume --force-claims``), else after `CLAIM_TIMEOUT_S`."""
-    global _FORCE_CLAIMS
-    _FORCE_CLAIMS = bool(force)
-
-
-def _age_text(s: float) -> str:
-    s = max(0, int(s))
-    return (f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else
-            f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s")
-
-
-def _claim_age(held: dict, path: Path) -> float:
-    """s since the claim was made: the younger of its own ``time`` and the file's mtime
-    (another host's clock may run ahead or behind)."""
-    now = time.time()
-    ages = []
-    t = held.get("time")
-    if isinstance(t, int | float) and not isinstance(t, bool) and math.isfinite(t):
-        ages.append(now - t)
-    try:
-        ages.append(now - os.lstat(path).st_mtime)
-    except OSError:
-        pass
-    return max(0.0, min(ages)) if ages else 0.0
-
-
-def _claim_stale(held, path: Path) -> tuple[bool, str, str]:
-    """(stale, who, why): whether the claim may be taken over, who holds it, and why
-    (for the line that says it is taken over)."""
-    if path.is_symlink():  # never one of ours: planted
-        return True, "a symbolic link", "planted"
-    if not isinstance(held, dict):
-        try:
-            age = time.time() - os.lstat(path).st_mtime
-        except OSError:
-            return True, "an unreadable claim", "unreadable"
-        return age > 30.0, "an unreadable claim", "unreadable"
-    pid, host = held.get("pid"), held.get("host")
-    who = f"process {pid}" + ("" if host == socket.gethostname() else f" on {host}")
-    if not isinstance(pid, int):
-        return True, who, "no process id"
-    if host != socket.gethostname():  # cannot be checked from here
-        age = _claim_age(held, path)
-        why = f"claimed {_age_text(age)} ago, cannot be checked from this host"
-        if _FORCE_CLAIMS or age > CLAIM_TIMEOUT_S:
-            return True, who, why + (", --force-claims" if age <= CLAIM_TIMEOUT_S else "")
-        return False, (f"{who}, claimed {_age_text(age)} ago; taken over once "
-                       f"{_age_text(CLAIM_TIMEOUT_S)} old, or now with --resume "
-                       "--force-claims"), why
-    if pid == os.getpid():
-        return held.get("token") not in _HELD, who, "no longer running"
-    return not _alive(pid, held.get("start")), who, "no longer running"
-
-
-@dataclasses.dataclass(frozen=True)
-class Claim:
-    path: Path
-    token: str
-
-
-def try_claim(out: Path, k: int) -> tuple[Claim | None, str]:
-    """Claim chunk ``k`` for this process: (the claim, "") or (None, who holds it).
-
-    A claim left by a process that no longer runs is taken over (a line says so).
-    """
-    path = claim_path(out, k)
-    me = _proc_stat(os.getpid())
-    for _ in range(4):
-        info = {"pid": os.getpid(), "host": socket.gethostname(), "token": secrets.token_hex(8),
-                "start": me[19] if me is not None and len(me) > 19 else None,
-                "time": time.time()}
-        if create_exclusive(path, json.dumps(info).encode()):
-            _HELD.add(info["token"])
-            return Claim(path, info["token"]), ""
-        held = _read_claim(path)
-        if held == "missing":
-            continue  # released meanwhile
-        stale, who, why = _claim_stale(held, path)
-        if not stale:
-            return None, who
-        if _read_claim(path) == held:  # still the stale one: remove it, then claim anew
-            try:
-                path.unlink()
-            except OSError:
-                pass
-            _note(f"chunk {k}: the claim of {who} ({why}) is taken over")
-    return None, "another process"
-
-
-def release(claim: Claim) -> None:
-    """Remove the claim file if it is still this claim."""
-    _HELD.discard(claim.token)
-    held = _read_claim(claim.path)
-    if isinstance(held, dict) and held.get("token") == claim.token:
-        try:
-            claim.path.unlink()
-        except OSError:
-            pass
-
-
-def remove_stale_claims(out: Path) -> None:
-    """Delete claim files of processes of this host that no longer run, and of processes
-    elsewhere that cannot be checked once `CLAIM_TIMEOUT_S` old (or forced: `claim_policy`),
-    a line with the claim's age for those."""
-    for c in (Path(out) / "chunks").glob("chunk_*.claim"):
-        held = _read_claim(c)
-        if held == "missing":
-            continue
-        stale, who, why = _claim_stale(held, c)
-        if stale and _read_claim(c) == held:
-            try:
-                c.unlink()
-            except OSError:
-                continue
-            if "cannot be checked" in why:
-                _note(f"{c.name}: the claim of {who} ({why}) is taken over")
-
-
-def _gib(b: float) -> str:
-    return f"{b / 2**30:,.2f} GiB"
-
-
-def _existing_ancestor(p: Path) -> Path:
-    p = Path(os.path.abspath(p))
-    while not p.exists() and p != p.parent:
-        p = p.parent
-    return p
-
-
-def check_out(out: str | Path) -> None:
-    """One-line `ConfigError` unless ``out`` is (or can become) a writable folder."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out} is not a folder (a file of that name exists): allowed "
-                          "a new or existing folder")
-    anc = _existing_ancestor(out)
-    if not anc.is_dir():
-        raise ConfigError(f"--out {out} is invalid: {anc} is a file, not a folder")
-    for d in (out, out / "chunks"):
-        if d.exists() and (not d.is_dir() or not os.access(d, os.W_OK | os.X_OK)):
-            raise ConfigError(f"--out {out} is invalid: {d} is not a writable folder")
-    if not out.exists() and not os.access(anc, os.W_OK | os.X_OK):
-        raise ConfigError(f"--out {out} is invalid: the folder {anc} is not writable")
-
-
-def available_memory() -> int:
-    """Bytes of memory available to a new allocation (MemAvailable; else free pages)."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
-    except (ValueError, OSError, AttributeError):
-        return 4 * 2**30
-
-
-def cell_store_bytes(fields: dict) -> int:
-    """Bytes of one cell's results, uncompressed (its fields and a flat cell index)."""
-    return 8 + sum(math.prod(spec["shape"]) * np.dtype(spec["dtype"]).itemsize
-                   for spec in fields.values())
-
-
-def _stored_bytes(out: Path, fields: dict) -> int:
-    """Bytes of the arrays' data files already in ``out`` (a resumed sweep's)."""
-    have = 0
-    for name in fields:
-        d = Path(out) / name / "c"
-        if d.is_dir():
-            for root, _, files in os.walk(d):
-                for f in files:
-                    try:
-                        have += os.lstat(os.path.join(root, f)).st_size
-                    except OSError:
-                        pass
-    return have
-
-
-def check_capacity(out: Path, n_cells: int, n_params: int, chunk_size: int, fields: dict,
-                   step_cells: int, step_bytes: int) -> None:
-    """Refuse (one line, with the numbers) a sweep that cannot fit, before anything is
-    written: a chunk (its results twice, + one device step of ``step_cells`` cells of
-    ``step_bytes`` working memory each) or loading the map (every cell's results and
-    parameter values) beyond the available memory, or the store (every cell's results,
-    uncompressed) beyond the free disk."""
-    per = cell_store_bytes(fields)
-    mem = available_memory()
-    step = step_cells * step_bytes
-    if step > mem:
-        raise ConfigError(
-            f"batch is too large: a device step of {step_cells:,} cells (batch x devices) "
-            f"needs {_gib(step)} of working memory ({step_bytes:,} B per cell), more than the "
-            f"{_gib(mem)} available: allowed at most {mem // step_bytes:,} cells per "
-            "step here (lower --batch)")
-    cc = min(chunk_size, n_cells)
-    need = 2 * cc * per + step
-    if need > mem:
-        most = max(0, (mem - step) // (2 * per))
-        raise ConfigError(
-            f"chunk_size={chunk_size} is invalid: a chunk of {cc:,} cells needs {_gib(need)} "
-            f"of memory ({cc:,} x {per:,} B of results, twice, + a step of {step_cells:,} cells "
-            f"x {step_bytes:,} B), more than the {_gib(mem)} available: allowed at most "
-            f"{most:,} cells per chunk here (lower --chunk or --batch)")
-    have = _stored_bytes(out, fields) if Path(out).is_dir() else 0
-    disk = max(0, n_cells * per - have)
-    anc = _existing_ancestor(Path(out))
-    free = shutil.disk_usage(anc).free
-    if disk > free:
-        raise ConfigError(
-            f"grid of {n_cells:,} cells is too large: its store needs {_gib(disk)} on disk "
-            f"({n_cells:,} x {per:,} B, uncompressed), more than the {_gib(free)} free in "
-            f"{anc}: allowed at most {(free + have) // per:,} cells here (a smaller grid or "
-            "another --out)")
-    asm = n_cells * (per + 8 * n_params) + cc * per
-    if asm > mem:
-        raise ConfigError(
-            f"grid of {n_cells:,} cells is too large: loading its results needs "
-            f"{_gib(asm)} of memory ({n_cells:,} x ({per:,} B + {8 * n_params} B of "
-            f"parameters)), more than the {_gib(mem)} available: allowed at most "
-            f"{mem // (per + 8 * n_params):,} cells here")
-
-
-@dataclasses.dataclass
-class SweepResult:
-    """Loaded results: ``arrays`` shaped by the grid dims (+ trailing dims), ``meta``, the
-    store's ``path`` (`hphjax.sweep.load_dataset` reads it as an `xarray.Dataset`)."""
-
-    arrays: dict[str, np.ndarray]
-    meta: dict
-    path: Path | None = None
-
-    @property
-    def dims(self) -> list[str]:
-        return self.meta["grid"]["dims"]
-
-    def status_counts(self) -> dict[str, int]:
-        st = self.arrays["status"]
-        return {name: int(np.sum(st == c)) for c, name in STATUS.items()}
-
 
 def done_mask(out: Path, manifest: dict) -> np.ndarray:
     """Grid-shaped: whether each cell's chunk is done (its marker holds the store hash)."""
@@ -745,84 +363,3 @@ def done_mask(out: Path, manifest: dict) -> np.ndarray:
             pass
     return done.reshape(tuple(manifest["grid"]["shape"]))
 
-
-def _json(x):
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    return str(x)
-
-
-def summary(res: SweepResult) -> dict:
-    """Short JSON-able summary: dims, status counts, spectral radius ranges, timing."""
-    a = res.arrays
-    s: dict[str, Any] = {"dims": res.meta["dims"], "shape": res.meta["shape"],
-                         "n_cells": res.meta["n_cells"], "status": res.meta["status_counts"]}
-    for k in ("rho_id", "rho_fl", "rho_fl_per_sample"):
-        if k in a and np.any(np.isfinite(a[k])):
-            s[f"{k}_range"] = [float(np.nanmin(a[k])), float(np.nanmax(a[k]))]
-    if "stable_id" in a:
-        s["stable_identified_cells"] = int(np.sum(a["stable_id"]))
-    if "verdict_xid" in a:
-        s["excited_verdicts"] = {n: int(np.sum(a["verdict_xid"] == c))
-                                 for c, n in enumerate(VERDICTS_ID)}
-    if "floquet_verdict" in a:
-        fv = a["floquet_verdict"]
-        s["floquet_verdicts"] = {n: int(np.sum(fv == int(c)))
-                                 for c, n in res.meta["floquet_verdict_codes"].items()}
-    s["timing"] = res.meta.get("timing", {})
-    if res.path is not None:
-        s["results"] = str(res.path)
-    if res.meta["n_cells"] <= CELL_TABLE_MAX:
-        s["cells"] = cell_table(res)
-    return s
-
-
-CELL_TABLE_MAX = 64
-"""Sweeps of at most this many cells get a per-cell verdict table in their summary."""
-
-
-def cell_table(res: SweepResult) -> list[dict]:
-    """One row per cell: coordinates, status, identified and exact verdicts with growth
-    rates (1/s) and time to double (> 0) or half (< 0), hover height and drift."""
-    a, m = res.arrays, res.meta
-    codes = {int(k): v for k, v in m["status_codes"].items()}
-    fcodes = {int(k): v for k, v in m.get("floquet_verdict_codes", {}).items()}
-    n = int(m["n_cells"])
-    shape = tuple(m["shape"])
-    idx = np.unravel_index(np.arange(n), shape)
-    factorial = m["grid"].get("sampling", "factorial") == "factorial"
-    names = [ax["name"] for ax in m["grid"]["axes"]]
-    rows = []
-    for c in range(n):
-        pick = tuple(i[c] for i in idx)
-        row: dict[str, Any] = {}
-        for j, name in enumerate(names):
-            vals = np.asarray(a[f"coord:{name}"])
-            row[name] = float(vals[pick[j]] if factorial else vals[c])
-
-        def get(k, pick=pick):
-            return float(np.asarray(a[k])[pick]) if k in a else float("nan")
-
-        row["status"] = codes.get(int(np.asarray(a["status"])[pick]), "?")
-        row["below_ground"] = bool(np.asarray(a["below_ground"])[pick]) \
-            if "below_ground" in a else False
-        rid, sid = get("rho_id"), get("sigma_id")
-        row["identified"] = ("unstable" if rid >= 1 else "stable") if np.isfinite(rid) else "-"
-        row.update(rho_id=rid, sigma_id_per_s=sid)
-        if "verdict_xid" in a:
-            row["identified_excited"] = VERDICTS_ID[int(np.asarray(a["verdict_xid"])[pick])]
-            row.update(sigma_xid_per_s=get("sigma_xid"), sigma_xid_band_per_s=[
-                get("sigma_lo_xid"), get("sigma_hi_xid")], order_xid=get("order_xid"))
-        if "rho_fl" in a:
-            row["exact"] = fcodes.get(int(np.asarray(a["floquet_verdict"])[pick]), "?")
-            row.update(rho_fl=get("rho_fl"), sigma_fl_per_s=get("sigma_fl"))
-        sig = row.get("sigma_fl_per_s", sid)
-        row["time_to_double_s"] = float(np.log(2) / sig) if np.isfinite(sig) and sig > 0 \
-            else None
-        row["time_to_half_s"] = float(np.log(2) / -sig) if np.isfinite(sig) and sig < 0 \
-            else None
-        row.update(steady_height_m=get("steady_height_m"), max_drift_m=get("max_drift_m"))
-        rows.append(row)
-    return rows
