@@ -9,7 +9,8 @@ parameters subject to what matters to an HPH team:
   (the periodic orbit's mean carrier height, where the period-mean thrust equals the
   weight) is at least h_min: the constraint g_h = (h_min - z*) / h_min <= 0;
 * a human power budget: period-mean total shaft power P <= P_max,
-  g_P = (P - P_max) / P_max <= 0. Defaults: ``DEFAULT_POWER_BUDGET_W`` (see there);
+  g_P = (P - P_max) / P_max <= 0. Defaults: ``DEFAULT_POWER_BUDGET_W``
+  (`hphjax.optimize.limits`);
 * parameter bounds: projection (clipping) after every step.
 
 Scheme: quadratic exterior penalty, loss = J + mu sum_c max(0, g_c + margin)^2 (the margin
@@ -40,18 +41,13 @@ from hphjax.analysis import orbit as orbit_lib
 from hphjax.model.design import Design
 from hphjax.model.rollout import Simulator
 from hphjax.optimize import gradients as G
+from hphjax.optimize.limits import (
+    DEFAULT_MIN_HOVER_HEIGHT_M,
+    DEFAULT_POWER_BUDGET_W,
+    OBJECTIVES,
+    PATHS,
+)
 from hphjax.vehicle import params as params_lib
-
-OBJECTIVES = ("smooth_radius", "radius")
-PATHS = ("floquet", "sysid")
-
-# Human power budget (published flight reports, not the thesis): AeroVelo's Atlas pilot
-# held about 700 W after a 10 s climb at about 1100 W; the Wilson (Bicycling Science) fit
-# gives a first-class athlete 502 W for 60 s (the Sikorsky prize duration) and 815 W for
-# 10 s. 700 W is the sustained figure of the one vehicle that won the prize.
-DEFAULT_POWER_BUDGET_W = 700.0
-# The Sikorsky prize height (3 m) as the required hover height.
-DEFAULT_MIN_HOVER_HEIGHT_M = 3.0
 
 # normalised coordinates: one unit of the optimiser is this step of the parameter (the
 # table's tuning scale, `hphjax.vehicle.params`)
