@@ -52,7 +52,10 @@ import numpy as np
 import zarr
 from zarr.codecs import Crc32cCodec, ZstdCodec
 
-from hphjax.io.results import CLAIM_TIMEOUT_S, dumps  # noqa: F401
+from hphjax.io.results import CLAIM_TIMEOUT_S, dumps  # noqa: F401 - CLAIM_TIMEOUT_S: re-exported
+
+# the store's parts (`hphjax.sweep.files`, `claims`, `capacity`, `report`): their names are
+# importable from here as well
 from hphjax.sweep.capacity import (  # noqa: F401
     _existing_ancestor,
     _gib,
