@@ -128,7 +128,7 @@ def _git_revision() -> dict:
 
 def run_case(name: str, spec: dict, args, out: Path) -> dict:
     """One chapter-4.1 case through `hphjax stability` (identified and exact)."""
-    from hphjax.cli import build_parser
+    from hphjax.cli import build_parser, command
 
     folder = out / "chapter4" / name
     argv = ["stability", "--config", str(CONFIGS / spec["config"]), "--out", str(folder)]
@@ -138,7 +138,7 @@ def run_case(name: str, spec: dict, args, out: Path) -> dict:
         argv.append("--no-floquet")
     a = build_parser().parse_args(argv)
     t0 = time.perf_counter()
-    res = a.func(a)
+    res = command(a)(a)
     wall = time.perf_counter() - t0
     ident = res["identified"]
     fl = res.get("floquet", {"available": False, "reason": "not run (--no-floquet)"})

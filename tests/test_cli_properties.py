@@ -43,6 +43,7 @@ def _stop(*args, **kwargs):
 @pytest.fixture(autouse=True)
 def no_compute(monkeypatch):
     import hphjax.cli.bench
+    import hphjax.cli.core
     import hphjax.cli.mission
     import hphjax.cli.render
     import hphjax.cli.stability
@@ -50,8 +51,8 @@ def no_compute(monkeypatch):
     import hphjax.cli.trim
     import hphjax.cli.tune
 
-    for mod in (cli, hphjax.cli.stability, hphjax.cli.sweep, hphjax.cli.trim, hphjax.cli.tune,
-                hphjax.cli.bench, hphjax.cli.mission):
+    for mod in (cli, hphjax.cli.core, hphjax.cli.stability, hphjax.cli.sweep, hphjax.cli.trim,
+                hphjax.cli.tune, hphjax.cli.bench, hphjax.cli.mission):
         monkeypatch.setattr(mod, "setup_jax", _stop)
     monkeypatch.setattr(hphjax.cli.sweep, "_host_devices", _stop)
     monkeypatch.setattr(hphjax.cli.bench, "_host_devices", _stop)
@@ -273,7 +274,7 @@ def test_a_computed_outcome_prints_its_result_and_its_code(tmp_path, capsys, mon
     def diverged(args):
         raise cli.Outcome(cli.EXIT_DIVERGED, "simulation diverged", {"finite": False})
 
-    monkeypatch.setattr(cli, "cmd_simulate", diverged)
+    monkeypatch.setattr("hphjax.cli.core.cmd_simulate", diverged)
     assert cli.main(["simulate", "--json", "--out", str(tmp_path / "o")]) == 3
     out = capsys.readouterr()
     assert json.loads(out.out) == {"finite": False}
@@ -296,7 +297,7 @@ def test_ctrl_c_is_one_line_and_130(swallowed, tmp_path, capsys, monkeypatch):
                 raise
         return {"done": True}
 
-    monkeypatch.setattr(cli, "cmd_simulate", interrupted)
+    monkeypatch.setattr("hphjax.cli.core.cmd_simulate", interrupted)
     assert cli.main(["simulate", "--json", "--out", str(tmp_path / "o")]) == 130
     out = capsys.readouterr()
     assert out.err == "hphjax: interrupted\n" and out.out == ""

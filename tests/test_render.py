@@ -69,10 +69,10 @@ def test_render_cli_rejects_a_mismatched_trajectory(tmp_path, capsys, camera):
 
 
 def test_render_is_registered():
-    assert "hphjax.cli.render" in cli.EXTRA_MODULES
+    assert "hphjax.cli.parsers.render" in cli.PARSERS
     p = cli.build_parser()
     args = p.parse_args(["render", "--preset", "gamera", "--json"])
-    assert args.func is cli_render.cmd_render and args.json
+    assert cli.command(args) is cli_render.cmd_render and args.json
 
 
 def test_render_file_names_never_come_from_the_vehicle_name(tmp_path, capsys, camera):

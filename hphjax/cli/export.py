@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+from hphjax.sweep import dataset
 from hphjax.vehicle.errors import ConfigError
 
 
@@ -25,8 +26,6 @@ def cmd_export(args) -> dict:
     if not target.parent.is_dir():
         raise ConfigError(f"--netcdf {target} is invalid: the folder {target.parent} does not "
                           "exist")
-    from hphjax.sweep import dataset
-
     ds = dataset.load_dataset(args.dir)
     try:
         path = dataset.to_netcdf(ds, target)
@@ -35,11 +34,3 @@ def cmd_export(args) -> dict:
             from None
     return {"netcdf": str(path), "dims": {k: int(v) for k, v in ds.sizes.items()},
             "variables": sorted(ds.data_vars), "cells_done": int(ds.attrs["cells_done"])}
-
-
-def register(sub) -> None:
-    s = sub.add_parser("export", help="a sweep's store as one netCDF file")
-    s.add_argument("dir", metavar="OUT", help="a sweep's --out folder")
-    s.add_argument("--netcdf", required=True, metavar="FILE", help="the netCDF file to write")
-    s.add_argument("--json", action="store_true")
-    s.set_defaults(func=cmd_export)

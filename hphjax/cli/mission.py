@@ -14,18 +14,26 @@ preset, where it has one.
 ``--rider FILE`` is a TOML file with ``[rider]`` and/or ``[pilot]`` tables (the vehicle
 schema's sections; e.g. ``[rider] power_60s = 700`` and ``[pilot] law = "profile"``).
 Writes ``trajectory.npz/.json`` (arrays + mission verdict), ``mission.png`` and, in rider
-mode, the energy budget of the flight.
+mode, the energy budget of the flight. Parser: `hphjax.cli.parsers.mission`.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 import tomllib
 from pathlib import Path
 
-from hphjax.cli import add_vehicle_args, load_vehicle, progress, setup_jax
+import jax
+import numpy as np
+
+from hphjax.analysis import mission
+from hphjax.cli.compute import setup_jax
+from hphjax.cli.options import load_vehicle, progress
+from hphjax.io import plots_mission, results
+from hphjax.model import rider as rider_lib
+from hphjax.model import rollout
+from hphjax.vehicle import config as config_lib
 from hphjax.vehicle.checks import ensure
 from hphjax.vehicle.errors import ConfigError
 
@@ -109,11 +117,6 @@ def _versus_line(rec, cmp: dict) -> str:
 
 
 def cmd_mission(args) -> dict:
-    import numpy as np
-
-    from hphjax.io import results
-    from hphjax.model import rider as rider_lib
-
     _check_args(args)
     sets = []
     if args.pilot_mass is not None:
@@ -133,13 +136,6 @@ def cmd_mission(args) -> dict:
     v, board = rider_lib.on_board(v_in)  # the pilot on board, or one line and exit 2
     out = results.check_out_dir(args.out)  # a file or a read-only folder: refused now
     setup_jax(not args.float32)
-    import jax
-
-    from hphjax.analysis import mission
-    from hphjax.io import plots_mission
-    from hphjax.model import rollout
-    from hphjax.vehicle import config as config_lib
-
     rules = mission.PrizeRules(
         height=args.prize_height if args.prize_height is not None else 3.0,
         duration=args.prize_duration if args.prize_duration is not None else 60.0,
@@ -207,31 +203,3 @@ def cmd_mission(args) -> dict:
     res["cockpit_below_hub_m"] = c
     res["files"] = files
     return res
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    s = sub.add_parser("mission", help="Sikorsky-prize mission check (rider, pilot, verdict)")
-    add_vehicle_args(s)
-    s.add_argument("--rider", default=None, help="TOML with [rider] / [pilot] tables")
-    s.add_argument("--pilot-mass", type=float, default=None, metavar="KG",
-                   help="the pilot's mass on board (rider.mass; required where the preset "
-                   "has none; 0: the carrier mass already holds the pilot)")
-    s.add_argument("--drive", choices=["rider", "pid", "config"], default="rider",
-                   help="powerplant mode (config: the vehicle's powerplant.mode)")
-    s.add_argument("--duration", type=float, default=None,
-                   help="simulated seconds (default 70 unless --set sim.duration)")
-    s.add_argument("--cockpit-below-hub", type=float, default=None,
-                   help="m, the measured point below the hub plane (default: the lowest "
-                   "ground-contact point, max(0, -carrier_z))")
-    s.add_argument("--prize-height", type=float, default=None, help="m (default 3)")
-    s.add_argument("--prize-duration", type=float, default=None, help="s (default 60)")
-    s.add_argument("--box", type=float, default=None, help="m, side of the square (10)")
-    s.add_argument("--find-power", action="store_true",
-                   help="bisect the least rider 60 s power that passes")
-    s.add_argument("--power-range", type=float, nargs=2, default=None,
-                   metavar=("LO", "HI"), help="W, bisection bracket (with --find-power; "
-                   "default 200 2000)")
-    s.add_argument("--tol", type=float, default=None,
-                   help="W, bisection tolerance (with --find-power; default 2)")
-    s.add_argument("--out", default="runs/mission", help="output folder")
-    s.set_defaults(func=cmd_mission)

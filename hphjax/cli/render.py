@@ -10,11 +10,11 @@ larger, checkered ground plane so that drift is visible; the generalized coordin
 simulator's (same nq), so ``trajectory.npz`` (``qpos`` (S, nq), ``time`` (S,)) from
 ``hphjax simulate`` replays directly. The camera looks at the vehicle's centre of mass from
 an oblique angle at a distance that frames the whole vehicle (hubs + rotor radius).
+Parser: `hphjax.cli.parsers.render`.
 """
 
 from __future__ import annotations
 
-import argparse
 import gc
 import importlib
 import math
@@ -24,8 +24,15 @@ import warnings
 import zipfile
 from pathlib import Path
 
+import mujoco
 import numpy as np
+from PIL import Image
 
+from hphjax.cli.options import load_vehicle, progress
+from hphjax.io import results
+from hphjax.model import model
+from hphjax.vehicle import config
+from hphjax.vehicle.checks import ensure
 from hphjax.vehicle.errors import ConfigError
 
 BACKENDS = ("egl", "osmesa")
@@ -91,10 +98,6 @@ def keep_caches_in(out: Path) -> None:
 
 def render_model(v):
     """A render-only MjModel of vehicle ``v``: the simulator's MJCF + a large checkered floor."""
-    import mujoco
-
-    from hphjax.model import model
-
     spec, _ = model.build_spec(v)
     tex = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
                            builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
@@ -126,8 +129,6 @@ class Camera:
 
     def __init__(self, m, extent: float, width: int = 960, height: int = 720,
                  azimuth: float = 135.0, elevation: float = -30.0):
-        import mujoco
-
         self.mujoco = mujoco
         self.m = m
         self.d = mujoco.MjData(m)
@@ -194,15 +195,13 @@ def write_animation(frames: list[np.ndarray], path: Path, fps: float,
 
     ``frames``: RGB (H, W, 3) uint8 each; ``width``: resize to this width (aspect kept).
     """
-    from PIL import Image
-
     path = Path(path)
     if width and frames and frames[0].shape[1] != width:
         h = max(2, int(round(frames[0].shape[0] * width / frames[0].shape[1])) // 2 * 2)
         frames = [np.asarray(Image.fromarray(f).resize((width, h), Image.Resampling.LANCZOS))
                   for f in frames]
     if path.suffix == ".mp4":
-        import imageio.v2 as imageio  # optional: imageio + imageio-ffmpeg
+        import imageio.v2 as imageio  # noqa: PLC0415 - optional dependency, for .mp4 only
 
         with imageio.get_writer(path, fps=fps, codec="libx264", quality=7) as w:
             for f in frames:
@@ -217,10 +216,6 @@ def write_animation(frames: list[np.ndarray], path: Path, fps: float,
 
 def _load(args):
     """Vehicle and (optional) trajectory from the arguments."""
-    from hphjax import cli
-    from hphjax.io import results
-    from hphjax.vehicle import config
-
     tr = None
     if args.results:
         folder = Path(args.results)
@@ -238,7 +233,7 @@ def _load(args):
         if not args.preset and not args.config and "vehicle" in meta:
             data = config.apply_overrides(meta["vehicle"], args.set)
             return config.vehicle_from_dict(data), tr
-    return cli.load_vehicle(args), tr
+    return load_vehicle(args), tr
 
 
 # fixed output names under --out (never derived from the vehicle's name or other user text)
@@ -249,8 +244,6 @@ MAX_WIDTH, MAX_HEIGHT = 1280, 960  # the offscreen buffer of `hphjax.model.model
 
 def _check_args(args) -> None:
     """Every numeric flag in its range (one-line `ConfigError`) before any work."""
-    from hphjax.vehicle.checks import ensure
-
     def need(flag: str, value, ok: bool, allowed: str) -> None:
         ensure(ok, flag, value, allowed)
 
@@ -274,15 +267,12 @@ def _check_args(args) -> None:
 
 
 def cmd_render(args) -> dict:
-    from hphjax import cli
-    from hphjax.io import results
-
     _check_args(args)
     v, tr = _load(args)
     out = results.check_out_dir(args.out)
     keep_caches_in(out)
     m = render_model(v)
-    cli.progress(f"{v.name}: rendering {args.width}x{args.height} ...")
+    progress(f"{v.name}: rendering {args.width}x{args.height} ...")
     try:
         cam = Camera(m, vehicle_extent(v), args.width, args.height, args.azimuth,
                      args.elevation)
@@ -302,8 +292,6 @@ def cmd_render(args) -> dict:
             pic = cam.frame(qpos[-1], f"{v.name}  t = {float(time[-1]):.1f} s")
         else:
             pic = cam.frame(m.qpos0, v.name)
-        from PIL import Image
-
         png = out / PICTURE
         Image.fromarray(pic).save(png)
         files.append(str(png))
@@ -325,30 +313,3 @@ def cmd_render(args) -> dict:
         cam.close()
     return {"files": files, "backend": cam.backend, "width": args.width,
             "height": args.height, "frames": n_frames, "mean_intensity": float(pic.mean())}
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    from hphjax import cli
-
-    s = sub.add_parser("render", help="offscreen picture (and animation) of a vehicle")
-    cli.add_vehicle_args(s)
-    s.add_argument("--results", default=None,
-                   help="folder written by hphjax simulate (trajectory.npz): animate it")
-    s.add_argument("--out", default="runs/render", help="output folder")
-    s.add_argument("--width", type=int, default=960)
-    s.add_argument("--height", type=int, default=720)
-    s.add_argument("--azimuth", type=float, default=135.0, help="camera azimuth, deg")
-    s.add_argument("--elevation", type=float, default=-30.0, help="camera elevation, deg")
-    s.add_argument("--max-frames", type=int, default=150, help="animation frames at most")
-    s.add_argument("--anim-width", type=int, default=480, help="animation width, pixels")
-    s.add_argument("--speed", type=float, default=4.0, help="playback speed x real time")
-    s.add_argument("--fps", type=float, default=None, help="frames per second (overrides "
-                   "--speed)")
-    s.add_argument("--format", choices=["gif", "mp4"], default="gif",
-                   help="animation format (mp4 needs imageio-ffmpeg)")
-    s.set_defaults(func=cmd_render, flag_check=_check_args, flag_rules=(
-        (("float32",), lambda a: False, "for commands that compute (rendering replays "
-                                        "positions)"),
-        (("max_frames", "anim_width", "speed", "fps", "format"), lambda a: a.results,
-         "with --results (the animation)"),
-    ))

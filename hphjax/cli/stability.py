@@ -1,5 +1,6 @@
 """``hphjax stability``: simulate -> identify (N4SID) -> eigenvalues, beside the exact Floquet
-multipliers of the hover orbit; verdicts, mode tables and a z-plane plot."""
+multipliers of the hover orbit; verdicts, mode tables and a z-plane plot (parser:
+`hphjax.cli.parsers.stability`)."""
 
 from __future__ import annotations
 
@@ -7,52 +8,28 @@ import math
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
 
+from hphjax.analysis import excitation, linearize, orbit, stability, summary
+from hphjax.analysis import identification as identify
 from hphjax.analysis.verdicts import VERDICTS_ID
-from hphjax.cli import (
+from hphjax.cli.compute import check_initial_trim, setup_jax
+from hphjax.cli.options import (
     EXCITATION_FLAGS,
     EXIT_DIVERGED,
     EXIT_NOT_IDENTIFIED,
     Outcome,
-    add_excitation_args,
-    add_vehicle_args,
-    check_initial_trim,
     excitation_fields,
     flag_error,
     load_vehicle,
     progress,
-    setup_jax,
 )
-from hphjax.io import results as results_lib
+from hphjax.io import plots, results
+from hphjax.model import rollout
+from hphjax.sweep import Analysis, check_analysis
 from hphjax.vehicle import config
 from hphjax.vehicle.errors import ConfigError
-
-EXCITATION_DESTS = ("exc_amplitude", "exc_periods", "exc_records", "exc_unpaired",
-                    "exc_samples_per_period", "exc_hold", "exc_start", "xid_max_order",
-                    "xid_lifted")
-"""Destinations of the designed-excitation flags (`hphjax.cli.add_excitation_args`)."""
-
-
-def register(sub) -> None:
-    s = sub.add_parser("stability", help="identified and exact (Floquet) stability of a vehicle")
-    add_vehicle_args(s)
-    s.add_argument("--order", type=int, default=None,
-                   help="model order (default: chosen from the singular values)")
-    s.add_argument("--t-start", type=float, default=5.0,
-                   help="identification window start, s (after spin-up)")
-    s.add_argument("--no-floquet", action="store_true", help="skip the exact linearisation")
-    s.add_argument("--settle", type=float, default=0.0,
-                   help="s simulated from rest before the Newton search for the hover orbit "
-                        "(0, the default: Newton from the hover trim)")
-    add_excitation_args(s)
-    s.add_argument("--out", default="runs/stability", help="output folder")
-    s.set_defaults(func=cmd_stability, flag_rules=(
-        (("float32",), lambda a: False, "without --float32 (identification and eigenvalues "
-                                        "run in float64)"),
-        (("settle",), lambda a: not a.no_floquet, "without --no-floquet"),
-        (EXCITATION_DESTS, lambda a: a.excite, "with --excite"),
-    ))
 
 
 def compare_spectra(s_id: np.ndarray, s_exact: np.ndarray) -> list[dict]:
@@ -80,14 +57,7 @@ def cmd_stability(args) -> dict:
     if args.excite:
         _check_excitation(args, v)
     setup_jax(True)  # identification and eigenvalues in float64
-    results_lib.check_out_dir(args.out)
-    import jax
-
-    from hphjax.analysis import identification as identify
-    from hphjax.analysis import linearize, stability, summary
-    from hphjax.io import plots, results
-    from hphjax.model import rollout
-
+    results.check_out_dir(args.out)
     sim = rollout.make_simulator(v)
     design = sim.default_design()
     check_initial_trim(sim, design)
@@ -163,15 +133,11 @@ def cmd_stability(args) -> dict:
 def _analysis(args):
     """The `hphjax.sweep.Analysis` that the excitation flags describe (its `excitation`
     and `identify_options` are the experiment and the identification)."""
-    from hphjax.sweep import Analysis
-
     return Analysis(**excitation_fields(args))
 
 
 def _check_excitation(args, v) -> None:
     """One-line error naming the flag for an excitation flag out of range (no compute)."""
-    from hphjax.sweep import check_analysis
-
     try:
         check_analysis(_analysis(args), v)
     except ConfigError as err:
@@ -180,11 +146,6 @@ def _check_excitation(args, v) -> None:
 
 def excited(sim, design, args, floquet_mu) -> dict:
     """Designed-excitation identification of the design, modes beside the exact exponents."""
-    import jax
-
-    from hphjax.analysis import excitation, orbit, stability
-    from hphjax.analysis import identification as idn
-
     an = _analysis(args)
     exc, opts = an.excitation(), an.identify_options()
     steps = orbit.period_steps(sim, design)
@@ -194,7 +155,7 @@ def excited(sim, design, args, floquet_mu) -> dict:
              " ...")
     t0 = time.perf_counter()
     u, y = jax.jit(lambda d: excitation.experiment(sim, d, exc, steps))(design)
-    r = idn.identify_excited(u, y, steps // exc.samples_per_period * sim.dt, opts)
+    r = identify.identify_excited(u, y, steps // exc.samples_per_period * sim.dt, opts)
     r = {k: np.asarray(x) for k, x in r.items()}
     progress(f"identified in {time.perf_counter() - t0:.1f} s (compile included)")
     s_fl = None

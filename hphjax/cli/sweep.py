@@ -17,56 +17,43 @@ import time
 import warnings
 from pathlib import Path
 
+import jax
+import numpy as np
+
+from hphjax import sweep
 from hphjax.analysis.verdicts import DIVERGED, STATUS
-from hphjax.cli import (
+from hphjax.cli.compute import setup_jax
+from hphjax.cli.options import (
     EXCITATION_FLAGS,
     EXIT_DIVERGED,
     Outcome,
-    add_excitation_args,
-    add_vehicle_args,
     check_interrupt,
     excitation_fields,
     flag_error,
     load_vehicle,
     progress,
-    setup_jax,
 )
-from hphjax.cli.stability import EXCITATION_DESTS
+from hphjax.io import plots_sweep
 from hphjax.io.progress import ProgressBar
-from hphjax.io.results import CLAIM_TIMEOUT_S
+from hphjax.io.results import check_out_dir
+from hphjax.model.api import split_host_devices
+from hphjax.sweep import MIN_BATCH, store
+from hphjax.vehicle.checks import ensure as need
 from hphjax.vehicle.errors import ConfigError
-
-CLAIM_TIMEOUT_TEXT = f"{CLAIM_TIMEOUT_S / 3600:g} h"
-
-
-def params_names() -> str:
-    """The parameter names of the one table, NAME[.N] for per-rotor ones, with units and
-    ranges (for --help)."""
-    from hphjax.vehicle.params import TABLE
-
-    return "; ".join(f"{p.name}{'[.N]' if p.per_rotor else ''} "
-                     f"{p.bounds[0]:g}..{p.bounds[1]:g}{(' ' + p.unit) if p.unit else ''}"
-                     for p in TABLE.values())
 
 
 def _host_devices(n: int | None) -> None:
     """Split the CPU into ``n`` XLA devices (before the backend starts; None: one per core)."""
-    from hphjax.model.api import split_host_devices
-
     split_host_devices(n)
 
 
 def _distributed(args) -> None:
     if getattr(args, "coordinator", None):
-        import jax
-
         jax.distributed.initialize(coordinator_address=args.coordinator,
                                    num_processes=args.num_processes, process_id=args.process_id)
 
 
 def analysis_from_args(args):
-    from hphjax import sweep
-
     return sweep.Analysis(order=args.order, t_start=args.t_start, t_stop=args.t_stop,
                           thumb_samples=args.thumbs, floquet=args.floquet,
                           floquet_settle=args.floquet_settle,
@@ -86,10 +73,8 @@ MAX_HOST_DEVICES = 1024
 
 
 def check_sweep_args(args) -> None:
-    """One-line `ConfigError` for a layout / device / process flag out of range (no JAX)."""
-    from hphjax.sweep import MIN_BATCH
-    from hphjax.vehicle.checks import ensure as need
-
+    """One-line `ConfigError` for a layout / device / process flag out of range (nothing
+    computed)."""
     if args.batch is not None:
         need(args.batch >= MIN_BATCH, "--batch", args.batch, f">= {MIN_BATCH} cells per device")
     if args.chunk is not None:
@@ -115,23 +100,16 @@ def check_sweep_args(args) -> None:
 def make_grid(specs: list[str], **kw):
     """`hphjax.sweep.make_grid` with numpy's warnings about the text's numbers (inf, nan)
     silenced: its one-line `ConfigError` says what is wrong."""
-    from hphjax import sweep
-
     with warnings.catch_warnings(), np_errstate():
         warnings.simplefilter("ignore", RuntimeWarning)
         return sweep.make_grid(specs, **kw)
 
 
 def np_errstate():
-    import numpy as np
-
     return np.errstate(all="ignore")
 
 
 def cmd_sweep(args) -> dict:
-    from hphjax import sweep
-    from hphjax.sweep import store
-
     check_sweep_args(args)
     sweep.check_out(args.out)
     v = load_vehicle(args)
@@ -148,8 +126,6 @@ def cmd_sweep(args) -> dict:
     # a multi-process sweep starts the backend in jax.distributed.initialize
     setup_jax(not args.float32, start_backend=not getattr(args, "coordinator", None))
     _distributed(args)
-    import jax
-
     t0 = time.perf_counter()
     progress(f"{v.name}: {grid.n_cells} cells {dict(zip(grid.dims, grid.shape))}, "
              f"{v.n_steps} steps each; {jax.local_device_count()} local "
@@ -163,8 +139,6 @@ def cmd_sweep(args) -> dict:
     out = sweep.summary(res)
     out["total_s"] = time.perf_counter() - t0
     if not args.no_plot:
-        from hphjax.io import plots_sweep
-
         out["figures"] = [str(p) for p in plots_sweep.plot_sweep(args.out, res.arrays,
                                                                  res.meta)]
     check_all_diverged(out)
@@ -181,10 +155,6 @@ def check_all_diverged(out: dict) -> None:
 
 
 def cmd_plot(args) -> dict:
-    from hphjax import sweep
-    from hphjax.io import plots_sweep
-    from hphjax.io.results import check_out_dir
-
     if not Path(args.dir).is_dir():
         raise ConfigError(f"DIR={args.dir!r} is invalid: allowed a sweep's --out folder")
     res = sweep.load(args.dir)
@@ -201,76 +171,3 @@ def cmd_plot(args) -> dict:
     out = check_out_dir(args.out or args.dir)  # a file, a read-only place: one line
     files = plots_sweep.plot_sweep(out, res.arrays, res.meta, cells=cells)
     return {"figures": [str(f) for f in files], **sweep.summary(res)}
-
-
-def register(sub) -> None:
-    s = sub.add_parser("sweep", help="stability map over a grid of design parameters")
-    add_vehicle_args(s)
-    s.add_argument("--grid", action="append", metavar="NAME=LO:HI:N",
-                   help="a swept parameter: NAME=LO:HI:N (N points), NAME=V1,V2,... or NAME=V "
-                        "(repeat for more dimensions); names (hphjax.vehicle.params): "
-                        + params_names())
-    s.add_argument("--sampling", choices=["factorial", "random", "lhs"], default="factorial",
-                   help="full factorial grid (default) or N random / Latin-hypercube samples "
-                        "in the box of the axes' values")
-    s.add_argument("--samples", type=int, default=None, help="N for --sampling random|lhs")
-    s.add_argument("--seed", type=int, default=None,
-                   help="random seed of --sampling random|lhs (default 0)")
-    s.add_argument("--out", required=True, help="output folder (the sweep's zarr store)")
-    s.add_argument("--resume", action="store_true",
-                   help="continue the sweep in --out (same arguments): finished chunks are kept")
-    s.add_argument("--force-claims", action="store_true",
-                   help="with --resume: take over at once the chunk claims of runs that cannot "
-                        "be checked (another host, a restarted container); without it they "
-                        f"are taken over once {CLAIM_TIMEOUT_TEXT} old")
-    s.add_argument("--batch", type=int, default=None,
-                   help="cells per device per step (default: sized to memory)")
-    s.add_argument("--chunk", type=int, default=None,
-                   help="cells per chunk (the unit of resume), a multiple of --batch (default: "
-                        "batch x devices)")
-    s.add_argument("--order", type=int, default=3, help="N4SID order (thesis: 3)")
-    s.add_argument("--t-start", type=float, default=5.0, help="identification window start, s")
-    s.add_argument("--t-stop", type=float, default=None, help="identification window end, s")
-    s.add_argument("--thumbs", type=int, default=100,
-                   help="samples of the stored thumbnail responses (0: none)")
-    s.add_argument("--floquet", action="store_true",
-                   help="also the exact Floquet multipliers of the hover orbit per cell")
-    s.add_argument("--floquet-settle", type=float, default=0.0,
-                   help="s simulated from rest before Newton (0: Newton from the hover trim)")
-    s.add_argument("--floquet-steps", type=int, default=None,
-                   help="steps per period (default: the longest rotor period)")
-    s.add_argument("--floquet-newton", type=int, default=8, help="most Newton iterations")
-    s.add_argument("--floquet-start-height", type=float, default=2.0,
-                   help="m, carrier height the Floquet settle starts from (the orbit does "
-                        "not depend on it; from 0.65 m the spin-up drop can pass through the "
-                        "ground plane when ground contact is off)")
-    add_excitation_args(s)
-    s.add_argument("--id-repeats", type=int, default=0,
-                   help="re-identify each cell R times with 1e-12 relative data noise "
-                        "(rho_id_spread: how much of the identified radius is round-off)")
-    s.add_argument("--host-devices", type=int, default=None,
-                   help="CPU: XLA host devices to shard over (default: one per core)")
-    s.add_argument("--no-plot", action="store_true", help="skip the figures")
-    s.add_argument("--coordinator", default=None,
-                   help="multi-host: coordinator HOST:PORT for jax.distributed.initialize")
-    s.add_argument("--num-processes", type=int, default=None)
-    s.add_argument("--process-id", type=int, default=None)
-    s.set_defaults(func=cmd_sweep, flag_check=check_sweep_args, flag_rules=(
-        (("samples", "seed"), lambda a: a.sampling in ("random", "lhs"),
-         "with --sampling random | lhs"),
-        (("floquet_settle", "floquet_steps", "floquet_newton", "floquet_start_height"),
-         lambda a: a.floquet, "with --floquet"),
-        (EXCITATION_DESTS, lambda a: a.excite, "with --excite"),
-        (("num_processes", "process_id"), lambda a: a.coordinator is not None,
-         "with --coordinator"),
-        (("force_claims",), lambda a: a.resume, "with --resume"),
-    ))
-
-    s = sub.add_parser("plot", help="figures of a finished sweep folder")
-    s.add_argument("dir", help="a sweep's --out folder")
-    s.add_argument("--cells", default=None,
-                   help="flat cell indices for the thumbnails, e.g. 0,5,10 (default: spread)")
-    s.add_argument("--out", default=None, help="figure folder (default: DIR)")
-    s.add_argument("--json", action="store_true")
-    s.set_defaults(func=cmd_plot)
-

@@ -5,26 +5,17 @@ from __future__ import annotations
 
 import time
 
-from hphjax.cli import EXIT_NO_TRIM, Outcome, add_vehicle_args, load_vehicle, progress, setup_jax
+import jax
+
+from hphjax.cli.compute import setup_jax
+from hphjax.cli.options import EXIT_NO_TRIM, Outcome, load_vehicle, progress
+from hphjax.io import plots, results
+from hphjax.model import hover as trim
+from hphjax.model import rollout
 from hphjax.vehicle.errors import ConfigError
 
 
-def register(sub) -> None:
-    s = sub.add_parser("trim", help="hover equilibrium: free height, collective or rpm")
-    add_vehicle_args(s)
-    s.add_argument("--free", default=None, choices=("height", "collective", "rpm", "none"),
-                   help="the unknown (default: height; none for a fixed carrier): "
-                        "collective and rpm keep the design's height (--height)")
-    s.add_argument("--height", type=float, default=None,
-                   help="m, hub-plane height above the ground for --free collective | rpm "
-                        "(default: the vehicle's initial.height)")
-    s.add_argument("--out", default="runs/trim", help="output folder")
-    s.set_defaults(func=cmd_trim)
-
-
 def cmd_trim(args) -> dict:
-    from hphjax.io import results
-
     if args.height is not None:
         args.set = [*args.set, f"initial.height={args.height}"]
     v = load_vehicle(args)
@@ -37,12 +28,6 @@ def cmd_trim(args) -> dict:
                           "allowed none")
     setup_jax(not args.float32)
     out_dir = results.check_out_dir(args.out)
-    import jax
-
-    from hphjax.io import plots
-    from hphjax.model import hover as trim
-    from hphjax.model import rollout
-
     sim = rollout.make_simulator(v)
     progress(f"{v.name}: trimming ({free} free), compiling ...")
     t0 = time.perf_counter()

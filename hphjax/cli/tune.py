@@ -3,6 +3,8 @@
     hphjax tune --preset gamera --set ground.enabled=false --set rotors.all.dihedral_deg=-5 \\
         --vary dihedral_deg,carrier_z_m --objective smooth_radius --out runs/tune
     hphjax sensitivity --preset gamera --set ground.enabled=false --out runs/sensitivity
+
+Parsers: `hphjax.cli.parsers.tune`.
 """
 
 from __future__ import annotations
@@ -15,18 +17,16 @@ from pathlib import Path
 
 import numpy as np
 
-from hphjax.cli import (
-    EXIT_DIVERGED,
-    Outcome,
-    add_vehicle_args,
-    check_initial_trim,
-    load_vehicle,
-    progress,
-    require_hover_trim,
-    setup_jax,
-)
-from hphjax.cli.sweep import params_names
+from hphjax.cli.compute import check_initial_trim, require_hover_trim, setup_jax
+from hphjax.cli.options import EXIT_DIVERGED, Outcome, load_vehicle, progress
+from hphjax.io import plots, results
+from hphjax.model import rollout
+from hphjax.optimize import gradients as G
+from hphjax.optimize import tuning as tune
+from hphjax.vehicle import config
 from hphjax.vehicle import params as params_lib
+from hphjax.vehicle.assignments import parse_range
+from hphjax.vehicle.checks import ensure
 from hphjax.vehicle.errors import ConfigError
 
 DEFAULT_SENSITIVITY_PARAMS = {
@@ -36,15 +36,7 @@ DEFAULT_SENSITIVITY_PARAMS = {
 }
 
 
-def _optional_float(text: str) -> float | None:
-    if text.strip().lower() in ("none", "off", ""):
-        return None
-    return float(text)
-
-
 def _parse_bounds(items: list[str]) -> dict[str, tuple[float, float]]:
-    from hphjax.vehicle.assignments import parse_range
-
     out = {}
     for it in items:
         name, bounds = parse_range(it, "--bounds", "dihedral_deg=-10:10")
@@ -57,8 +49,6 @@ def _parse_bounds(items: list[str]) -> dict[str, tuple[float, float]]:
 
 def _check_flags(args) -> None:
     """Every numeric flag in its range (one-line `ConfigError`), before any compute."""
-    from hphjax.vehicle.checks import ensure
-
     def need(name: str, ok: bool, allowed: str) -> None:
         ensure(ok, "--" + name.replace("_", "-"), getattr(args, name), allowed)
 
@@ -92,9 +82,6 @@ def _vary(args, v):
     """The ``--vary`` parameters of vehicle ``v`` (names, rotor indices, repeats, the
     Floquet path's fixed period) and, for ``tune``, the ``--bounds`` resolved against them:
     one-line `ConfigError` s, before any model is built."""
-    from hphjax.optimize import gradients as G
-    from hphjax.optimize import tuning as tune
-
     try:
         params = params_lib.parse(args.vary, v)
         if args.path == "floquet":
@@ -119,14 +106,9 @@ def _setup(args):
     v = load_vehicle(args)
     _check_flags(args)
     if args.path == "floquet":
-        from hphjax.vehicle import config
-
         config.check_floquet(v)
     params, bounds = _vary(args, v)
     setup_jax(not args.float32)
-    from hphjax.io import results
-    from hphjax.model import rollout
-
     results.check_out_dir(args.out)
     return v, rollout.make_simulator(v), params, bounds
 
@@ -163,9 +145,6 @@ def check_start_orbit(summary: dict, start: dict, path: str) -> None:
 
 def cmd_tune(args) -> dict:
     v, sim, params, bounds = _setup(args)
-    from hphjax.io import plots
-    from hphjax.optimize import tuning as tune
-
     cons = tune.Constraints(min_hover_height=args.min_height, max_power=args.power_budget)
     base = sim.default_design()
     names = [p.name for p in params]
@@ -211,9 +190,7 @@ def cmd_tune(args) -> dict:
         "function_evaluations": res.n_function_evals,
         "best_iter": res.best_iter, "seconds": time.perf_counter() - t0,
     }
-    from hphjax.io.results import write_json  # strict JSON: non-finite numbers -> null
-
-    write_json(out / "path.json", {"summary": summary, "history": res.history})
+    results.write_json(out / "path.json", {"summary": summary, "history": res.history})
     with open(out / "path.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["iter", *names, "objective", "radius", "power_W", "hover_z_m",
@@ -245,9 +222,6 @@ def cmd_sensitivity(args) -> dict:
     if args.vary is None:
         args.vary = DEFAULT_SENSITIVITY_PARAMS[args.path]
     v, sim, params, _ = _setup(args)
-    from hphjax.io import plots
-    from hphjax.optimize import gradients as G
-
     progress(f"{v.name}: sensitivities of {len(params)} parameters on the {args.path} path "
              "(compiling ...)")
     t0 = time.perf_counter()
@@ -257,9 +231,7 @@ def cmd_sensitivity(args) -> dict:
     rep["seconds"] = time.perf_counter() - t0
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    from hphjax.io.results import write_json  # strict JSON: non-finite numbers -> null
-
-    write_json(out / "sensitivity.json", rep)
+    results.write_json(out / "sensitivity.json", rep)  # strict JSON: non-finite -> null
     md = G.sensitivity_markdown(rep)
     (out / "sensitivity.md").write_text(
         f"# {v.name}: elasticities ({args.path} path)\n\n"
@@ -304,69 +276,3 @@ def cmd_sensitivity(args) -> dict:
     if not args.json:
         progress("elasticities:\n" + md)
     return res
-
-
-# --------------------------------------------------------------------------- parsers
-
-PATH_RULES = (
-    (("settle_periods", "newton_iters"), lambda a: a.path == "floquet", "with --path floquet"),
-    (("spinup", "order"), lambda a: a.path == "sysid", "with --path sysid"),
-)
-"""The flags of one `--path` only (`hphjax.cli.check_flags_act`)."""
-
-
-def _common(p) -> None:
-    p.add_argument("--path", choices=("floquet", "sysid"), default="floquet",
-                   help="exact Floquet multipliers (default) or the identified model")
-    p.add_argument("--settle-periods", type=int, default=0,
-                   help="Floquet: periods simulated from the hover trim before Newton")
-    p.add_argument("--newton-iters", type=int, default=8,
-                   help="Floquet: most Newton iterations")
-    p.add_argument("--spinup", type=float, default=5.0,
-                   help="sysid: seconds of spin-up left out of the identification window")
-    p.add_argument("--order", type=int, default=3, help="sysid: model order")
-
-
-def register(sub) -> None:
-    from hphjax.optimize import tuning as tune
-
-    s = sub.add_parser("tune", help="gradient-based design tuning (optax) for stability")
-    add_vehicle_args(s)
-    s.add_argument("--vary", required=True,
-                   help="comma-separated design parameters, e.g. dihedral_deg,carrier_z_m; "
-                        "names (hphjax.vehicle.params): " + params_names())
-    s.add_argument("--objective", choices=tune.OBJECTIVES, default="smooth_radius")
-    s.add_argument("--min-height", type=_optional_float,
-                   default=tune.DEFAULT_MIN_HOVER_HEIGHT_M,
-                   help="thrust >= weight at this hover height, m ('none': off); "
-                        "default 3 m (Sikorsky prize)")
-    s.add_argument("--power-budget", type=_optional_float,
-                   default=tune.DEFAULT_POWER_BUDGET_W,
-                   help="total shaft power limit, W ('none': off); default 700 W (Atlas)")
-    s.add_argument("--bounds", action="append", default=[], metavar="NAME=LOW:HIGH",
-                   help="narrow a parameter's bounds (user units)")
-    s.add_argument("--iters", type=int, default=30, help="maximum gradient evaluations")
-    s.add_argument("--lr", type=float, default=1.0,
-                   help="Adam step in normalised units (1 deg, 0.25 m, 0.02 pitch scale, ...)")
-    s.add_argument("--lr-decay", type=float, default=0.9,
-                   help="step multiplier per iteration (floored at 5 %% of --lr)")
-    s.add_argument("--penalty", type=float, default=100.0, help="quadratic penalty weight")
-    s.add_argument("--temperature", type=float, default=0.01,
-                   help="smooth max temperature (units of |mu|)")
-    s.add_argument("--target-radius", type=float, default=None,
-                   help="stop once a feasible iterate has max |mu| below this")
-    _common(s)
-    s.add_argument("--out", default="runs/tune", help="output folder")
-    s.set_defaults(func=cmd_tune, flag_check=_check_flags, flag_rules=PATH_RULES)
-
-    s = sub.add_parser("sensitivity",
-                       help="gradients and elasticities of |mu|, thrust, power, hover height")
-    add_vehicle_args(s)
-    s.add_argument("--vary", default=None,
-                   help="comma-separated design parameters (default: all the path supports)")
-    s.add_argument("--modes", type=int, default=6, help="leading modes in the report")
-    _common(s)
-    s.add_argument("--out", default="runs/sensitivity", help="output folder")
-    s.set_defaults(func=cmd_sensitivity, flag_check=_check_flags, flag_rules=(
-        *PATH_RULES, (("settle_periods",), lambda a: False,
-                      "with hphjax tune (sensitivity starts Newton from the hover trim)")))
