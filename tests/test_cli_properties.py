@@ -14,6 +14,8 @@ import json
 import logging
 import os
 import signal
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -265,6 +267,23 @@ def test_render_keeps_mesa_caches_under_out(tmp_path, monkeypatch):
     monkeypatch.setenv("MESA_GLSL_CACHE_DIR", "/mine")
     keep_caches_in(tmp_path / "s")
     assert os.environ["MESA_GLSL_CACHE_DIR"] == "/mine"  # the user's own choice is kept
+
+
+def test_the_parsers_import_neither_jax_nor_mujoco():
+    """Building the commands' parsers (`hphjax.cli.parsers`: what ``hphjax --help`` builds)
+    imports neither JAX nor MuJoCo: a command imports its implementation when it runs."""
+    code = ("import argparse, importlib, sys\n"
+            "import hphjax.cli as cli\n"
+            "sub = argparse.ArgumentParser().add_subparsers()\n"
+            "mods = [m for m in cli.PARSERS if m.startswith('hphjax.cli.parsers.')]\n"
+            "for m in mods:\n"
+            "    importlib.import_module(m).register(sub)\n"
+            "assert len(mods) >= 8 and len(sub.choices) >= 13, (mods, list(sub.choices))\n"
+            "bad = [m for m in ('jax', 'mujoco') if m in sys.modules]\n"
+            "assert not bad, bad\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       env={**os.environ, "JAX_PLATFORMS": "cpu"})
+    assert r.returncode == 0, r.stderr
 
 
 # --------------------------------------------------------------------------- exit codes

@@ -57,7 +57,7 @@ class ProgressBar:
                 self._write(f"[hphjax] compiled and ran the first device step in "
                             f"{info['seconds']:.1f} s", final=True)
             return
-        if info["event"] == "waiting":  # the sweep wrote its one-line note itself
+        if info["event"] == "waiting":  # the sweep logs its one-line note itself
             return
         if info["event"] == "step":
             self._write(f"[hphjax]   chunk {info['chunk']}: {info['cells']}/{info['of']} cells",
