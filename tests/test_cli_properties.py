@@ -14,6 +14,8 @@ import json
 import logging
 import os
 import signal
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -43,6 +45,7 @@ def _stop(*args, **kwargs):
 @pytest.fixture(autouse=True)
 def no_compute(monkeypatch):
     import hphjax.cli.bench
+    import hphjax.cli.core
     import hphjax.cli.mission
     import hphjax.cli.render
     import hphjax.cli.stability
@@ -50,8 +53,8 @@ def no_compute(monkeypatch):
     import hphjax.cli.trim
     import hphjax.cli.tune
 
-    for mod in (cli, hphjax.cli.stability, hphjax.cli.sweep, hphjax.cli.trim, hphjax.cli.tune,
-                hphjax.cli.bench, hphjax.cli.mission):
+    for mod in (cli, hphjax.cli.core, hphjax.cli.stability, hphjax.cli.sweep, hphjax.cli.trim,
+                hphjax.cli.tune, hphjax.cli.bench, hphjax.cli.mission):
         monkeypatch.setattr(mod, "setup_jax", _stop)
     monkeypatch.setattr(hphjax.cli.sweep, "_host_devices", _stop)
     monkeypatch.setattr(hphjax.cli.bench, "_host_devices", _stop)
@@ -266,6 +269,23 @@ def test_render_keeps_mesa_caches_under_out(tmp_path, monkeypatch):
     assert os.environ["MESA_GLSL_CACHE_DIR"] == "/mine"  # the user's own choice is kept
 
 
+def test_the_parsers_import_neither_jax_nor_mujoco():
+    """Building the commands' parsers (`hphjax.cli.parsers`: what ``hphjax --help`` builds)
+    imports neither JAX nor MuJoCo: a command imports its implementation when it runs."""
+    code = ("import argparse, importlib, sys\n"
+            "import hphjax.cli as cli\n"
+            "sub = argparse.ArgumentParser().add_subparsers()\n"
+            "mods = [m for m in cli.PARSERS if m.startswith('hphjax.cli.parsers.')]\n"
+            "for m in mods:\n"
+            "    importlib.import_module(m).register(sub)\n"
+            "assert len(mods) >= 8 and len(sub.choices) >= 13, (mods, list(sub.choices))\n"
+            "bad = [m for m in ('jax', 'mujoco') if m in sys.modules]\n"
+            "assert not bad, bad\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       env={**os.environ, "JAX_PLATFORMS": "cpu"})
+    assert r.returncode == 0, r.stderr
+
+
 # --------------------------------------------------------------------------- exit codes
 
 
@@ -273,7 +293,7 @@ def test_a_computed_outcome_prints_its_result_and_its_code(tmp_path, capsys, mon
     def diverged(args):
         raise cli.Outcome(cli.EXIT_DIVERGED, "simulation diverged", {"finite": False})
 
-    monkeypatch.setattr(cli, "cmd_simulate", diverged)
+    monkeypatch.setattr("hphjax.cli.core.cmd_simulate", diverged)
     assert cli.main(["simulate", "--json", "--out", str(tmp_path / "o")]) == 3
     out = capsys.readouterr()
     assert json.loads(out.out) == {"finite": False}
@@ -296,7 +316,7 @@ def test_ctrl_c_is_one_line_and_130(swallowed, tmp_path, capsys, monkeypatch):
                 raise
         return {"done": True}
 
-    monkeypatch.setattr(cli, "cmd_simulate", interrupted)
+    monkeypatch.setattr("hphjax.cli.core.cmd_simulate", interrupted)
     assert cli.main(["simulate", "--json", "--out", str(tmp_path / "o")]) == 130
     out = capsys.readouterr()
     assert out.err == "hphjax: interrupted\n" and out.out == ""
@@ -335,7 +355,8 @@ def _remote_claim(tmp_path: Path, age_s: float) -> Path:
     return path
 
 
-def test_a_claim_from_another_host_is_taken_over_after_the_timeout(tmp_path, capsys):
+def test_a_claim_from_another_host_is_taken_over_after_the_timeout(tmp_path, caplog):
+    caplog.set_level(logging.INFO, logger="hphjax")
     path = _remote_claim(tmp_path, 120.0)
     claim, who = store.try_claim(tmp_path, 0)
     assert claim is None and path.exists()
@@ -346,12 +367,13 @@ def test_a_claim_from_another_host_is_taken_over_after_the_timeout(tmp_path, cap
     claim, _ = store.try_claim(tmp_path, 0)
     assert claim is not None
     store.release(claim)
-    err = capsys.readouterr().err
+    err = caplog.text
     assert "chunk 0: the claim of process 4242 on another-host (claimed 1h01m ago, cannot be " \
            "checked from this host) is taken over" in err, err
 
 
-def test_force_claims_takes_a_fresh_remote_claim_over(tmp_path, capsys):
+def test_force_claims_takes_a_fresh_remote_claim_over(tmp_path, caplog):
+    caplog.set_level(logging.INFO, logger="hphjax")
     _remote_claim(tmp_path, 5.0)
     try:
         store.claim_policy(force=True)
@@ -361,4 +383,4 @@ def test_force_claims_takes_a_fresh_remote_claim_over(tmp_path, capsys):
     assert not store.claim_path(tmp_path, 0).exists()
     assert "chunk_00000.claim: the claim of process 4242 on another-host (claimed 5s ago, " \
            "cannot be checked from this host, --force-claims) is taken over" in \
-        capsys.readouterr().err
+        caplog.text
