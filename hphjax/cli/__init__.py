@@ -78,7 +78,7 @@ from hphjax.vehicle.errors import ConfigError
 
 PARSERS = ("hphjax.cli.parsers.core", "hphjax.cli.parsers.stability",
            "hphjax.cli.parsers.sweep", "hphjax.cli.parsers.tune", "hphjax.cli.parsers.render",
-           "hphjax.cli.parsers.mission", "hphjax.cli.parsers.trim", "hphjax.cli.bench",
+           "hphjax.cli.parsers.mission", "hphjax.cli.parsers.trim", "hphjax.cli.parsers.bench",
            "hphjax.cli.parsers.export")
 PARSERS = tuple(m for m in PARSERS if importlib.util.find_spec(m) is not None)
 """The modules of the commands' parsers, in the order of ``hphjax --help``: each has

@@ -15,10 +15,19 @@ core) and shards the batch over them.
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
-from hphjax.cli import add_vehicle_args, load_vehicle, progress, setup_jax
-from hphjax.cli.sweep import _host_devices  # one home: the sweep's --host-devices
+import jax
+
+from hphjax import sweep
+from hphjax.cli.compute import setup_jax
+from hphjax.cli.options import load_vehicle, progress
+from hphjax.cli.sweep import _host_devices, make_grid  # the sweep's --host-devices and --grid
+from hphjax.io.results import check_out_dir, dumps
+from hphjax.sweep.store import _gib, available_memory
+from hphjax.vehicle import config
 from hphjax.vehicle.errors import ConfigError
+from hphjax_bench import SUITES, plots, suite
 
 MAX_HOST_DEVICES = 1024
 
@@ -34,8 +43,6 @@ def vehicle_bytes(v, steps: int) -> int:
 def check_batch_memory(args, v, devices) -> None:
     """One-line `ConfigError` for a batch flag whose rollout cannot fit in the memory of
     ``devices`` (host memory on CPU, the devices' own on GPU), before anything is built."""
-    from hphjax.sweep.store import _gib, available_memory
-
     if devices[0].platform == "cpu":
         mem = available_memory()
     else:
@@ -68,8 +75,6 @@ def check_bench_args(args) -> list[str]:
     if args.host_devices is not None and not 1 <= args.host_devices <= MAX_HOST_DEVICES:
         raise ConfigError(f"--host-devices={args.host_devices} is invalid: allowed "
                           f"1..{MAX_HOST_DEVICES}")
-    from hphjax_bench import SUITES
-
     suites = [s.strip() for s in args.suite.split(",") if s.strip()]
     bad = [s for s in suites if s not in SUITES]
     if bad or not suites:
@@ -101,25 +106,15 @@ def cmd_bench(args) -> dict:
         raise ConfigError("--float32 with the Floquet map or the grad suite: the orbit "
                           "solver needs float64 (drop --float32 or those suites)")
     if args.map_grid:
-        from hphjax.cli.sweep import make_grid
-
         make_grid(args.map_grid)  # the text, one line
     mv = None
     if args.map_set:
-        from hphjax.vehicle import config
-
         mv = config.vehicle_from_dict(config.apply_overrides(config.to_dict(v), args.map_set))
     _host_devices(args.host_devices if args.sharded else 1)
     setup_jax(not args.float32)
-    import jax
-
-    from hphjax import sweep
-    from hphjax_bench import plots, suite
     devs = jax.local_devices() if args.sharded else jax.local_devices()[:1]
     check_batch_memory(args, v, devs)
     if args.out:
-        from hphjax.io.results import check_out_dir
-
         check_out_dir(args.out)  # before any compute, after the checks
     analysis = sweep.Analysis(thumb_samples=0, floquet=args.map_floquet,
                               floquet_newton=args.floquet_newton,
@@ -144,89 +139,9 @@ def cmd_bench(args) -> dict:
     res = {**res, "device": info["device"], "device_info": info,
            "device_count": info["device_count"]}
     if args.out:
-        from pathlib import Path
-
-        from hphjax.io.results import dumps
-
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         files = [str(p) for p in plots.plot_suite({**res, "device": info}, out)]
         res["files"] = [str(out / "bench.json"), *files]
         (out / "bench.json").write_text(dumps(res, indent=1))
     return res
-
-
-def register(sub) -> None:
-    s = sub.add_parser("bench", help="benchmark suite: rollout throughput, C peers, map "
-                                     "stages, gradient cost, scaling (JSON + figures)")
-    add_vehicle_args(s)
-    s.add_argument("--suite", default="rollout",
-                   help="comma-separated: rollout,peers,map,grad,scaling,profile (default "
-                        "rollout)")
-    s.add_argument("--batch", type=int, nargs="+", default=[1, 64, 256],
-                   help="rollout batch sizes (vehicles), e.g. 1 64 256 ... 65536")
-    s.add_argument("--steps", type=int, default=2000, help="steps per rollout")
-    s.add_argument("--repeat", type=int, default=2, help="timed calls (best of)")
-    s.add_argument("--sharded", action="store_true", help="shard the batch over all devices")
-    s.add_argument("--host-devices", type=int, default=None,
-                   help="CPU with --sharded: XLA host devices (default: one per core)")
-    s.add_argument("--out", default=None, help="folder for bench.json and the figures")
-    g = s.add_argument_group("peers")
-    g.add_argument("--peer-batch", type=int, default=64,
-                   help="vehicles of the MJX and lockstep-C runs (default 64)")
-    g.add_argument("--naive-steps", type=int, default=None,
-                   help="steps of the naive C loop (default --steps)")
-    g.add_argument("--check-steps", type=int, default=200,
-                   help="steps of the C-vs-MJX trajectory check (0: none)")
-    g = s.add_argument_group("map and gradient")
-    g.add_argument("--map-grid", action="append", metavar="NAME=LO:HI:N",
-                   help="map axes as hphjax sweep --grid (default dihedral_deg=-5:5:4)")
-    g.add_argument("--map-set", action="append", default=[], metavar="PATH=VALUE",
-                   help="overrides for the map/grad vehicle only, e.g. ground.enabled=false")
-    g.add_argument("--map-batch", type=int, default=None, help="map cells per device step")
-    g.add_argument("--map-floquet", action="store_true",
-                   help="the map with the exact multipliers (orbit + monodromy stages)")
-    g.add_argument("--id-forms", default=None,
-                   help="identification batching: map (lax.map), vmap or map,vmap "
-                        "(default: the sweep's, map on CPU, vmap on GPU)")
-    g.add_argument("--no-end-to-end", action="store_true",
-                   help="map: skip the sweep's own evaluate of the same cells (the stage "
-                        "split only)")
-    g.add_argument("--floquet-newton", type=int, default=8, help="Newton iterations")
-    g.add_argument("--floquet-steps", type=int, default=None,
-                   help="steps per period (default: the rotor period)")
-    g.add_argument("--grad-cells", type=int, default=2, help="cells of the gradient suite")
-    g.add_argument("--grad-params", default="dihedral_deg",
-                   help="design parameters of the gradient (hphjax.vehicle.params names)")
-    g = s.add_argument_group("scaling")
-    g.add_argument("--elements", default="", help="elements per blade, e.g. 5,10,20")
-    g.add_argument("--scale-steps", default="", help="steps, e.g. 500,1000,2000")
-    g.add_argument("--scale-devices", default="", help="device counts, e.g. 1,2")
-    g.add_argument("--scale-batch", type=int, default=64,
-                   help="batch of the elements / steps / devices curves")
-    g = s.add_argument_group("profile")
-    g.add_argument("--profile-batch", type=int, default=32,
-                   help="vehicles of the op profile of the step (one device, --steps up to "
-                        "400)")
-    s.set_defaults(func=cmd_bench, flag_check=check_bench_args, flag_rules=BENCH_RULES)
-
-
-def _suite(*names: str):
-    return lambda a: any(n in [x.strip() for x in str(a.suite).split(",")] for n in names)
-
-
-BENCH_RULES = (
-    (("host_devices",), lambda a: a.sharded, "with --sharded"),
-    (("peer_batch", "naive_steps", "check_steps"), _suite("peers"), "with --suite peers"),
-    (("map_grid", "map_batch", "map_floquet", "id_forms", "no_end_to_end"), _suite("map"),
-     "with --suite map"),
-    (("map_set",), _suite("map", "grad"), "with --suite map or grad"),
-    (("floquet_newton", "floquet_steps"),
-     lambda a: _suite("grad")(a) or (_suite("map")(a) and a.map_floquet),
-     "with --suite grad, or map with --map-floquet"),
-    (("grad_cells", "grad_params"), _suite("grad"), "with --suite grad"),
-    (("elements", "scale_steps", "scale_devices", "scale_batch"), _suite("scaling"),
-     "with --suite scaling"),
-    (("profile_batch",), _suite("profile"), "with --suite profile"),
-)
-"""Each suite's own flags (`hphjax.cli.check_flags_act`)."""
