@@ -193,7 +193,7 @@ def fd_floquet_md(res: dict) -> str:
 def fd_sysid(args) -> dict:
     jax = _setup_jax()
 
-    from hphjax.analysis import sysid
+    from hphjax.analysis import identification, sysid
     from hphjax.model import rollout
     from hphjax.optimize import gradients as G
     from hphjax.vehicle import config
@@ -211,9 +211,9 @@ def fd_sysid(args) -> dict:
         base = sim.default_design()
         th = G.get_values(base, params)
         tr = jax.jit(sim.rollout)(base)
-        u, y = G.io_data(tr)
         win = G.sysid_window(sim, sim.n_steps, sim.sample_every, spin)
-        ins, outs = G.active_channels(u, y, win)
+        u, y = identification.thesis_io(tr)
+        ins, outs = identification.active_channels(*identification.thesis_io(tr, win))
         for chan, kw in (("thesis", {}), ("active", {"inputs": ins, "outputs": outs})):
             f = G.sysid_fn(sim, params, spinup_s=spin, **kw)
             val = jax.jit(lambda t, f=f, b=base: f(t, b))
@@ -245,7 +245,7 @@ def fd_sysid(args) -> dict:
             key = f"{case}/{chan}"
             result["cases"][key] = {
                 "inputs": list(ins) if kw else list(range(u.shape[1])),
-                "outputs": [G.Y_NAMES[j] for j in (outs if kw else range(9))],
+                "outputs": [identification.OUTPUT_NAMES[j] for j in (outs if kw else range(9))],
                 "abs_z": np.asarray(out["abs_z"]).tolist(),
                 "singular_values": sv[:6].tolist(), "s4_over_s3": float(sv[3] / sv[2]),
                 "s3_over_s1": float(sv[2] / sv[0]),
@@ -284,6 +284,7 @@ def scan(args) -> dict:
     jax = _setup_jax()
     import jax.numpy as jnp
 
+    from hphjax.analysis import identification
     from hphjax.model import rollout
     from hphjax.optimize import gradients as G
     from hphjax.vehicle import config
@@ -297,10 +298,9 @@ def scan(args) -> dict:
         base = sim.default_design()
         params = G.parse_params("dihedral_deg", v)
         tr = jax.jit(sim.rollout)(base)
-        u, y = G.io_data(tr)
         spin = 2.0 if args.smoke else 5.0
         win = G.sysid_window(sim, sim.n_steps, sim.sample_every, spin)
-        ins, outs = G.active_channels(u, y, win)
+        ins, outs = identification.active_channels(*identification.thesis_io(tr, win))
         f = G.sysid_fn(sim, params, spinup_s=spin, inputs=ins, outputs=outs)
         vj = jax.jit(lambda t, f=f, b=base: G.value_and_jacfwd(lambda s: f(s, b), t))
         rows = {}

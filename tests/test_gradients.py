@@ -19,7 +19,7 @@ import pytest
 from shapes import TINY, cli_sets
 
 from hphjax import cli
-from hphjax.analysis import linearize
+from hphjax.analysis import identification, linearize
 from hphjax.model import rollout
 from hphjax.optimize import gradients as G
 from hphjax.vehicle import config
@@ -208,9 +208,8 @@ def sy(tiny):
     params = G.parse_params("pitch_scale,carrier_z_m", sim.vehicle)
     kw = dict(spinup_s=0.5, block_rows=4)
     tr = tiny.jitted("sim.rollout(d)", lambda: sim.rollout)(base)
-    u, y = G.io_data(tr)
-    ins, outs = G.active_channels(u, y, G.sysid_window(sim, sim.n_steps, sim.sample_every,
-                                                       0.5))
+    win = G.sysid_window(sim, sim.n_steps, sim.sample_every, 0.5)
+    ins, outs = identification.active_channels(*identification.thesis_io(tr, win))
     kw.update(inputs=ins, outputs=outs)
     f = G.sysid_fn(sim, params, **kw)
     one = jax.jit(lambda t, b: G.value_and_jacfwd(lambda s: f(s, b), t))
@@ -222,7 +221,7 @@ def sy(tiny):
 def test_active_channels_drop_roundoff_and_duplicates(sy):
     # roll 5 deg about x: the y-z plane motion is excited, x/pitch/yaw are round-off;
     # the torques come in equal pairs
-    assert [G.Y_NAMES[j] for j in sy["outs"]] == ["v", "w", "y", "z", "p"]
+    assert [identification.OUTPUT_NAMES[j] for j in sy["outs"]] == ["v", "w", "y", "z", "p"]
     assert len(sy["ins"]) == 2
 
 

@@ -468,11 +468,59 @@ def test_pairs_remove_the_quadratic_mode_of_an_unstable_gamera():
     _check_pairs(exact, s_odd, s_ref, odd, even, raw.periods, T)
 
 
-def test_thesis_identify_of_a_symmetric_flight_fits_the_moving_channels_only():
-    """A known 2-state system driven through 4 bit-identical inputs (a symmetric vehicle with
-    no upset: every rotor's torque the same) into the heave channels (w, z), with every other
-    output channel at round-off (1e-17): `identification.identify` returns its eigenvalues,
-    B shared equally among the identical inputs (B u unchanged) and zero rows of C for the
+def test_thesis_io_is_the_channel_matrices_of_a_hand_built_reference():
+    """`thesis_io` against numpy: u = torque, y = [vel, pos, rates] over the window and the
+    static subsets, round-off channels (std <= NOISE_FLOOR) zeroed; the same under jit and
+    vmap, and differentiable (a zeroed channel has zero derivative, the others one)."""
+    rng = np.random.default_rng(0)
+    S = 50
+    tr = {"torque": rng.normal(size=(S, 4)), "vel": rng.normal(size=(S, 3)),
+          "pos": rng.normal(size=(S, 3)), "rates": rng.normal(size=(S, 3))}
+    tr["pos"][:, 0] = 3.0 + 1e-16 * rng.normal(size=S)  # constant + round-off: floored
+    tr["rates"][:, 2] = 1e-17 * rng.normal(size=S)
+    y_ref = np.concatenate([tr["vel"], tr["pos"], tr["rates"]], axis=1)[10:40]
+    y_ref[:, [3, 8]] = 0.0
+    u, y = identification.thesis_io(tr, (10, 40))
+    np.testing.assert_array_equal(np.asarray(u), tr["torque"][10:40])
+    np.testing.assert_array_equal(np.asarray(y), y_ref)
+    u2, y2 = identification.thesis_io(tr, slice(10, 40), inputs=[1, 3], outputs=[2, 3, 8])
+    np.testing.assert_array_equal(np.asarray(u2), tr["torque"][10:40, [1, 3]])
+    np.testing.assert_array_equal(np.asarray(y2), y_ref[:, [2, 3, 8]])
+    jt = {k: jnp.asarray(v) for k, v in tr.items()}
+    yj = jax.jit(lambda t: identification.thesis_io(t, (10, 40))[1])(jt)
+    np.testing.assert_array_equal(np.asarray(yj), y_ref)
+    yv = jax.vmap(lambda t: identification.thesis_io(t, (10, 40))[1])(
+        jax.tree.map(lambda a: jnp.stack([a, a]), jt))
+    np.testing.assert_array_equal(np.asarray(yv[1]), y_ref)
+    g = jax.grad(lambda t: jnp.sum(identification.thesis_io(t, (10, 40))[1]))(jt)
+    np.testing.assert_array_equal(np.asarray(g["pos"])[10:40], [[0.0, 1.0, 1.0]] * 30)
+    np.testing.assert_array_equal(np.asarray(g["rates"])[10:40], [[1.0, 1.0, 0.0]] * 30)
+    assert np.all(np.asarray(g["vel"])[:10] == 0.0)  # outside the window
+
+
+def test_active_channels_keep_one_of_each_duplicate_and_the_moving_outputs():
+    """Inputs [a, a, b, a (1 + 1e-12 noise), a + b, constant]: Gram-Schmidt keeps a and b
+    only (a duplicate, a near duplicate, a combination and a constant dropped); outputs at
+    round-off are dropped."""
+    rng = np.random.default_rng(1)
+    S = 200
+    a, b = rng.normal(size=S), rng.normal(size=S)
+    u = np.column_stack([a, a, b, a * (1 + 1e-12 * rng.normal(size=S)), a + b,
+                         np.full(S, 2.0)])
+    y = np.column_stack([rng.normal(size=S), 1e-15 * rng.normal(size=S), 4.0 + 0 * a,
+                         1e-3 * rng.normal(size=S)])
+    assert identification.active_channels(u, y) == ((0, 2), (0, 3))
+    with pytest.raises(ValueError, match="no excited"):
+        identification.active_channels(u, 1e-15 * y)
+
+
+@pytest.mark.parametrize("rel", [0.0, 1e-13])
+def test_thesis_identify_of_a_symmetric_flight_fits_the_moving_channels_only(rel):
+    """A known 2-state system driven through 4 identical inputs (``rel`` = 0: to the last
+    bit, a symmetric vehicle with no upset; 1e-13: equal to round-off, as the torques of a
+    vmapped and a plain rollout) into the heave channels (w, z), with every other output
+    channel at round-off (1e-17): `identification.identify` returns its eigenvalues, B
+    shared equally among the identical inputs (B u unchanged) and zero rows of C for the
     round-off channels, where fitting every channel at unit variance gave a NaN model."""
     rng = np.random.default_rng(3)
     A0 = np.array([[0.95, 0.1], [-0.1, 0.95]])  # z = 0.95 +- 0.1 i
@@ -485,7 +533,7 @@ def test_thesis_identify_of_a_symmetric_flight_fits_the_moving_channels_only():
         x = A0 @ x + B0[:, 0] * u[k]
     ys = np.array(ys)
     tiny = 1e-17 * rng.normal(size=(S, 9))
-    tr = {"torque": np.repeat(u[:, None], 4, axis=1),
+    tr = {"torque": np.repeat(u[:, None], 4, axis=1) * (1 + rel * rng.normal(size=(S, 4))),
           "vel": np.column_stack([tiny[:, 0], tiny[:, 1], ys[:, 0]]),
           "pos": np.column_stack([tiny[:, 3], tiny[:, 4], ys[:, 1]]),
           "rates": tiny[:, 6:9]}
@@ -495,6 +543,8 @@ def test_thesis_identify_of_a_symmetric_flight_fits_the_moving_channels_only():
     B = np.asarray(ss.B)
     assert B.shape == (2, 4) and np.all(np.isfinite(B))
     np.testing.assert_allclose(B, np.repeat(B[:, :1], 4, axis=1), rtol=0, atol=0)
+    np.testing.assert_allclose(B.sum(axis=1), np.linalg.solve(  # the one-input model's B
+        np.asarray(ss.C)[[2, 5]], C0) @ B0[:, 0], rtol=1e-6)
     C = np.asarray(ss.C)
     moving = [2, 5]  # w, z
     assert np.abs(np.delete(C, moving, axis=0)).max() == 0.0

@@ -19,23 +19,81 @@ from hphjax.analysis import linalg, sysid, sysid_metrics
 from hphjax.vehicle.checks import ensure
 
 OUTPUT_NAMES = ["u", "v", "w", "x", "y", "z", "p", "q", "r"]
+"""Output channels of the thesis identification: carrier velocity (world), position, body
+rates (m/s, m, rad/s)."""
 
-# An output channel whose every sample in the window is below this (m, m/s, rad/s) is
-# round-off, not motion: the lateral channels of an exactly symmetric flight (no upset) sit
-# at 1e-17..1e-16, float64 round-off of a ~10 m vehicle. `identify` sets such a channel to
-# zero, so that N4SID treats it as constant (scale 1, its rows of C and D zero) instead of
-# scaling round-off up to unit variance and fitting it (which gave a NaN A or an arbitrary
-# finite one depending on the last bits of the force code).
-ROUNDOFF_FLOOR = 1e-12
+# A channel whose standard deviation over the window is at most this (SI: m/s, m, rad/s,
+# N m) is round-off, not motion: the lateral channels of an exactly symmetric flight sit at
+# 1e-17..1e-15, float64 round-off of a ~10 m vehicle; a moving channel of a flight is many
+# orders of magnitude above. N4SID scales every channel to unit variance, so fitting such a
+# channel fits round-off (a NaN A, or a finite one that depends on the last bits of the
+# flight: the sweep's vmapped rollout and a plain one gave radii 1.3e-2 apart).
+NOISE_FLOOR = 1e-9
+# An input whose scaled, mean-free column adds less than this (relative) to the span of the
+# inputs already kept is a duplicate: the torques of symmetric rotors are identical or equal
+# to round-off, and N4SID's LQ factor of duplicated inputs is singular (NaN) or, for near
+# duplicates, a function of round-off.
+DUPLICATE_RTOL = 1e-6
 
 
-def thesis_io(tr):
-    """(u (S, nr), y (S, 9)) from a `Trajectory` or its numpy dict (traced or not)."""
+def thesis_io(tr, window: slice | tuple[int, int] | None = None, inputs=None, outputs=None,
+              noise_floor: float = NOISE_FLOOR) -> tuple[jax.Array, jax.Array]:
+    """The thesis's identification data (sec. 3.3): (u (S, m), y (S, l)) of a trajectory.
+
+    u = the drive torque of each rotor, y = [carrier velocity, position, body rates]
+    (`OUTPUT_NAMES`), over ``window`` (sample indices: a slice or (start, stop); default
+    all), restricted to the static index lists ``inputs`` / ``outputs`` (default all).
+    Output channels whose standard deviation over the window is at most ``noise_floor``
+    (`NOISE_FLOOR`: round-off) are set to zero, so that N4SID treats them as constant (scale
+    1, their rows of C and D zero) instead of scaling round-off to unit variance.
+
+    ``tr``: a `Trajectory` or a dict of its arrays (``torque``, ``vel``, ``pos``,
+    ``rates``). Pure: jit, vmap and derivatives (the floor is a selection; a zeroed channel
+    has zero derivative, the others pass through unchanged).
+    """
     def get(k):
         return tr[k] if isinstance(tr, dict) else getattr(tr, k)
+    u = jnp.asarray(get("torque"))
     y = jnp.concatenate([jnp.asarray(get("vel")), jnp.asarray(get("pos")),
                          jnp.asarray(get("rates"))], axis=-1)
-    return jnp.asarray(get("torque")), y
+    if window is not None:
+        sl = window if isinstance(window, slice) else slice(int(window[0]), int(window[1]))
+        u, y = u[..., sl, :], y[..., sl, :]
+    if inputs is not None:
+        u = u[..., np.asarray(inputs)]
+    if outputs is not None:
+        y = y[..., np.asarray(outputs)]
+    moving = jnp.std(y, axis=-2, keepdims=True) > noise_floor
+    return u, jnp.where(moving, y, 0.0)
+
+
+def active_channels(u, y, noise_floor: float = NOISE_FLOOR, dup_rtol: float = DUPLICATE_RTOL
+                    ) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """(input indices, output indices) that carry signal, from concrete (S, m), (S, l) data
+    (eager; e.g. `thesis_io`'s window).
+
+    Outputs: standard deviation above ``noise_floor``. Inputs: standard deviation above
+    ``noise_floor`` and linearly independent of the inputs kept before them (greedy
+    Gram-Schmidt on the mean-free, unit-norm columns: a column whose residual norm is at
+    most ``dup_rtol`` is dropped; identical torques of symmetric rotors, and torques equal
+    to round-off).
+    """
+    u = np.asarray(u, dtype=float)
+    y = np.asarray(y, dtype=float)
+    u = u - u.mean(0)
+    y = y - y.mean(0)
+    outs = tuple(int(j) for j in np.flatnonzero(y.std(0) > noise_floor))
+    keep, basis = [], []
+    for j in np.flatnonzero(u.std(0) > noise_floor):
+        c = u[:, j] / np.linalg.norm(u[:, j])
+        for b in basis:
+            c = c - (b @ c) * b
+        if np.linalg.norm(c) > dup_rtol:
+            keep.append(int(j))
+            basis.append(c / np.linalg.norm(c))
+    if not keep or not outs:
+        raise ValueError("no excited input or output channel in the identification window")
+    return tuple(keep), outs
 
 
 def window_slice(n_samples: int, dt_sample: float, t_start: float,
@@ -50,36 +108,33 @@ def window_slice(n_samples: int, dt_sample: float, t_start: float,
 
 def identify(tr, dt_sample: float, order: int | None = 3, t_start: float = 5.0,
              t_stop: float | None = None, inputs=None, **kw) -> sysid.StateSpace:
-    """N4SID model of the thesis's u -> y data of one trajectory (float64 recommended).
+    """N4SID model of the thesis's u -> y data (`thesis_io`) of one trajectory (float64).
 
     ``inputs``: the rotor indices (static) whose drive torque is an input; default all.
-    Undriven rotors (a free bearing: the Da Vinci III main rotor) must be left out, their
-    torque is identically zero. Output channels below `ROUNDOFF_FLOOR` throughout the window
-    are set to zero (round-off, not motion). Inputs identical to the last bit (a symmetric
-    vehicle with no upset: every rotor's torque the same) are not separately identifiable:
-    the model is identified from one of each group and its B, D columns shared equally among
-    the group (the minimum-norm split: B u is the same). Eager (the grouping reads the data).
+    Output channels at round-off (`NOISE_FLOOR`) are zeroed by `thesis_io` (their rows of
+    C, D zero). The model is identified from the inputs `active_channels` keeps; each input
+    it drops shares the B, D columns of the kept input it duplicates (largest |correlation|)
+    equally with that input's other duplicates (the minimum-norm split: B u is the same for
+    identical inputs); an input that duplicates none of them singly (constant, or a
+    combination of several) gets zero columns. Eager (the selection reads the data).
     """
-    u, y = thesis_io(tr)
-    if inputs is not None:
-        u = u[:, np.asarray(inputs)]
-    sl = window_slice(u.shape[0], dt_sample, t_start, t_stop)
-    u, y = u[sl], y[sl]
-    y = jnp.where(jnp.max(jnp.abs(y), axis=0) < ROUNDOFF_FLOOR, 0.0, y)
-    un = np.asarray(u)
-    first = np.array([next(k for k in range(j + 1) if np.array_equal(un[:, k], un[:, j]))
-                      for j in range(un.shape[1])])  # each input's first identical column
-    keep = np.unique(first)
-    u = u[:, keep]
+    n = len(tr["torque"] if isinstance(tr, dict) else tr.torque)
+    u, y = thesis_io(tr, window_slice(n, dt_sample, t_start, t_stop), inputs)
+    keep = np.asarray(active_channels(u, y)[0])
+    un = np.asarray(u, dtype=float)
+    un = un - un.mean(0)
+    norm = np.linalg.norm(un, axis=0)
+    cos = (un.T @ un[:, keep]) / np.maximum(np.outer(norm, norm[keep]), 1e-300)  # (m, kept)
+    col = np.argmax(np.abs(cos), axis=1)
+    dup = np.abs(cos[np.arange(len(col)), col]) >= 1.0 - DUPLICATE_RTOL
     if order is None and "max_order" not in kw and "block_rows" not in kw:
         # the largest order search (<= DEFAULT_MAX_ORDER) whose block rows fit the record
-        T, m, l = u.shape[0], u.shape[1], y.shape[1]
+        T, m, l = u.shape[0], len(keep), y.shape[1]
         i_max = (T + 1) // (2 * (m + l) + 2)
         kw["max_order"] = max(1, min(sysid.DEFAULT_MAX_ORDER, i_max // 2))
-    ss = sysid.n4sid(u, y, order=order, dt=dt_sample, **kw)
-    if len(keep) < len(first):  # share each kept column among its identical inputs
-        col = np.searchsorted(keep, first)
-        share = 1.0 / np.bincount(col)[col]
+    ss = sysid.n4sid(u[:, keep], y, order=order, dt=dt_sample, **kw)
+    if len(keep) < u.shape[1]:  # each kept column shared among the inputs it duplicates
+        share = np.where(dup, 1.0 / np.maximum(np.bincount(col, weights=dup)[col], 1), 0.0)
         ss = dataclasses.replace(ss, B=ss.B[:, col] * share, D=ss.D[:, col] * share)
     return ss
 

@@ -43,8 +43,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from hphjax.analysis import identification, stability
 from hphjax.analysis import orbit as orbit_lib
-from hphjax.analysis import stability
 from hphjax.analysis import sysid as sysid_lib
 from hphjax.model.design import Design
 from hphjax.model.rollout import Simulator
@@ -53,8 +53,6 @@ from hphjax.vehicle.errors import ConfigError
 
 __all__ = [
     "PARAMS",
-    "Y_NAMES",
-    "active_channels",
     "Param",
     "central_fd",
     "compiled_memory",
@@ -64,8 +62,6 @@ __all__ = [
     "floquet_outputs",
     "floquet_grad_fn",
     "get_values",
-    "identify",
-    "io_data",
     "parse_params",
     "sensitivity",
     "sensitivity_markdown",
@@ -114,69 +110,13 @@ def _weight(sim: Simulator, design: Design) -> jax.Array:
 # --------------------------------------------------------------------------- sysid path
 
 
-Y_NAMES = ("u", "v", "w", "x", "y", "z", "p", "q", "r")
-"""Output channels of the identification: carrier velocity (world), position, body rates."""
-
-# a channel whose standard deviation is below this (SI: m/s, m, rad/s, N m) carries only
-# round-off (e.g. the lateral channels of the symmetric baseline, ~1e-15)
-NOISE_FLOOR = 1e-9
-# an input channel whose scaled column adds less than this (relative) to the span of the
-# channels already kept is a duplicate (identical torques of symmetric rotors)
-DUPLICATE_RTOL = 1e-6
-
-
-def identify(u: jax.Array, y: jax.Array, order: int = 3, window: tuple[int, int] | None = None,
-             block_rows: int | None = None, dt: float = 1.0) -> sysid_lib.StateSpace:
-    """N4SID of the thesis pipeline (detrended, scaled); static order and window."""
-    return sysid_lib.n4sid(u, y, order, block_rows=block_rows, dt=dt, window=window)
-
-
-def io_data(tr) -> tuple[jax.Array, jax.Array]:
-    """Thesis identification data of a trajectory: u = drive torques (S, nr), y (S, 9)."""
-    return tr.torque, jnp.concatenate([tr.vel, tr.pos, tr.rates], axis=1)
-
-
-def active_channels(u, y, window: tuple[int, int] | None = None,
-                    noise_floor: float = NOISE_FLOOR, dup_rtol: float = DUPLICATE_RTOL
-                    ) -> tuple[tuple[int, ...], tuple[int, ...]]:
-    """(input indices, output indices) that carry signal, from concrete data (eager).
-
-    The thesis identifies from all 4 torques and all 9 outputs. On a symmetric vehicle
-    (the Gamera baseline) the lateral outputs are round-off (std ~1e-15) and the torques
-    are identical; ``n4sid(scale=True)`` scales round-off to unit variance and the
-    duplicates make the LQ factor singular, so the identified model (and its gradient) is
-    a function of round-off. This picks the outputs above ``noise_floor`` and a linearly
-    independent subset of the inputs (greedy Gram-Schmidt on the scaled columns).
-    """
-    u = np.asarray(u, dtype=float)
-    y = np.asarray(y, dtype=float)
-    if window is not None:
-        u, y = u[window[0]:window[1]], y[window[0]:window[1]]
-    u = u - u.mean(0)
-    y = y - y.mean(0)
-    outs = tuple(int(j) for j in np.flatnonzero(y.std(0) > noise_floor))
-    keep, basis = [], []
-    for j in np.flatnonzero(u.std(0) > noise_floor):
-        c = u[:, j] / np.linalg.norm(u[:, j])
-        for b in basis:
-            c = c - (b @ c) * b
-        if np.linalg.norm(c) > dup_rtol:
-            keep.append(int(j))
-            basis.append(c / np.linalg.norm(c))
-    if not keep or not outs:
-        raise ValueError("no excited input or output channel in the identification window")
-    return tuple(keep), outs
-
-
 def sysid_window(sim: Simulator, n_steps: int, sample_every: int, spinup_s: float
                  ) -> tuple[int, int]:
-    """(start, stop) sample indices: everything after ``spinup_s`` (static)."""
-    S = n_steps // sample_every + 1
-    start = int(round(spinup_s / (sample_every * sim.dt)))
-    if not 0 <= start < S - 1:
-        raise ValueError(f"spin-up {spinup_s} s leaves no samples in a "
-                         f"{n_steps * sim.dt:.4g} s record")
-    return start, S
+    """(start, stop) sample indices: everything after ``spinup_s`` (static;
+    `hphjax.analysis.identification.window_slice`)."""
+    sl = identification.window_slice(n_steps // sample_every + 1, sample_every * sim.dt,
+                                     spinup_s)
+    return sl.start, sl.stop
 
 
 def sysid_metrics(sim: Simulator, design: Design, n_steps: int | None = None,
@@ -188,19 +128,16 @@ def sysid_metrics(sim: Simulator, design: Design, n_steps: int | None = None,
 
     Simulate ``n_steps`` from the design's initial state, identify an order-``order`` model
     from the samples after ``spinup_s``; thrust, power and hover height are means over
-    the last ``tail_s`` seconds. ``inputs`` / ``outputs``: static channel subsets (default
-    all, as the thesis; see `active_channels`).
+    the last ``tail_s`` seconds. The data are `hphjax.analysis.identification.thesis_io`'s
+    (round-off output channels zeroed); ``inputs`` / ``outputs``: static channel subsets
+    (default all, as the thesis; see `hphjax.analysis.identification.active_channels`).
     """
     n_steps = sim.n_steps if n_steps is None else n_steps
     every = sim.sample_every if sample_every is None else sample_every
     tr = sim.rollout(design, n_steps=n_steps, sample_every=every, checkpoint=checkpoint)
-    u, y = io_data(tr)
-    if inputs is not None:
-        u = u[:, np.asarray(inputs)]
-    if outputs is not None:
-        y = y[:, np.asarray(outputs)]
     win = sysid_window(sim, n_steps, every, spinup_s)
-    ss = identify(u, y, order, win, block_rows, every * sim.dt)
+    u, y = identification.thesis_io(tr, win, inputs, outputs)
+    ss = sysid_lib.n4sid(u, y, order, block_rows=block_rows, dt=every * sim.dt)
     out = _radius_outputs(jnp.linalg.eigvals(ss.A), temperature)
     n_tail = max(1, int(round(tail_s / (every * sim.dt))))
     out.update(thrust=jnp.mean(jnp.sum(tr.thrust[-n_tail:], axis=1)),
@@ -349,7 +286,8 @@ def sensitivity(sim: Simulator, base: Design, params: Sequence[Param], path: str
 
     Floquet path: one `floquet_grad_fn` evaluation (implicit-function gradients); its
     thrust is the period mean at the hover orbit (= the weight: an equilibrium). sysid
-    path: forward-mode Jacobian of `sysid_metrics` with the channels of `active_channels`
+    path: forward-mode Jacobian of `sysid_metrics` with the channels of
+    `hphjax.analysis.identification.active_channels`
     unless ``sysid_kw`` names them. Returns a JSON-able dict: ``rows`` (one per output
     with value, derivative and elasticity per parameter), ``E`` (n_out, P), labels.
     """
@@ -369,15 +307,15 @@ def sensitivity(sim: Simulator, base: Design, params: Sequence[Param], path: str
             n_steps = kw.get("n_steps") or sim.n_steps
             every = kw.get("sample_every") or sim.sample_every
             tr = jax.jit(lambda d: sim.rollout(d, n_steps=n_steps, sample_every=every))(base)
-            u, y = io_data(tr)
             win = sysid_window(sim, n_steps, every, kw.get("spinup_s", 5.0))
-            kw["inputs"], kw["outputs"] = active_channels(u, y, win)
+            kw["inputs"], kw["outputs"] = identification.active_channels(
+                *identification.thesis_io(tr, win))
         g = sysid_fn(sim, params, temperature=temperature, **kw)
         out, jac = jax.jit(lambda th: value_and_jacfwd(lambda t: g(t, base), th))(theta)
         starts = cluster_starts(np.asarray(out["abs_z"]))[:n_modes]
         labels = [f"z{i + 1}" for i in range(len(starts))]
         extra = {"inputs": list(kw["inputs"]),
-                 "outputs": [Y_NAMES[j] for j in kw["outputs"]]}
+                 "outputs": [identification.OUTPUT_NAMES[j] for j in kw["outputs"]]}
     else:
         raise ValueError(f"path {path!r}: allowed floquet, sysid")
     th = np.asarray(theta, dtype=float)

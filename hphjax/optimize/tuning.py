@@ -36,6 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from hphjax.analysis import identification
 from hphjax.analysis import orbit as orbit_lib
 from hphjax.model.design import Design
 from hphjax.model.rollout import Simulator
@@ -296,9 +297,9 @@ def _evaluator(sim, base, params, path, temperature, settle_periods, newton_iter
         n_steps = kw.get("n_steps") or sim.n_steps
         every = kw.get("sample_every") or sim.sample_every
         tr = jax.jit(lambda d: sim.rollout(d, n_steps=n_steps, sample_every=every))(base)
-        u, y = G.io_data(tr)
         win = G.sysid_window(sim, n_steps, every, kw.get("spinup_s", 5.0))
-        kw["inputs"], kw["outputs"] = G.active_channels(u, y, win)
+        kw["inputs"], kw["outputs"] = identification.active_channels(
+            *identification.thesis_io(tr, win))
     f = G.sysid_fn(sim, params, temperature=temperature, **kw)
     vj = jax.jit(lambda th: G.value_and_jacfwd(lambda t: f(t, base), th))
     vf = jax.jit(lambda th: f(th, base))

@@ -68,7 +68,8 @@ class Evaluator:
 
     # ---- per-cell pure pieces
     def _reduce(self, tr, design):
-        """One cell's trajectory -> identification data, figures of merit, flags, thumbs."""
+        """One cell's trajectory -> figures of merit, flags, thumbs and the identification data
+        (`hphjax.analysis.identification.thesis_io` of the driven rotors over the window)."""
         a = self.analysis
         S = tr.time.shape[0]
         n = max(1, int(S * a.tail))
@@ -109,9 +110,7 @@ class Evaluator:
             ti = self.thumb_idx
             out.update(thumb_pos=jnp.where(finite, tr.pos[ti], jnp.nan),
                        thumb_euler=jnp.where(finite, tr.euler[ti], jnp.nan))
-        w = self.window
-        u = clean["torque"][w][:, self.input_rotors]
-        y = jnp.concatenate([vel, pos, clean["rates"]], axis=-1)[w]
+        u, y = identification.thesis_io(clean, self.window, self.input_rotors)
         return out, u, y
 
     def _identify(self, u, y, ok):
