@@ -218,3 +218,30 @@ def test_float32_is_refused_with_a_message(tiny):
     d32 = jax.tree.map(lambda a: a.astype(jnp.float32), tiny.design)
     with pytest.raises(errors.ConfigError, match="floquet needs float64"):
         hphjax.floquet(tiny.sim, d32)
+
+
+def test_period_rule_commensurate_and_the_one_step_limit(tiny):
+    """`orbit.commensurate` against integer ratios worked by hand; `period_steps` of the
+    TINY Gamera is 2 pi / (2 x 20 rpm) = 1.5 s = 75 steps of 20 ms; its override and its
+    period are checked against the one limit, `config.MAX_PERIOD_STEPS`, unless
+    ``max_steps`` is passed, and the errors name the argument and the allowed range."""
+    assert bool(orbit.commensurate(62.0, np.array([1.0, 62.0])))
+    assert bool(orbit.commensurate(5.0, np.array([5.0, 2.5, 5.0 / 3.004])))  # 3.004 ~ 3
+    assert not bool(orbit.commensurate(5.0, np.array([5.0, 2.0])))  # ratio 2.5
+    assert not bool(orbit.commensurate(jnp.asarray(5.0), jnp.asarray([5.0, 5.0 / 3.05])))
+    sim = tiny.sim
+    assert orbit.period_steps(sim) == 75
+    assert orbit.period_steps(sim, override=40) == 40
+    lim = config.MAX_PERIOD_STEPS
+    for bad in (0, lim + 1, 2.5):
+        with pytest.raises(errors.ConfigError, match=rf"^override={bad} is invalid: allowed an "
+                           rf"integer 1\.\.{lim} "):
+            orbit.period_steps(sim, override=bad)
+    assert orbit.period_steps(sim, override=lim + 1, max_steps=lim + 1) == lim + 1
+    with pytest.raises(errors.ConfigError, match=r"one period is 75 steps .*allowed "
+                       r"max_steps=50 \(an argument of period_steps"):
+        orbit.period_steps(sim, max_steps=50)
+    with pytest.raises(errors.ConfigError, match=rf"floquet_steps={lim + 1} is invalid: "
+                       rf"allowed None or an integer 1\.\.{lim}"):
+        sweep.check_analysis(sweep.Analysis(floquet=True, floquet_steps=lim + 1),
+                             sim.vehicle)

@@ -55,6 +55,7 @@ from hphjax.model import hover as trim_lib
 from hphjax.model.design import Design
 from hphjax.model.rollout import _layout, pack, unpack
 from hphjax.model.rotations import quat_exp, quat_log, quat_mul
+from hphjax.vehicle.config import MAX_PERIOD_STEPS
 from hphjax.vehicle.derived import rotor_rpm
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.units import rad_s_to_rpm, rpm_to_rad_s
@@ -113,18 +114,46 @@ def difference(sim, a: jax.Array, b: jax.Array) -> jax.Array:
 # --------------------------------------------------------------------------- period
 
 
-def period_steps(sim, design: Design | None = None, override: int | None = None) -> int:
+# Two rotor periods are commensurate when the longer is an integer multiple of the shorter
+# within this relative tolerance (one orbit of the common period then exists).
+COMMENSURATE_RTOL = 0.01
+
+
+def commensurate(period, rotor_periods):
+    """Whether ``period`` is an integer multiple of every rotor period (2 pi / (Nb Omega),
+    the same units) within `COMMENSURATE_RTOL` (the one rule; numpy or traced JAX arrays)."""
+    xp = jnp if isinstance(period, jax.Array) or isinstance(rotor_periods, jax.Array) else np
+    ratio = period / rotor_periods  # numpy stays numpy (concrete under a trace too)
+    return xp.all(xp.abs(ratio - xp.round(ratio)) <= COMMENSURATE_RTOL * ratio)
+
+
+def check_period_steps(steps, max_steps: int = MAX_PERIOD_STEPS, name: str = "steps") -> int:
+    """``steps`` as an int, or `ConfigError` naming ``name`` and the range 1..``max_steps``."""
+    try:
+        ok = int(steps) == steps and 1 <= int(steps) <= max_steps
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if not ok:
+        raise ConfigError(f"{name}={steps} is invalid: allowed an integer 1..{max_steps} "
+                          f"(steps per rotor period; max_steps={max_steps}, "
+                          "`hphjax.vehicle.config.MAX_PERIOD_STEPS` unless passed)")
+    return int(steps)
+
+
+def period_steps(sim, design: Design | None = None, override: int | None = None,
+                 max_steps: int = MAX_PERIOD_STEPS) -> int:
     """Steps of one common period of every rotor (the one rotor-period rule).
 
     Each rotor repeats after 2 pi / (Nb Omega) (its nominal speed command; concrete values).
-    The period is the longest of them, rounded to steps, provided every other one divides
-    it within 1 % (Da Vinci III: a main-rotor half revolution of 5 s holds 62 tip-propeller
-    periods); else `ConfigError`. ``design`` None: the vehicle's own design.
+    The period is the longest of them, rounded to steps, provided it is `commensurate` with
+    every other one (Da Vinci III: a main-rotor half revolution of 5 s holds 62
+    tip-propeller periods); else `ConfigError`. ``override``: the steps, given (checked
+    against 1..``max_steps``). ``max_steps``: the longest period accepted, default
+    `MAX_PERIOD_STEPS` (its docstring gives the reason). ``design`` None: the vehicle's own
+    design.
     """
     if override is not None:
-        if int(override) < 1:
-            raise ConfigError(f"period steps={override} is invalid: allowed >= 1")
-        return int(override)
+        return check_period_steps(override, max_steps, "override")
     v = sim.vehicle
     om = np.array([rpm_to_rad_s(rotor_rpm(v, i)) for i in range(v.n_rotors)])
     if design is not None:
@@ -138,13 +167,13 @@ def period_steps(sim, design: Design | None = None, override: int | None = None)
                           "Floquet period needs every rotor speed > 0")
     per = 2 * np.pi / (nb * om) / sim.dt
     longest = float(per.max())
-    ratio = longest / per
-    if np.any(np.abs(ratio - np.round(ratio)) > 0.01 * ratio):
+    if not bool(commensurate(longest, per)):
         raise ConfigError("floquet: the rotor periods 2 pi/(Nb Omega) are not commensurate "
                           f"({np.round(per * sim.dt, 6).tolist()} s): give the period steps")
-    if longest > 1e6:
+    if longest > max_steps:
         raise ConfigError(f"floquet: one period is {longest:.3g} steps (rotor speed too low "
-                          "for a Floquet analysis): allowed <= 1e6 steps")
+                          f"for a Floquet analysis): allowed max_steps={max_steps} (an "
+                          "argument of period_steps; raise it to analyse this period)")
     return int(round(longest))
 
 
@@ -446,8 +475,7 @@ def floquet_at(sim, design: Design, xs: jax.Array, steps: int, *, residual=None,
     # the period is static: a traced design whose rotor periods do not divide it (a traced
     # rpm) has no orbit of this length; flagged (no-trim, NaN radius), never silently wrong
     per = 2 * jnp.pi / (jnp.asarray(sim.index.n_blades, xs.dtype) * design.omega_cmd)
-    ratio = T / per
-    period_ok = jnp.all(jnp.abs(ratio - jnp.round(ratio)) <= 0.01 * ratio)
+    period_ok = commensurate(T, per)
     rho = jnp.where(period_ok, rho, jnp.nan)
     ok = jnp.isfinite(rho) & jnp.isfinite(res) & (res <= orbit_tol) & period_ok
     v = floquet_code(rho, neutral_tol)
@@ -477,5 +505,6 @@ def names_reduced(sim) -> tuple[list[str], list[str]]:
 
 
 __all__: Sequence[str] = ("VERDICTS", "FloquetResult", "Options", "difference", "floquet",
-                          "floquet_at", "neutral_mask", "pack", "period_map", "period_steps",
+                          "check_period_steps", "commensurate", "floquet_at", "neutral_mask",
+                          "pack", "period_map", "period_steps",
                           "retract", "solve", "start_state", "tangent_names", "unpack")

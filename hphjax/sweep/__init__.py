@@ -60,7 +60,6 @@ from hphjax.sweep.evaluate import (  # noqa: F401
     Evaluator,
     cell_bytes,
     default_batch,
-    floquet_steps,
     make_evaluator,
 )
 from hphjax.sweep.grid import (  # noqa: F401
@@ -105,7 +104,7 @@ from hphjax.sweep.store import (  # noqa: F401
 __all__ = [
     "PARAMETERS", "Axis", "Grid", "make_grid", "parse_axis", "validate",
     "DIVERGED", "FLOQUET_VERDICT", "LEFT_BOX", "MIN_BATCH", "NOT_IDENTIFIED", "OK", "STATUS",
-    "Analysis", "Evaluator", "cell_bytes", "check_analysis", "default_batch", "floquet_steps",
+    "Analysis", "Evaluator", "cell_bytes", "check_analysis", "default_batch",
     "make_evaluator",
     "FORMAT", "STORE_HASH", "UNITS", "SweepResult", "check_capacity", "check_chunk",
     "check_out", "chunk_files", "chunk_path", "claim_path", "finish", "load", "load_dataset",

@@ -32,11 +32,6 @@ from hphjax.vehicle.units import rad_s_to_rpm
 MIN_BATCH = 2
 
 
-def floquet_steps(sim, design, override: int | None = None) -> int:
-    """Steps of one common rotor period: `hphjax.analysis.orbit.period_steps` (the one rule)."""
-    return orbit.period_steps(sim, design, override)
-
-
 @dataclasses.dataclass(frozen=True, eq=False)
 class Evaluator:
     """The compiled pieces of one sweep: the vehicle, the swept names, the options.
@@ -345,7 +340,7 @@ def make_evaluator(sim, grid: Grid, analysis: Analysis = Analysis(), batch: int 
         if any(_split_name(n)[0] == "rpm" for n in grid.names) and analysis.floquet_steps is None:
             raise ConfigError("grid rpm with --floquet: the rotor period changes across the "
                               "grid; drop --floquet or sweep rpm in separate runs")
-        steps_fl = floquet_steps(sim, base, analysis.floquet_steps)
+        steps_fl = orbit.period_steps(sim, base, analysis.floquet_steps)
         settle = int(math.ceil(analysis.floquet_settle / (steps_fl * sim.dt)))
     steps_exc = None
     if analysis.excite:
@@ -353,7 +348,7 @@ def make_evaluator(sim, grid: Grid, analysis: Analysis = Analysis(), batch: int 
             raise ConfigError("grid rpm with excite: the rotor period (the sample time of "
                               "the excitation) changes across the grid")
         analysis.excitation().check(sim)
-        steps_exc = steps_fl or floquet_steps(sim, base, analysis.floquet_steps)
+        steps_exc = steps_fl or orbit.period_steps(sim, base, analysis.floquet_steps)
         if steps_exc % analysis.exc_samples_per_period:
             raise ConfigError(f"exc_samples_per_period={analysis.exc_samples_per_period} "
                               f"does not divide the period's {steps_exc} steps")

@@ -11,6 +11,7 @@ import numpy as np
 from hphjax.analysis.excitation import Excitation
 from hphjax.analysis.identification import IdentifyOptions, lifted_inputs, min_record_samples
 from hphjax.vehicle.checks import ensure
+from hphjax.vehicle.config import MAX_PERIOD_STEPS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -183,8 +184,9 @@ def check_analysis(a: Analysis, v=None) -> None:
     need(_is_int(a.floquet_newton) and 0 <= a.floquet_newton <= 100, "floquet_newton",
          "an integer 0..100")
     need(a.floquet_steps is None or (_is_int(a.floquet_steps)
-                                     and 1 <= a.floquet_steps <= 10_000_000),
-         "floquet_steps", "None or an integer 1..10000000")
+                                     and 1 <= a.floquet_steps <= MAX_PERIOD_STEPS),
+         "floquet_steps", f"None or an integer 1..{MAX_PERIOD_STEPS} "
+         "(`hphjax.vehicle.config.MAX_PERIOD_STEPS`)")
     need(_is_num(a.floquet_residual_tol) and 0 < a.floquet_residual_tol < math.inf,
          "floquet_residual_tol", "a finite tolerance > 0")
     need(_is_num(a.neutral_tol) and 0 <= a.neutral_tol < 1, "neutral_tol", "[0, 1)")

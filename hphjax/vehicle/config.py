@@ -324,7 +324,14 @@ def load_with_polar(preset: str | None = None, path: str | Path | None = None,
     return vehicle_from_dict(polars.with_polar(data, polar, reynolds))
 
 
-MAX_PERIOD_STEPS = 20_000  # Floquet: time steps in one period of the hover orbit
+MAX_PERIOD_STEPS = 20_000
+"""The most time steps in one period of the hover orbit for a Floquet analysis: the one
+limit of the CLI, the API (`hphjax.analysis.orbit.period_steps`, argument ``max_steps``) and
+the sweep (``Analysis.floquet_steps``). Every Newton iteration and the monodromy run the
+period map with one forward tangent per state through every step, so the cost grows with
+the steps; 20,000 steps is 100 s of flight at the presets' dt of 5 ms, 20 times the longest
+shipped period (the Da Vinci III main rotor's half revolution, 1,000 steps): a longer
+period means a rotor speed near zero. Pass ``max_steps`` to go beyond it."""
 
 
 def check_floquet(v: Vehicle) -> None:
