@@ -156,8 +156,9 @@ def test_stability_command_gives_the_same_multipliers(ref, tmp_path, capsys):
             "--out", str(tmp_path / "stab"), "--json"]
     assert cli.main(argv) == 0
     st = json.loads(capsys.readouterr().out)["floquet"]
-    np.testing.assert_allclose(sorted((r["abs_mu"] for r in st["multipliers"]), reverse=True),
-                               _abs(ref.multipliers), atol=AGREE_TOL)
+    listed = [r["abs_z"] for r in st["multipliers"] for _ in range(2 if r["pair"] else 1)]
+    np.testing.assert_allclose(sorted(listed, reverse=True), _abs(ref.multipliers),
+                               atol=AGREE_TOL)
 
 
 @pytest.mark.regression

@@ -167,3 +167,29 @@ def test_mode_table_defaults_and_errors():
                       jnp.zeros((1, 1)), jnp.ones(1), dt=0.1)
     (row,) = stability.mode_table(zero)
     assert row["abs_z"] == 0.0 and row["damping_ratio"] == 1.0 and row["stable"]
+
+
+def test_mode_table_of_multipliers_is_the_model_table_without_outputs():
+    """Eigenvalues with the time they advance (Floquet multipliers per period T) give the
+    same rows as the model with those eigenvalues, less the dominant output: z = exp(s T)
+    of known exponents (an oscillator, a decay, a divergence) recovered, the pair once; a
+    neutral multiplier 1 has damping NaN (0/0, undefined), a zero one 1 (deadbeat)."""
+    T = 1.5
+    wd = _WN * math.sqrt(1 - _ZETA**2)
+    s_known = np.array([-_ZETA * _WN + 1j * wd, -_ZETA * _WN - 1j * wd, -0.5, 0.3])
+    rows = stability.mode_table(np.exp(s_known * T), T)
+    assert [r["pair"] for r in rows] == [False, True, False]
+    div, osc, dec = rows
+    assert abs(div["s"] - 0.3) < MODE_TOL and div["damping_ratio"] == pytest.approx(-1.0)
+    assert abs(osc["s"] - s_known[0]) < MODE_TOL and abs(osc["omega_n"] - _WN) < MODE_TOL
+    assert abs(osc["damping_ratio"] - _ZETA) < MODE_TOL
+    assert abs(dec["time_to_double_or_half"] - math.log(2) / 0.5) < MODE_TOL
+    assert all(r["dominant_output"] is None and r["dominant_output_index"] is None
+               for r in rows)
+    model = stability.mode_table(_known_model())  # the same keys for a model
+    assert [set(r) for r in model] == [set(rows[0])] * len(model)
+    one, zero = stability.mode_table(np.array([1.0 + 0j, 0.0]), T)
+    assert math.isnan(one["damping_ratio"]) and one["time_to_double_or_half"] == math.inf
+    assert zero["damping_ratio"] == 1.0 and zero["stable"]
+    with pytest.raises(ValueError, match="needs dt"):
+        stability.mode_table(np.array([0.5]))

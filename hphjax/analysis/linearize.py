@@ -12,7 +12,7 @@ import dataclasses
 import jax
 import numpy as np
 
-from hphjax.analysis import orbit
+from hphjax.analysis import orbit, stability
 from hphjax.analysis.verdicts import VERDICTS, floquet_code
 from hphjax.model.design import Design
 from hphjax.model.rollout import Simulator
@@ -56,19 +56,9 @@ class Floquet:
     power: float = float("nan")
 
     def table(self) -> list[dict]:
-        """Multipliers with exponents, frequency, damping and time to double / half."""
-        rows = []
-        for i in np.argsort(-np.abs(self.multipliers), kind="stable"):
-            mu, s = self.multipliers[i], self.exponents[i]
-            wn = abs(s)
-            row = {"mu": complex(mu), "abs_mu": float(abs(mu)), "s_per_s": complex(s),
-                   "freq_hz": float(abs(s.imag) / (2 * np.pi)),
-                   "damping_ratio": float(-s.real / wn) if wn > 0 else 0.0}
-            if s.real != 0 and np.isfinite(s.real):
-                row["time_to_double_s" if s.real > 0 else "time_to_half_s"] = float(
-                    np.log(2.0) / abs(s.real))
-            rows.append(row)
-        return rows
+        """The mode table of the multipliers (`hphjax.analysis.stability.mode_table`, z = mu
+        per period)."""
+        return stability.mode_table(self.multipliers, self.period)
 
 
 def verdict(mu: np.ndarray, neutral_tol: float = orbit.NEUTRAL_TOL) -> str:

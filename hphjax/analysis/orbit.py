@@ -42,7 +42,6 @@ is not among the project's dependencies.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 
 import jax
@@ -398,20 +397,6 @@ class FloquetResult:
     @property
     def verdict_name(self) -> str:
         return VERDICTS[int(self.verdict)]
-
-    def table(self) -> list[dict]:
-        """Multipliers with exponents, frequency, damping and time to double/half."""
-        mu = np.asarray(self.multipliers)
-        s = np.log(mu.astype(complex)) / self.period
-        rows = []
-        for m, e in zip(mu, s):
-            wn = abs(e)
-            t2 = math.log(2.0) / abs(e.real) if e.real != 0 else math.inf
-            rows.append({"mu": complex(m), "abs_mu": float(abs(m)), "s_per_s": complex(e),
-                         "freq_hz": float(abs(e.imag) / (2 * np.pi)),
-                         "damping_ratio": float(-e.real / wn) if wn > 0 else 0.0,
-                         "time_to_double_s" if e.real > 0 else "time_to_half_s": t2})
-        return rows
 
 
 def floquet(sim, design: Design | None = None, *, steps: int | None = None,

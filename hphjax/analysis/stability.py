@@ -95,41 +95,56 @@ def discrete_to_continuous(z: jax.Array, dt: float | jax.Array) -> jax.Array:
 
 
 def mode_table(
-    ss: StateSpace,
+    model: StateSpace | Any,
     dt: float | None = None,
     output_names: Sequence[str] | None = None,
 ) -> list[dict[str, Any]]:
-    """One row per mode of ``ss.A``, most unstable (largest |z|) first. Eager (numpy).
+    """One row per mode, largest |z| first: the one mode table of every report. Eager (numpy).
 
-    A complex-conjugate pair is reported once (the member with ``Im z > 0``) with
-    ``pair=True``.
+    ``model``: a single (unbatched) identified model with fields A (n, n) and C (l, n) (its
+    eigenvalues z per sample ``dt``, default ``model.dt``), or an array of discrete
+    eigenvalues with the time ``dt`` they advance (Floquet multipliers mu with ``dt`` the
+    period T: a multiplier is the eigenvalue of the one-period map, the same z-plane
+    relations apply). A complex-conjugate pair is reported once (the member with
+    ``Im z > 0``) with ``pair=True``.
+
+    Conventions (the z-plane relations of the module docstring): ``s = log(z) / dt``,
+    ``omega_n = |s|``, ``damping_ratio = -Re(s) / |s|``: -1 or 1 for a real mode
+    (z > 1 or 0 < z < 1; 1 for z = 0, a deadbeat mode); NaN where it is undefined (s = 0,
+    z = 1: a neutral mode, 0/0, so that it is never read as undamped motion). ``stable``:
+    |z| < 1. ``time_to_double_or_half``: ln 2 / |Re s| (inf on the unit circle).
 
     Args:
-      ss: a single (unbatched) model with fields A (n, n) and C (l, n).
-      dt: sample time in seconds; default ``ss.dt``.
-      output_names: l names for the outputs; default ``"y0"``, ``"y1"``, ...
+      model: StateSpace-like (A, C) or (n,) eigenvalues.
+      dt: seconds per sample (model: default ``model.dt``; eigenvalues: required).
+      output_names: l names for the outputs of a model; default ``"y0"``, ``"y1"``, ...
 
     Returns:
-      list of dicts with keys
-        ``z`` (complex), ``abs_z``, ``s`` (complex, 1/s), ``omega_n`` (natural
-        frequency |s|, rad/s), ``f_n_hz`` (omega_n / 2 pi), ``damping_ratio`` (zeta;
-        1 for z = 0, NaN for z = 1),
-        ``stable`` (|z| < 1), ``time_to_double_or_half`` (s: time to double if unstable,
-        to half if stable, inf on the unit circle), ``pair`` (bool),
-        ``dominant_output`` (name) and ``dominant_output_index``: the output with the
-        largest ``|C v|`` for the unit eigenvector v. That comparison is in the outputs'
-        own units, so it is meaningful when the outputs are comparably scaled.
+      list of dicts with keys ``z`` (complex), ``abs_z``, ``s`` (complex, 1/s),
+      ``omega_n`` (rad/s), ``f_n_hz`` (omega_n / 2 pi), ``damping_ratio``, ``stable``,
+      ``time_to_double_or_half`` (s), ``pair`` (bool), ``dominant_output`` (name) and
+      ``dominant_output_index``: for a model, the output with the largest ``|C v|`` for the
+      unit eigenvector v (in the outputs' own units, so meaningful when they are comparably
+      scaled); None for eigenvalues.
     """
-    dt = float(ss.dt if dt is None else dt)
-    A = np.asarray(ss.A, dtype=np.float64)
-    C = np.asarray(ss.C, dtype=np.float64)
-    if A.ndim != 2:
-        raise ValueError(f"mode_table needs a single model, got A of shape {A.shape}")
-    l = C.shape[0]
-    names = [f"y{k}" for k in range(l)] if output_names is None else list(output_names)
-    if len(names) != l:
-        raise ValueError(f"{len(names)} output_names for {l} outputs")
-    zs, vecs = np.linalg.eig(A)
+    if hasattr(model, "A"):
+        dt = float(model.dt if dt is None else dt)
+        A = np.asarray(model.A, dtype=np.float64)
+        C = np.asarray(model.C, dtype=np.float64)
+        if A.ndim != 2:
+            raise ValueError(f"mode_table needs a single model, got A of shape {A.shape}")
+        l = C.shape[0]
+        names = [f"y{k}" for k in range(l)] if output_names is None else list(output_names)
+        if len(names) != l:
+            raise ValueError(f"{len(names)} output_names for {l} outputs")
+        zs, vecs = np.linalg.eig(A)
+    else:
+        zs = np.asarray(model, dtype=complex)
+        if zs.ndim != 1:
+            raise ValueError(f"mode_table needs one model's eigenvalues, got shape {zs.shape}")
+        if dt is None:
+            raise ValueError("mode_table of eigenvalues needs dt (the time one z advances)")
+        dt, C, vecs = float(dt), None, None
     rows: list[dict[str, Any]] = []
     for k in np.argsort(-np.abs(zs), kind="stable"):
         z = complex(zs[k])
@@ -140,13 +155,12 @@ def mode_table(
         with np.errstate(divide="ignore", invalid="ignore"):
             s = complex(np.log(z) / dt) if z != 0 else complex(-np.inf, 0.0)
         omega = abs(s)
-        if not math.isfinite(omega):
-            damping = 1.0  # z = 0: a deadbeat mode
+        if z == 0:
+            damping = 1.0  # a deadbeat mode
         else:
-            damping = -s.real / omega if omega > 0 else math.nan  # z = 1: undefined
+            damping = -s.real / omega if 0 < omega < math.inf else math.nan  # z = 1: 0/0
         t2 = math.log(2.0) / abs(s.real) if s.real != 0 else math.inf
-        cv = np.abs(C @ vecs[:, k])
-        j = int(np.argmax(cv))
+        j = int(np.argmax(np.abs(C @ vecs[:, k]))) if C is not None else None
         rows.append(
             {
                 "z": z,
@@ -158,7 +172,7 @@ def mode_table(
                 "stable": abs(z) < 1.0,
                 "time_to_double_or_half": t2,
                 "pair": bool(pair),
-                "dominant_output": names[j],
+                "dominant_output": None if j is None else names[j],
                 "dominant_output_index": j,
             }
         )

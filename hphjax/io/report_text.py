@@ -134,6 +134,16 @@ def _time_to(s_real: float) -> str:
 # --------------------------------------------------------------------------- commands
 
 
+def _mode_cells(m: dict, abs_fmt: str) -> list[str]:
+    """|z|, z, Re s, frequency, damping, time to double/half of one
+    `hphjax.analysis.stability.mode_table` row ("-": an undefined damping ratio)."""
+    z, s = _c(m["z"]), _c(m["s"])
+    return [format(m["abs_z"], abs_fmt), _num(z, 5) + (" (pair)" if m.get("pair") else ""),
+            f"{s.real:+.4f}", f"{abs(s.imag) / (2 * math.pi):.4f}",
+            "-" if not math.isfinite(m["damping_ratio"]) else f"{m['damping_ratio']:.3f}",
+            _time_to(s.real)]
+
+
 def stability(res: dict) -> str:
     """Verdicts and mode tables of ``hphjax stability``."""
     dt = res.get("sample_dt_s")
@@ -143,15 +153,8 @@ def stability(res: dict) -> str:
            f"sample {dt} s)", ""]
     out.append(f"identified (N4SID, order {res.get('order')}): {ident['verdict'].upper()}, "
                f"max |z| = {ident['spectral_radius']:.5f} per {dt} s sample")
-    rows = []
-    for i, m in enumerate(ident.get("modes", []), 1):
-        z, s = _c(m["z"]), _c(m["s"])
-        rows.append([str(i), f"{m['abs_z']:.5f}", _num(z, 5) + (" (pair)" if m.get("pair")
-                                                               else ""),
-                     f"{s.real:+.4f}", f"{abs(s.imag) / (2 * math.pi):.4f}",
-                     "-" if not math.isfinite(m["damping_ratio"]) else
-                     f"{m['damping_ratio']:.3f}", _time_to(s.real),
-                     str(m.get("dominant_output", ""))])
+    rows = [[str(i), *_mode_cells(m, ".5f"), str(m.get("dominant_output", ""))]
+            for i, m in enumerate(ident.get("modes", []), 1)]
     if rows:
         out.append(table(rows, ["mode", "|z|", "z", "Re s (1/s)", "freq (Hz)", "damping",
                                 "time to double/half", "dominant output"]))
@@ -167,13 +170,10 @@ def stability(res: dict) -> str:
                        f"max |mu| = {fl['spectral_radius']:.5f} per period")
             rows, zero = [], 0
             for m in fl.get("multipliers", []):
-                if m["abs_mu"] < MU_FLOOR:
-                    zero += 1
+                if m["abs_z"] < MU_FLOOR:
+                    zero += 2 if m.get("pair") else 1
                     continue
-                mu, s = _c(m["mu"]), _c(m["s_per_s"])
-                rows.append([str(len(rows) + 1), f"{m['abs_mu']:.5g}", _num(mu, 5),
-                             f"{s.real:+.4f}", f"{m['freq_hz']:.4f}",
-                             f"{m['damping_ratio']:.3f}", _time_to(s.real)])
+                rows.append([str(len(rows) + 1), *_mode_cells(m, ".5g")])
             out.append(table(rows, ["mode", "|mu|", "mu", "Re s (1/s)", "freq (Hz)",
                                     "damping", "time to double/half"]))
             if zero:
