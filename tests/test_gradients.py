@@ -19,7 +19,7 @@ import pytest
 from shapes import TINY, cli_sets
 
 from hphjax import cli
-from hphjax.analysis import identification, linearize
+from hphjax.analysis import identification, orbit
 from hphjax.model import rollout
 from hphjax.optimize import gradients as G
 from hphjax.vehicle import config
@@ -47,7 +47,7 @@ def fq(tiny):
     sim, base = tiny.sim, tiny.design
     low = base.replace(carrier_z=base.carrier_z - 0.5)
     params = G.parse_params(VARY, sim.vehicle)
-    steps = linearize.period_steps(sim, base)
+    steps = orbit.period_steps(sim, base)
     grad = tiny.jitted(f"gradients.floquet_grad_fn(sim, {VARY}, {steps})",
                        lambda: G.floquet_grad_fn(sim, params, steps))
     th = G.get_values(base, params)
@@ -99,7 +99,7 @@ def test_orbit_converged_baseline_values():
     sim = rollout.make_simulator(config.load("gamera", overrides=FULL))
     base = sim.default_design()
     params = G.parse_params(VARY, sim.vehicle)
-    val = jax.jit(G.floquet_fn(sim, params, linearize.period_steps(sim, base)))
+    val = jax.jit(G.floquet_fn(sim, params, orbit.period_steps(sim, base)))
     out = jax.tree.map(np.asarray, val(G.get_values(base, params), base)[0])
     assert float(out["residual"]) < 1e-9
     a = out["abs_z"]

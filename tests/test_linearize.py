@@ -24,8 +24,9 @@ GROWTH_TOL = 1e-3
 def fl_case(tiny):
     sim, design = tiny.sim, tiny.design
     fl = linearize.floquet(sim, design)  # the orbit from the hover trim
-    pm = tiny.jitted(f"linearize.make_maps(sim, design, {fl.steps}) period map",
-                     lambda: linearize.make_maps(sim, design, fl.steps)[0])
+    phi = tiny.jitted(f"orbit.period_map(sim, design, {fl.steps})",
+                      lambda: orbit.period_map(sim, design, fl.steps))
+    pm = lambda x: phi(x)[0]  # noqa: E731
     return sim, design, fl, pm
 
 
@@ -34,8 +35,8 @@ def test_orbit_is_periodic(fl_case):
     assert fl.steps == 75 and abs(fl.period - 1.5) < 1e-12  # 2 pi / (2 x 20 RPM)
     assert fl.residual < 1e-9
     x = jnp.asarray(fl.orbit_state)
-    r = np.asarray(linearize._difference(sim, pm(x), x))
-    keep = ~linearize.neutral_mask(sim)
+    r = np.asarray(orbit.difference(sim, pm(x), x))
+    keep = ~orbit.neutral_mask(sim)
     assert np.abs(r[keep]).max() < 1e-9
     assert fl.neutral_names == ["x", "y", "yaw_vec", "hub0_azimuth", "hub1_azimuth",
                                 "hub2_azimuth", "hub3_azimuth", "pid0_prev_error",
@@ -48,12 +49,12 @@ def test_monodromy_matches_central_differences(fl_case):
     y = pm(x)
     n = fl.monodromy.shape[0]
     h = 1e-6
-    names = linearize.state_names(sim)
+    names = orbit.tangent_names(sim)
     for name in ("z", "roll_vec", "u", "w", "p", "hub0_rate", "pid0_integral"):
         j = names.index(name)
         e = jnp.zeros(n).at[j].set(h)
-        fp = linearize._difference(sim, pm(linearize._retract(sim, x, e)), y)
-        fm = linearize._difference(sim, pm(linearize._retract(sim, x, -e)), y)
+        fp = orbit.difference(sim, pm(orbit.retract(sim, x, e)), y)
+        fm = orbit.difference(sim, pm(orbit.retract(sim, x, -e)), y)
         col = np.asarray((fp - fm) / (2 * h))
         scale = max(np.abs(col).max(), 1.0)
         err = np.abs(col - fl.monodromy[:, j]).max()
@@ -63,7 +64,7 @@ def test_monodromy_matches_central_differences(fl_case):
 def test_multipliers_predict_nonlinear_growth(fl_case):
     """A small perturbation along the slowest decaying real mode shrinks like mu^k."""
     sim, _, fl, pm = fl_case
-    keep = ~linearize.neutral_mask(sim)
+    keep = ~orbit.neutral_mask(sim)
     Mr = fl.monodromy[np.ix_(keep, keep)]
     w, V = np.linalg.eig(Mr)
     # the heave mode: largest real multiplier clearly inside the circle
@@ -73,11 +74,11 @@ def test_multipliers_predict_nonlinear_growth(fl_case):
     d = np.zeros(fl.monodromy.shape[0])
     d[keep] = 1e-6 * v / np.abs(v).max()
     x = jnp.asarray(fl.orbit_state)
-    ref, pert = x, linearize._retract(sim, x, jnp.asarray(d))
+    ref, pert = x, orbit.retract(sim, x, jnp.asarray(d))
     k = 4
     for _ in range(k):
         ref, pert = pm(ref), pm(pert)
-    grown = np.asarray(linearize._difference(sim, pert, ref))[keep]
+    grown = np.asarray(orbit.difference(sim, pert, ref))[keep]
     ratio = np.dot(grown, d[keep]) / np.dot(d[keep], d[keep])
     assert abs(ratio - w[i].real ** k) < GROWTH_TOL * abs(w[i].real ** k)
 
@@ -157,7 +158,7 @@ def test_undriven_rotor_pid_integral_is_neutral():
     v = config.load(preset="da_vinci_iii")
     sim = rollout.make_simulator(v)
     np.testing.assert_array_equal(sim.index.driven_mask(), [False, True, True])
-    names = np.array(linearize.state_names(sim))
-    held = set(names[linearize.neutral_mask(sim)])
+    names = np.array(orbit.tangent_names(sim))
+    held = set(names[orbit.neutral_mask(sim)])
     assert "pid0_integral" in held
     assert "pid1_integral" not in held and "pid2_integral" not in held

@@ -17,14 +17,6 @@ from hphjax.analysis.verdicts import VERDICTS, floquet_code
 from hphjax.model.design import Design
 from hphjax.model.rollout import Simulator
 
-# the coordinates and the period rule, re-exported from their home
-state_names = orbit.tangent_names
-neutral_mask = orbit.neutral_mask
-period_steps = orbit.period_steps
-_retract = orbit.retract
-_difference = orbit.difference
-_pack = orbit.pack
-
 
 @dataclasses.dataclass(frozen=True)
 class Floquet:
@@ -69,13 +61,6 @@ def verdict(mu: np.ndarray, neutral_tol: float = orbit.NEUTRAL_TOL) -> str:
     (with the matching steady drift) are exactly neutral directions, |mu| = 1 to round-off.
     """
     return VERDICTS[int(floquet_code(np.max(np.abs(mu)), neutral_tol))]
-
-
-def make_maps(sim: Simulator, design: Design, steps: int):
-    """(period map x -> Phi^N(x), mjx model, template state) of a design."""
-    phi = orbit.period_map(sim, design, steps)
-    mx, _ = sim.model(design)
-    return (lambda x: phi(x)[0]), mx, sim.init_state(mx, design)
 
 
 def floquet(sim: Simulator, design: Design | None = None, *, start: str = "trim",
