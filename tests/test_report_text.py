@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 
+from hphjax.analysis import verdicts
 from hphjax.analysis.verdicts import VERDICTS, VERDICTS_ID
 from hphjax.io import report_text
 from hphjax.sweep import FLOQUET_VERDICT, STATUS
@@ -120,6 +121,12 @@ def test_the_vocabularies_it_reads_are_the_verdicts_homes():
     assert FLOQUET_VERDICT == dict(enumerate(VERDICTS))
     assert VERDICTS_ID == ("stable", "uncertain", "unstable", "not-identified")
     assert set(report_text.DECIDED) == set(VERDICTS) & set(VERDICTS_ID) == {"stable", "unstable"}
+    assert set(verdicts.VERDICTS_THESIS) == set(report_text.DECIDED)  # the thesis's method
+    assert [verdicts.thesis_verdict(r) for r in (0.99, 1.0, 1.2, float("nan"), math.inf)] == \
+        ["stable", "unstable", "unstable", verdicts.NO_VERDICT, verdicts.NO_VERDICT]
+    # one spelling per concept: verdicts are hyphenated words, statuses identifiers
+    assert all("_" not in w for w in (*VERDICTS, *VERDICTS_ID))
+    assert all(w.isidentifier() for w in STATUS.values())
     assert set(report_text.STATUS_WORDS) == set(STATUS.values())
     assert report_text.agree("stable", "stable") == "yes"
     assert report_text.agree("unstable", "stable") == "no"

@@ -3,6 +3,8 @@ orbit, the identification, the sweep, its store and the reports (no dependencies
 figure modules read them without JAX).
 """
 
+import math
+
 VERDICTS = ("stable", "neutral", "unstable", "no-trim")
 """Floquet verdict codes 0..3 (`hphjax.analysis.orbit.FloquetResult.verdict`); "no-trim": no
 periodic orbit was found."""
@@ -12,6 +14,18 @@ FLOQUET_VERDICT = dict(enumerate(VERDICTS))
 VERDICTS_ID = ("stable", "uncertain", "unstable", "not-identified")
 """Codes 0..3 of the verdict identified from a designed excitation
 (`hphjax.analysis.identification.identify_excited`)."""
+
+VERDICTS_THESIS = ("stable", "unstable")
+"""The thesis's free-response verdict (`thesis_verdict`): stable iff every eigenvalue of the
+identified discrete model lies inside the unit circle (thesis eq. 2.59-2.60)."""
+
+NO_VERDICT = "-"
+"""Where a method gives no verdict (no model): the reports' placeholder, which decides nothing."""
+
+# Spelling: verdicts are words ("no-trim", "not-identified": a method's answer, printed);
+# statuses are identifiers ("left_box", "not_identified": a cell's outcome, also a key of the
+# stored status codes). "not-identified" is the designed-excitation verdict of a cell whose
+# fit failed; "not_identified" the status of a cell whose free-response fit failed.
 
 # Status codes, per cell; precedence: diverged > not identified > left box > ok.
 OK, DIVERGED, LEFT_BOX, NOT_IDENTIFIED = 0, 1, 2, 3
@@ -25,3 +39,11 @@ def floquet_code(radius, neutral_tol: float):
     tolerance of the unit circle are neutral: with rigid rotors and the COM in the hub plane
     nothing restores the attitude, so roll and pitch are neutral to round-off."""
     return 1 + (radius > 1.0 + neutral_tol).astype(int) - (radius < 1.0 - neutral_tol).astype(int)
+
+
+def thesis_verdict(rho: float) -> str:
+    """`VERDICTS_THESIS` word of an identified spectral radius max |z| (thesis eq. 2.59-2.60:
+    stable iff |z| < 1), `NO_VERDICT` where it is not finite (no model)."""
+    if not math.isfinite(rho):
+        return NO_VERDICT
+    return VERDICTS_THESIS[int(rho >= 1.0)]

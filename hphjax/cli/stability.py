@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hphjax.analysis.verdicts import VERDICTS_ID
+from hphjax.analysis.verdicts import VERDICTS_ID, thesis_verdict
 from hphjax.cli import (
     EXCITATION_FLAGS,
     EXIT_DIVERGED,
@@ -120,7 +120,7 @@ def cmd_stability(args) -> dict:
         "window_s": [args.t_start, v.sim.duration],
         "identified": {
             "eigenvalues": [complex(x) for x in z], "spectral_radius": radius,
-            "verdict": "stable" if radius < 1 else "unstable",
+            "verdict": thesis_verdict(radius),
             "modes": stability.mode_table(ss, dts, identify.OUTPUT_NAMES),
         },
         "summary": summary.summarize(tr),

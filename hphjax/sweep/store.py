@@ -53,7 +53,7 @@ import numpy as np
 import zarr
 from zarr.codecs import Crc32cCodec, ZstdCodec
 
-from hphjax.analysis.verdicts import STATUS, VERDICTS_ID
+from hphjax.analysis.verdicts import STATUS, VERDICTS_ID, thesis_verdict
 from hphjax.io.results import CLAIM_TIMEOUT_S, dumps
 from hphjax.sweep.grid import Grid
 from hphjax.sweep.labels import DESCRIPTIONS, UNITS, _dims_of, coord_attrs, to_toml
@@ -809,7 +809,7 @@ def cell_table(res: SweepResult) -> list[dict]:
         row["below_ground"] = bool(np.asarray(a["below_ground"])[pick]) \
             if "below_ground" in a else False
         rid, sid = get("rho_id"), get("sigma_id")
-        row["identified"] = ("unstable" if rid >= 1 else "stable") if np.isfinite(rid) else "-"
+        row["identified"] = thesis_verdict(rid)
         row.update(rho_id=rid, sigma_id_per_s=sid)
         if "verdict_xid" in a:
             row["identified_excited"] = VERDICTS_ID[int(np.asarray(a["verdict_xid"])[pick])]
