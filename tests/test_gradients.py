@@ -19,7 +19,7 @@ import pytest
 from shapes import TINY, cli_sets
 
 from hphjax import cli
-from hphjax.analysis import linearize
+from hphjax.analysis import identification, orbit
 from hphjax.model import rollout
 from hphjax.optimize import gradients as G
 from hphjax.vehicle import config
@@ -47,7 +47,7 @@ def fq(tiny):
     sim, base = tiny.sim, tiny.design
     low = base.replace(carrier_z=base.carrier_z - 0.5)
     params = G.parse_params(VARY, sim.vehicle)
-    steps = linearize.period_steps(sim, base)
+    steps = orbit.period_steps(sim, base)
     grad = tiny.jitted(f"gradients.floquet_grad_fn(sim, {VARY}, {steps})",
                        lambda: G.floquet_grad_fn(sim, params, steps))
     th = G.get_values(base, params)
@@ -99,7 +99,7 @@ def test_orbit_converged_baseline_values():
     sim = rollout.make_simulator(config.load("gamera", overrides=FULL))
     base = sim.default_design()
     params = G.parse_params(VARY, sim.vehicle)
-    val = jax.jit(G.floquet_fn(sim, params, linearize.period_steps(sim, base)))
+    val = jax.jit(G.floquet_fn(sim, params, orbit.period_steps(sim, base)))
     out = jax.tree.map(np.asarray, val(G.get_values(base, params), base)[0])
     assert float(out["residual"]) < 1e-9
     a = out["abs_z"]
@@ -208,9 +208,8 @@ def sy(tiny):
     params = G.parse_params("pitch_scale,carrier_z_m", sim.vehicle)
     kw = dict(spinup_s=0.5, block_rows=4)
     tr = tiny.jitted("sim.rollout(d)", lambda: sim.rollout)(base)
-    u, y = G.io_data(tr)
-    ins, outs = G.active_channels(u, y, G.sysid_window(sim, sim.n_steps, sim.sample_every,
-                                                       0.5))
+    win = G.sysid_window(sim, sim.n_steps, sim.sample_every, 0.5)
+    ins, outs = identification.active_channels(*identification.thesis_io(tr, win))
     kw.update(inputs=ins, outputs=outs)
     f = G.sysid_fn(sim, params, **kw)
     one = jax.jit(lambda t, b: G.value_and_jacfwd(lambda s: f(s, b), t))
@@ -222,7 +221,7 @@ def sy(tiny):
 def test_active_channels_drop_roundoff_and_duplicates(sy):
     # roll 5 deg about x: the y-z plane motion is excited, x/pitch/yaw are round-off;
     # the torques come in equal pairs
-    assert [G.Y_NAMES[j] for j in sy["outs"]] == ["v", "w", "y", "z", "p"]
+    assert [identification.OUTPUT_NAMES[j] for j in sy["outs"]] == ["v", "w", "y", "z", "p"]
     assert len(sy["ins"]) == 2
 
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from hphjax.analysis import excitation, linearize, orbit, stability, summary
 from hphjax.analysis import identification as identify
-from hphjax.analysis.verdicts import VERDICTS_ID
+from hphjax.analysis.verdicts import VERDICTS_ID, thesis_verdict
 from hphjax.cli.compute import check_initial_trim, setup_jax
 from hphjax.cli.options import (
     EXCITATION_FLAGS,
@@ -90,7 +90,7 @@ def cmd_stability(args) -> dict:
         "window_s": [args.t_start, v.sim.duration],
         "identified": {
             "eigenvalues": [complex(x) for x in z], "spectral_radius": radius,
-            "verdict": "stable" if radius < 1 else "unstable",
+            "verdict": thesis_verdict(radius),
             "modes": stability.mode_table(ss, dts, identify.OUTPUT_NAMES),
         },
         "summary": summary.summarize(tr),
