@@ -91,7 +91,7 @@ def _vehicle(name: str, sets: list[str]):
     from hphjax.model import rider
     from hphjax.vehicle import config
 
-    v, board = rider.on_board(config.load(preset=name, overrides=sets))
+    v, board = rider.on_board(config.load_vehicle(preset=name, overrides=sets))
     return v, board
 
 
@@ -465,7 +465,7 @@ def main(argv=None) -> dict:
     traces = {}
     for name in names:
         t0 = time.perf_counter()
-        v = config.load(preset=name, overrides=sets)
+        v = config.load_vehicle(preset=name, overrides=sets)
         c = max(0.0, -_vehicle(name, sets)[0].carrier.com_z)  # lowest point below the hub
         # the recorded height of the lowest point (else the preset's hold target)
         rec_h = v.record.max_height if v.record.max_height is not None else \

@@ -5,11 +5,11 @@
 
 The map of ``hphjax sweep $S --grid dihedral_deg=-5:5:64 --grid carrier_z_m=-1:1:64
 --excite --thumbs 0`` (S: the thesis set-up, Gamera, no ground, 5 deg initial roll), built
-as ``hphjax.sweep.run`` builds it (one device step of 4,096 cells), timed in parts:
+as ``hphjax.sweep.run_sweep`` builds it (one device step of 4,096 cells), timed in parts:
 
 1. ``stage1``: the sweep's fused device program (rollout, reduction, thesis identification,
    the designed-excitation records): compile (``lower().compile()``), then one run.
-2. ``experiment``: the excitation records alone (``excitation.experiment`` vmapped over the
+2. ``experiment``: the excitation records alone (``excitation.excite`` vmapped over the
    cells), compile and one run: the share of the records in stage 1.
 3. ``identify_excited`` (`hphjax.analysis.identification`) on the first SUBSET cells (default 256)
    of stage 1's records, as the sweep calls it (each stage a ``lax.map`` over the cells on
@@ -98,7 +98,7 @@ def main(out: str, subset: int = 256, npt: int = 64, extra: list[str] | None = N
 
     def records(values):
         d = jax.vmap(lambda v_: sweep._apply_values(sim, ev.base, ev.names, v_))(values)
-        return jax.vmap(lambda d_: excitation.experiment(sim, d_, exc, ev.steps_exc))(d)
+        return jax.vmap(lambda d_: excitation.excite(sim, d_, exc, ev.steps_exc))(d)
 
     xe = jax.device_put(np.asarray(vals[:step], ev.base.height.dtype), devs[0])
     t0 = time.perf_counter()

@@ -112,7 +112,7 @@ def fd_floquet(args) -> dict:
 
     sets = BASE_SETS + (["sim.dt=0.01"] if args.smoke else [])
     cases = {"baseline": [], "dihedral_-5": ["rotors.all.dihedral_deg=-5"]}
-    v = config.load("gamera", overrides=sets)
+    v = config.load_vehicle("gamera", overrides=sets)
     sim = rollout.make_simulator(v)
     params = G.parse_params(FLOQUET_PARAMS, v)
     base0 = sim.default_design()
@@ -125,7 +125,7 @@ def fd_floquet(args) -> dict:
     result = {"sets": sets, "orbit_start": "trim", "newton_iters": 8, "steps": steps,
               "params": [p.name for p in params], "fd_steps_rel": list(FD_STEPS), "cases": {}}
     for case, extra in cases.items():
-        vc = config.load("gamera", overrides=sets + extra)
+        vc = config.load_vehicle("gamera", overrides=sets + extra)
         base = rollout.make_simulator(vc).default_design()
         th = G.get_values(base, params)
 
@@ -205,7 +205,7 @@ def fd_sysid(args) -> dict:
     result = {"sets": sets, "spinup_s": spin, "order": 3, "params": SYSID_PARAMS.split(","),
               "fd_steps_rel": list(FD_STEPS), "cases": {}}
     for case, extra in cases.items():
-        v = config.load("gamera", overrides=sets + extra)
+        v = config.load_vehicle("gamera", overrides=sets + extra)
         sim = rollout.make_simulator(v)
         params = G.parse_params(SYSID_PARAMS, v)
         base = sim.default_design()
@@ -292,7 +292,7 @@ def scan(args) -> dict:
     n = 9 if args.smoke else 41
     res = {"cases": {}}
     for case, extra in (("roll5", ["initial.roll_deg=5.0"]), ("baseline", [])):
-        v = config.load("gamera", overrides=BASE_SETS + [f"sim.duration={dur}"] + extra)
+        v = config.load_vehicle("gamera", overrides=BASE_SETS + [f"sim.duration={dur}"] + extra)
         sim = rollout.make_simulator(v)
         base = sim.default_design()
         params = G.parse_params("dihedral_deg", v)
@@ -371,7 +371,7 @@ def child(cfg: dict) -> dict:
     from hphjax.vehicle import config
 
     sets = BASE_SETS + cfg.get("sets", [])
-    v = config.load("gamera", overrides=sets)
+    v = config.load_vehicle("gamera", overrides=sets)
     sim = rollout.make_simulator(v)
     base = sim.default_design()
     params = G.parse_params(SYSID_PARAMS, v)

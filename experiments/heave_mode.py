@@ -135,8 +135,8 @@ def run_model(inflow: str, args) -> dict:
 
     t0 = time.perf_counter()
     for ground in ("false", "true"):
-        v = config.load("gamera", overrides=[f'aero.inflow="{inflow}"',
-                                             f"ground.enabled={ground}", *args.set])
+        v = config.load_vehicle("gamera", overrides=[f'aero.inflow="{inflow}"',
+                                                     f"ground.enabled={ground}", *args.set])
         sim = rollout.make_simulator(v)
         design = sim.default_design()
         settled, zs, dz, dw, props = _settle_and_kick(sim, design, args)

@@ -207,7 +207,7 @@ def run_study(name: str, args, out: Path) -> dict:
     sets = [*spec["sets"], *args.set]
     if args.smoke:
         sets += ["sim.duration=15", "sim.dt=0.01"]  # the thesis window 5..15 s: 200 samples
-    v = config.load(preset=spec["preset"], overrides=sets)
+    v = config.load_vehicle(preset=spec["preset"], overrides=sets)
     n = args.n_map if name == "map2d" else args.n
     grid = sweep.make_grid([f"{p}={lo}:{hi}:{n}" for p, lo, hi in spec["axes"]])
     # exact growth rates of the same grid from an earlier run (any grid, `exact_source`)
@@ -215,9 +215,9 @@ def run_study(name: str, args, out: Path) -> dict:
     an = analysis(spec, args.smoke, floquet=ext is None)
     store = out / f"{name}_n{n}"
     t0 = time.perf_counter()
-    res = sweep.run(v, grid, store, an, batch=args.batch, resume=True, progress=ProgressBar(),
-                    run_meta={"experiment": "identification_study", "study": name,
-                              "overrides": sets})
+    res = sweep.run_sweep(v, grid, store, an, batch=args.batch, resume=True, progress=ProgressBar(),
+                          run_meta={"experiment": "identification_study", "study": name,
+                                    "overrides": sets})
     wall = time.perf_counter() - t0
     a = dict(res.arrays)
     if ext is not None:
@@ -337,7 +337,7 @@ def direct_study(name: str, args, out: Path) -> dict:
     names = tuple(q for q, _, _ in spec["axes"])
     ext = exact_source(name, args.exact, args.every, spec["axes"])
     sets = [*spec["sets"], *args.set]
-    v = config.load(preset=spec["preset"], overrides=sets)
+    v = config.load_vehicle(preset=spec["preset"], overrides=sets)
     sim = _sim(v)
     base = sim.default_design()
     shape = tuple(len(ax) for ax in ext["axes"])
@@ -350,7 +350,7 @@ def direct_study(name: str, args, out: Path) -> dict:
 
     devs = jax.local_devices()
     b = (args.batch or 8) * len(devs)  # --batch cells per device, the batch over the devices
-    f, put = shard_batch(jax.vmap(lambda xi: excitation.experiment(
+    f, put = shard_batch(jax.vmap(lambda xi: excitation.excite(
         sim, _apply_values(sim, base, names, xi), exc, N)), devs)
     f = jax.jit(f)
     t0 = time.perf_counter()
@@ -544,7 +544,7 @@ def checks(args) -> dict:
     from hphjax.vehicle import config
 
     sets = ["ground.enabled=false"] + (["sim.dt=0.01"] if args.smoke else [])
-    v = config.load(preset="gamera", overrides=sets)
+    v = config.load_vehicle(preset="gamera", overrides=sets)
     sim = rollout.make_simulator(v)
     base = sim.default_design()
     an = analysis(STUDIES["gamera_dihedral"], args.smoke)
@@ -559,7 +559,8 @@ def checks(args) -> dict:
         out[f"linearity_dihedral_{dih}"] = {k: float(x) for k, x in lin.items()}
     out["linearity_tolerance"] = 1e-2
     if not args.smoke:  # Da Vinci III's experiment (from the orbit, 3 periods, 1e-10)
-        dv = config.load(preset="da_vinci_iii", overrides=STUDIES["da_vinci_carrier_z"]["sets"])
+        dv = config.load_vehicle(preset="da_vinci_iii",
+                                 overrides=STUDIES["da_vinci_carrier_z"]["sets"])
         sdv = rollout.make_simulator(dv)
         bdv = sdv.default_design()
         edv = analysis(STUDIES["da_vinci_carrier_z"], False, floquet=False).excitation()
@@ -572,13 +573,13 @@ def checks(args) -> dict:
 
     def radius(x, order, start):
         d = _apply_values(sim, base, ("dihedral_deg",), x[None])
-        u, y = excitation.experiment(sim, d, exc, N, start=start)
+        u, y = excitation.excite(sim, d, exc, N, start=start)
         return identification.identified_radius(u, y, T, order, opts)
 
     x0 = jnp.asarray(-2.0)
     d0 = _apply_values(sim, base, ("dihedral_deg",), x0[None])
     start = jax.lax.stop_gradient(excitation.start_design(sim, d0))
-    u, y = jax.jit(lambda d: excitation.experiment(sim, d, exc, N, start=start))(d0)
+    u, y = jax.jit(lambda d: excitation.excite(sim, d, exc, N, start=start))(d0)
     sel = identification.identify_excited(u, y, T, opts)
     order = int(sel["order_id"])
     t0 = time.perf_counter()

@@ -62,15 +62,15 @@ def main(argv=None) -> int:
     from hphjax.vehicle import config
 
     sets = ["ground.enabled=false", "initial.roll_deg=5", *args.set]
-    v = config.load(preset=args.preset, overrides=sets)
+    v = config.load_vehicle(preset=args.preset, overrides=sets)
     lo2, hi2 = args.range or SECOND[args.second]
     grid = sweep.make_grid([f"dihedral_deg={args.dihedral[0]}:{args.dihedral[1]}:{args.n}",
                             f"{args.second}={lo2}:{hi2}:{args.n}"])
     an = sweep.Analysis(floquet=args.floquet, thumb_samples=args.thumbs)
     out = Path(args.out)
     t0 = time.perf_counter()
-    res = sweep.run(v, grid, out, an, batch=args.batch, resume=True, progress=ProgressBar(),
-                    run_meta={"experiment": "map2d", "overrides": sets})
+    res = sweep.run_sweep(v, grid, out, an, batch=args.batch, resume=True, progress=ProgressBar(),
+                          run_meta={"experiment": "map2d", "overrides": sets})
     wall = time.perf_counter() - t0
     figs = plots_sweep.plot_sweep(out, res.arrays, res.meta)
     a, tm = res.arrays, res.meta["timing"]

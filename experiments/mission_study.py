@@ -64,7 +64,7 @@ jax.config.update("jax_enable_x64", True)
 import hphjax
 from hphjax.vehicle import config
 from hphjax.model import rollout
-v = config.load(preset="gamera", overrides=["ground.enabled=false"])
+v = config.load_vehicle(preset="gamera", overrides=["ground.enabled=false"])
 sim = rollout.make_simulator(v)
 tr = jax.jit(sim.rollout)(sim.default_design()).to_numpy()
 np.savez(sys.argv[1], **tr)
@@ -145,7 +145,7 @@ def main(argv=None) -> dict:
         pitches = np.linspace(0.6, 2.2, 9)
         steps, bis_iters = a.tune_steps, 9
     sets = ["powerplant.mode=\"rider\"", f"sim.duration={dur}", "rider.mass=0"]
-    v = config.load(preset="gamera", overrides=sets)
+    v = config.load_vehicle(preset="gamera", overrides=sets)
     sim = rollout.make_simulator(v)
     base = sim.default_design()
     c = mission.default_below_hub(base)
@@ -195,7 +195,7 @@ def main(argv=None) -> dict:
         f"Gamera, first-class rider (P60 {float(base.rider.power_60s):.0f} W), hold pilot: "
         f"{'PASS' if m['passed'] else 'FAIL'}", rules.height, rules.duration, rules.box,
         mission.flight_start(arr["time"], point[:, 2], rules.aloft_height))
-    vp = config.load(preset="gamera", overrides=[f"sim.duration={dur}"])
+    vp = config.load_vehicle(preset="gamera", overrides=[f"sim.duration={dur}"])
     simp = rollout.make_simulator(vp)
     dp = simp.default_design()
     trp = jax.jit(simp.rollout)(dp)
@@ -249,7 +249,7 @@ def main(argv=None) -> dict:
           f"required P60 at pitch 1: {res['required_p60_W_baseline_hold_pilot']}",
           file=sys.stderr)
     # the profile pilot at the baseline pitch (climb power, then hold power)
-    vpr = config.load(preset="gamera", overrides=[*sets, 'pilot.law="profile"'])
+    vpr = config.load_vehicle(preset="gamera", overrides=[*sets, 'pilot.law="profile"'])
     simpr = rollout.make_simulator(vpr)
     runpr = jax.jit(simpr.rollout)
     p_prof, hist = mission.required_power(runpr, simpr.default_design(), rules, lo=lo, hi=hi,

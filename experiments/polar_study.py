@@ -55,7 +55,7 @@ def _vehicle(polar: str | None, inflow: str, oge: bool, reynolds: float):
     if oge:
         sets.append('aero.ground_effect="none"')
     if polar is None:
-        return config.load(preset="test_stand", overrides=sets)
+        return config.load_vehicle(preset="test_stand", overrides=sets)
     return config.load_with_polar(preset="test_stand", polar=polar, overrides=tuple(sets),
                                   reynolds=reynolds)
 
@@ -77,7 +77,7 @@ def run(args) -> dict:
     from hphjax.vehicle.units import rpm_to_rad_s
 
     V = _validation_module()
-    stand = config.load(preset="test_stand")
+    stand = config.load_vehicle(preset="test_stand")
     r = stand.rotors[0]
     af = r.airfoil
     omega = rpm_to_rad_s(RPM)
@@ -87,7 +87,7 @@ def run(args) -> dict:
     sigma = r.n_blades * r.chord / (math.pi * r.radius)
     tip_re = vt * r.chord / V.NU
     re_fit = 0.75 * tip_re
-    g = config.load(preset="gamera")
+    g = config.load_vehicle(preset="gamera")
     mass = float(model.build(g).mj_model.body_mass.sum())
     weight = mass * g.env.g
     target = weight / g.n_rotors

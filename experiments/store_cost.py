@@ -182,7 +182,7 @@ def main(argv=None) -> int:
                      a.repeats)
             row = {"write_s": w, "read_s": r}
             if kind == "zarr":
-                row["read_dataset_s"] = best(lambda d=d: sweep.load_dataset(d), a.repeats)
+                row["read_dataset_s"] = best(lambda d=d: sweep.load_sweep(d), a.repeats)
             row["disk_bytes"], row["files"] = disk(d)
             rows[kind] = row
             log.info("%s: write %.2f s, read %.2f s, %.1f MB in %d files", kind, w, r,

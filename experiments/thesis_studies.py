@@ -230,7 +230,7 @@ def run_study(name: str, spec: dict, n: int, floquet: bool, args, out: Path) -> 
     sets = [*spec["sets"], *args.set]
     if args.smoke and spec["preset"] == "gamera":
         sets.append("sim.dt=0.01")
-    v = config.load(preset=spec["preset"], overrides=sets)
+    v = config.load_vehicle(preset=spec["preset"], overrides=sets)
     grid = sweep.make_grid([f"{spec['param']}={spec['lo']}:{spec['hi']}:{n}"])
     settle = args.floquet_settle if args.floquet_settle is not None else \
         spec.get("floquet_settle", 0.0)
@@ -240,8 +240,10 @@ def run_study(name: str, spec: dict, n: int, floquet: bool, args, out: Path) -> 
                         id_repeats=args.id_repeats)
     store = out / f"{name}_n{n}"
     t0 = time.perf_counter()
-    res = sweep.run(v, grid, store, an, batch=args.batch, resume=True, progress=ProgressBar(),
-                    run_meta={"experiment": "thesis_studies", "study": name, "overrides": sets})
+    res = sweep.run_sweep(v, grid, store, an, batch=args.batch, resume=True,
+                          progress=ProgressBar(),
+                          run_meta={"experiment": "thesis_studies", "study": name,
+                                    "overrides": sets})
     wall = time.perf_counter() - t0
     plots_sweep.plot_sweep(store, res.arrays, res.meta)
     a = res.arrays

@@ -108,7 +108,7 @@ def main(argv=None) -> int:
     hist = json.loads((out / "tune" / "path.json").read_text())["history"]
     t_grad = float(np.median([h["seconds"] for h in hist[1:]])) if len(hist) > 1 else 0.0
 
-    v = config.load("gamera", overrides=args.sets)
+    v = config.load_vehicle("gamera", overrides=args.sets)
     sim = rollout.make_simulator(v)
     base = sim.default_design()
     params = G.parse_params(VARY, v)
@@ -193,7 +193,7 @@ def main(argv=None) -> int:
             _log(f"grid plot failed: {err}")
 
     # ---------------------------------------------------------------- 3. checks
-    v_t = config.load(path=out / "tune" / "design.toml")
+    v_t = config.load_vehicle(path=out / "tune" / "design.toml")
     sim_t = rollout.make_simulator(v_t)
     t0 = time.perf_counter()
     # an independent start: settle from rest at 2 m (not the trim the tuner started from)

@@ -241,7 +241,7 @@ def run_case(name: str, spec: dict, pitches: np.ndarray, n_annuli: int) -> dict:
     from hphjax.vehicle import config, polars
     from hphjax.vehicle.units import rpm_to_rad_s
 
-    v = config.load(preset=spec["preset"])
+    v = config.load_vehicle(preset=spec["preset"])
     r = v.rotors[0]
     af = r.airfoil
     omega = rpm_to_rad_s(spec["rpm"])

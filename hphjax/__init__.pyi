@@ -3,7 +3,7 @@
 __version__: str
 
 from hphjax.analysis.excitation import Excitation as Excitation
-from hphjax.analysis.excitation import experiment as excite
+from hphjax.analysis.excitation import excite as excite
 from hphjax.analysis.identification import IdentifyOptions as IdentifyOptions
 from hphjax.analysis.identification import identify as identify
 from hphjax.analysis.identification import identify_excited as identify_excited
@@ -28,15 +28,15 @@ from hphjax.optimize.gradients import sensitivity as sensitivity
 from hphjax.optimize.tuning import Constraints as Constraints
 from hphjax.optimize.tuning import tune as tune
 from hphjax.sweep import Analysis as Analysis
-from hphjax.sweep import load_dataset as load_sweep
+from hphjax.sweep import load_sweep as load_sweep
 from hphjax.sweep import make_grid as make_grid
-from hphjax.sweep import run as run_sweep
-from hphjax.vehicle.config import load as load_vehicle
+from hphjax.sweep import run_sweep as run_sweep
+from hphjax.vehicle.config import load_vehicle as load_vehicle
 from hphjax.vehicle.config import presets as presets
 from hphjax.vehicle.errors import ConfigError as ConfigError
-from hphjax.vehicle.params import TABLE as PARAMETERS
+from hphjax.vehicle.params import PARAMETERS as PARAMETERS
 from hphjax.vehicle.params import get_values as get_values
-from hphjax.vehicle.params import parse as parse_params
+from hphjax.vehicle.params import parse_params as parse_params
 from hphjax.vehicle.params import set_values as set_values
 from hphjax.vehicle.schema import Vehicle as Vehicle
 

@@ -57,7 +57,7 @@ def map_stages(sim, grid_specs: Sequence[str], analysis=None, batch: int | None 
     analysis = sweep.Analysis(thumb_samples=0) if analysis is None else analysis
     grid = sweep.make_grid(list(grid_specs))
     devices = tuple(jax.local_devices() if devices is None else devices)
-    if batch is None:  # as `hphjax.sweep.run`: sized to memory, no more than the grid needs
+    if batch is None:  # as `hphjax.sweep.run_sweep`: sized to memory, no more than the grid needs
         batch = max(sweep.MIN_BATCH, min(sweep.default_batch(sim, analysis, devices),
                                          -(-grid.n_cells // len(devices))))
     ev = sweep.make_evaluator(sim, grid, analysis, batch=batch, devices=devices)

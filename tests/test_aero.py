@@ -148,7 +148,7 @@ def ref_bemt(inflow, *, n_el=10, rpm=20.0, pitch_deg=5.0, z_over_r=OGE, stall=Fa
 
 @functools.cache
 def built(overrides: tuple[str, ...] = ()):
-    v = config.load("gamera", overrides=list(overrides))
+    v = config.load_vehicle("gamera", overrides=list(overrides))
     return v, model.build(v)
 
 
@@ -479,14 +479,14 @@ def test_ground_effect_family_closed_forms():
 
 def test_ground_effect_choice_reaches_the_force_function():
     """config -> AeroOptions -> element_forces: the floor and the curve name travel."""
-    v = config.load("test_stand", overrides=['aero.ground_effect="cheeseman_bennett"',
-                                              "aero.ge_cb_floor=0.25"])
+    v = config.load_vehicle("test_stand", overrides=['aero.ground_effect="cheeseman_bennett"',
+                                                     "aero.ge_cb_floor=0.25"])
     o = aero.options(v)
     assert (o.ground_effect, o.ge_cb_floor) == ("cheeseman_bennett", 0.25)
     with pytest.raises(errors.ConfigError, match=r"^aero\.ground_effect='cb' is invalid: "
                                                  r"allowed atlas \| cheeseman_bennett \| "
                                                  r"hayden \| none \| table$"):
-        config.load("test_stand", overrides=['aero.ground_effect="cb"'])
+        config.load_vehicle("test_stand", overrides=['aero.ground_effect="cb"'])
 
 
 def test_performance_labels_the_height_and_reports_oge_beside_ige():
@@ -494,11 +494,11 @@ def test_performance_labels_the_height_and_reports_oge_beside_ige():
     figure of merit is ideal (OGE momentum) power / shaft power, and kG P_ideal beside it."""
     from hphjax.analysis import performance
 
-    v = config.load("test_stand")
+    v = config.load_vehicle("test_stand")
     res = performance.hover_performance(v, height_ratio=2.0)
     assert res["hub_height_m"] == pytest.approx(2.0 * 6.5) and res["regime"].startswith("IGE")
     assert res["kG_hub"] == pytest.approx(ref_kg(2.0), rel=REL_KG)
-    oge = performance.hover_performance(config.load(
+    oge = performance.hover_performance(config.load_vehicle(
         "test_stand", overrides=['aero.ground_effect="none"']), height_ratio=2.0)
     assert oge["regime"].startswith("OGE")
     pairs = {"thrust_oge_N": "thrust_N", "power_oge_W": "power_W", "CT_oge": "CT",
@@ -528,7 +528,7 @@ def test_element_kinematics_equal_mujoco_site_velocities(preset, sets, random_po
     joints deflected and moving) == MuJoCo C of the same model: ``mj_objectVelocity`` of each
     element site in its own frame (the element-frame velocity of its centre, and its spin
     about its z axis) and ``site_xpos`` (its height), for rigid, hinged and elastic blades."""
-    b = model.build(config.load(preset, overrides=list(sets)))
+    b = model.build(config.load_vehicle(preset, overrides=list(sets)))
     m, idx = b.mj_model, b.index
     d = random_pose(m, 7)
     rng = np.random.default_rng(8)

@@ -35,7 +35,7 @@ PEER_STEPS = 50  # 1 s of TINY's 20 ms steps: spin-up and drop
 
 @pytest.fixture(scope="module")
 def sim():
-    return rollout.make_simulator(config.load("gamera", overrides=BENCH))
+    return rollout.make_simulator(config.load_vehicle("gamera", overrides=BENCH))
 
 
 def _kinematics(ne, seed=0):
@@ -103,9 +103,9 @@ def test_numpy_bemt_matches_jax_for_the_ground_effect_family_and_camber(sim, gro
 @pytest.fixture(scope="module")
 def sim_cb():
     """Gamera with the Cheeseman-Bennett curve (floor 0.2) and a cambered E387-like section."""
-    v = config.load("gamera", overrides=[*BENCH, 'aero.ground_effect="cheeseman_bennett"',
-                                         "aero.ge_cb_floor=0.2",
-                                         "rotors.all.airfoil.alpha0_deg=-3.6"])
+    v = config.load_vehicle("gamera", overrides=[*BENCH, 'aero.ground_effect="cheeseman_bennett"',
+                                                 "aero.ge_cb_floor=0.2",
+                                                 "rotors.all.airfoil.alpha0_deg=-3.6"])
     return rollout.make_simulator(v)
 
 

@@ -39,7 +39,7 @@ COAX_TOL = 1e-9  # counter-rotating rotors: equal and opposite to rounding
 
 
 def _stand(overrides):
-    return config.load("test_stand", overrides=["env.g=0.0", *overrides])
+    return config.load_vehicle("test_stand", overrides=["env.g=0.0", *overrides])
 
 
 def _runner(sim, n_steps, every):
@@ -257,7 +257,7 @@ def test_elastic_chain_simulated_response_matches_linearization():
     the measured frequency equals the linearised one and is near the beam's."""
     n = 8
     v = _elastic_stand(n, OMEGA)
-    v = config.load("test_stand", overrides=[
+    v = config.load_vehicle("test_stand", overrides=[
         "env.g=0.0", 'rotors.0.blade="elastic"', f"rotors.0.n_elements={n}",
         f"rotors.0.elastic.ei_flap={EB_EI}", f"rotors.0.element_mass={EB_M * EB_L / n}",
         f"rotors.0.radius={EB_L}", "rotors.0.chord=0.2", "env.rho=1e-12",
@@ -286,7 +286,7 @@ def test_elastic_chain_simulated_response_matches_linearization():
 
 @pytest.fixture(scope="module")
 def coaxial_sim():
-    v = config.load("coaxial", overrides=['aero.ground_effect="none"', "sim.duration=2.0"])
+    v = config.load_vehicle("coaxial", overrides=['aero.ground_effect="none"', "sim.duration=2.0"])
     sim = rollout.make_simulator(v)
     return sim, jax.jit(sim.rollout)
 
@@ -314,8 +314,8 @@ def test_reversing_a_rotor_flips_its_drag_moment():
     world vertical flips sign with its spin, same magnitude; counter-rotating rotors cancel."""
     moments = {}
     for spin in (-1, 1):
-        v = config.load("coaxial", overrides=['aero.ground_effect="none"',
-                                              f"rotors.1.spin={spin}"])
+        v = config.load_vehicle("coaxial", overrides=['aero.ground_effect="none"',
+                                                      f"rotors.1.spin={spin}"])
         b = model.build(v)
         m, idx = b.mj_model, b.index
         d = mujoco.MjData(m)
@@ -349,7 +349,7 @@ def test_da_vinci_iii_base_case_diverges():
     (roll and pitch together) that grows with e-folding time tau (fitted to the envelope of
     the tilt between 0.3 and 15 deg), with a growing lateral drift; the yaw rate stays zero
     (free bearing: no reaction torque reaches the carrier about the axis)."""
-    v = config.load("da_vinci_iii", overrides=["initial.roll_deg=0.1", "sim.duration=16.0"])
+    v = config.load_vehicle("da_vinci_iii", overrides=["initial.roll_deg=0.1", "sim.duration=16.0"])
     sim = rollout.make_simulator(v)
     tr = jax.jit(sim.rollout)(sim.default_design()).to_numpy()
     t, e = tr["time"], tr["euler"]

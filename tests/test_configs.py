@@ -49,7 +49,7 @@ VARIANTS = {
 
 def _build(name):
     preset, sets = VARIANTS[name]
-    v = config.load(preset, overrides=sets)
+    v = config.load_vehicle(preset, overrides=sets)
     return v, model.build(v)
 
 
@@ -64,7 +64,7 @@ def _assert_model_close(mx, ref, tol=APPLY_TOL, fields=MODEL_FIELDS):
 
 @pytest.mark.parametrize("preset", config.presets())
 def test_every_preset_builds_and_default_design_is_the_compiled_model(preset):
-    v = config.load(preset)
+    v = config.load_vehicle(preset)
     b = model.build(v)
     idx = b.index
     assert idx.n_elements == sum(r.n_blades * r.n_elements for r in v.rotors)
@@ -76,25 +76,25 @@ def test_every_preset_builds_and_default_design_is_the_compiled_model(preset):
 
 
 def test_preset_variants_and_base_mechanism():
-    getr = config.load("test_stand_getr")
+    getr = config.load_vehicle("test_stand_getr")
     assert (getr.rotors[0].radius, getr.rotors[0].chord, getr.powerplant.rpm) == (1.37, 0.27,
                                                                                    66.0)
     assert getr.initial.height / getr.rotors[0].radius == pytest.approx(2.0, rel=1e-3)
     assert getr.carrier.fixed  # inherited from test_stand through ``base``
     for name, zr in (("test_stand_fstr", 0.1), ("test_stand_fstr_z02", 0.2)):
-        v = config.load(name)
+        v = config.load_vehicle(name)
         assert v.powerplant.rpm == 18.0 and v.initial.height / v.rotors[0].radius == zr
 
 
 def test_base_resolves_relative_paths_and_rejects_cycles(tmp_path):
     (tmp_path / "a.toml").write_text('base = "b.toml"\nname = "a"\n')
     (tmp_path / "b.toml").write_text('base = "gamera"\noverrides = ["rotors.2.spin=1"]\n')
-    v = config.load(path=tmp_path / "a.toml", overrides=["sim.duration=3"])
+    v = config.load_vehicle(path=tmp_path / "a.toml", overrides=["sim.duration=3"])
     assert v.name == "a" and v.rotors[2].spin == 1 and v.sim.duration == 3.0
     (tmp_path / "c.toml").write_text('base = "d.toml"\n')
     (tmp_path / "d.toml").write_text('base = "c.toml"\n')
     with pytest.raises(ConfigError, match="circular"):
-        config.load(path=tmp_path / "c.toml")
+        config.load_vehicle(path=tmp_path / "c.toml")
 
 
 def test_fixed_carrier_has_no_free_joint_and_height_comes_from_the_design():
@@ -139,7 +139,7 @@ def test_perturbed_design_equals_rebuilt_mjcf(name):
             if getattr(r0.elastic, dof):
                 k = 0.7 * geometry.elastic_joint_stiffness(r0, dof)
                 sets2.append(f"rotors.0.elastic.{dof}_stiffness={[float(x) for x in k]!r}")
-    v2 = config.load(preset, overrides=sets2)
+    v2 = config.load_vehicle(preset, overrides=sets2)
     m2 = model.build(v2).mj_model
     _assert_model_close(mx, m2, tol=1e-10)
     assert float(mx.body_subtreemass[0]) > float(b.mjx_model.body_subtreemass[0]) + 0.01
@@ -169,7 +169,7 @@ def test_hinge_and_elastic_joint_axes():
     """Positive flap lifts the tip; positive lag moves it against the rotation."""
     for sets, joint, moves in ((HINGE, "flap0_1", 2), (ELASTIC, "flap0_1_0", 2),
                                (ELASTIC, "lag0_1_0", "lag")):
-        v = config.load("test_stand", overrides=sets)
+        v = config.load_vehicle("test_stand", overrides=sets)
         b = model.build(v)
         m, idx = b.mj_model, b.index
         d = mujoco.MjData(m)
@@ -257,7 +257,7 @@ def test_pitch_check_uses_the_effective_angle_at_the_design_point():
     with pytest.raises(ConfigError, match=r"rotors\[1\]\.pitch_deg\[0\]=85.*effective angle"):
         config.vehicle_from_dict(bad)
     with pytest.raises(ConfigError, match=r"rotors\[0\]\.pitch_deg=13"):
-        config.load("gamera", overrides=["rotors.0.pitch_deg=13.0"])  # hover: as before
+        config.load_vehicle("gamera", overrides=["rotors.0.pitch_deg=13.0"])  # hover: as before
 
 
 # --------------------------------------------------------------------------- errors
@@ -272,7 +272,7 @@ def test_pitch_check_uses_the_effective_angle_at_the_design_point():
 ])
 def test_mount_and_blade_errors_name_the_field(sets, field):
     with pytest.raises(ConfigError, match=field):
-        config.load("da_vinci_iii", overrides=sets)
+        config.load_vehicle("da_vinci_iii", overrides=sets)
 
 
 @pytest.mark.parametrize("sets, field", [
@@ -286,7 +286,7 @@ def test_mount_and_blade_errors_name_the_field(sets, field):
 ])
 def test_blade_errors_name_the_field(sets, field):
     with pytest.raises(ConfigError, match=field):
-        config.load("test_stand", overrides=sets)
+        config.load_vehicle("test_stand", overrides=sets)
 
 
 BAD_TOML = {
@@ -305,7 +305,7 @@ def test_bad_toml_gives_one_line_naming_the_field(tmp_path, case):
     path = tmp_path / f"{case}.toml"
     path.write_text(text)
     with pytest.raises(ConfigError, match=pattern) as err:
-        config.load(path=path)
+        config.load_vehicle(path=path)
     assert "\n" not in str(err.value)
     proc = subprocess.run([sys.executable, "-m", "hphjax.cli", "simulate", "--config",
                            str(path), "--out", str(tmp_path / "out")], capture_output=True,
@@ -332,8 +332,8 @@ CASE_CHANGES = {
 
 @pytest.mark.parametrize("case", sorted(CASE_CHANGES))
 def test_thesis_case_files_change_one_thing(case):
-    base = config.to_dict(config.load("gamera", overrides=["ground.enabled=false"]))
-    v = config.to_dict(config.load(path=CASES / f"{case}.toml"))
+    base = config.to_dict(config.load_vehicle("gamera", overrides=["ground.enabled=false"]))
+    v = config.to_dict(config.load_vehicle(path=CASES / f"{case}.toml"))
     diffs = {}
     for key in ("rotors", "initial"):
         if key == "rotors":
@@ -380,15 +380,15 @@ def test_index_keeps_generic_arrays_for_the_force_function():
 def test_viscosity_dynamic_or_kinematic_not_both():
     """nu = mu / rho (eq. V1); giving both is refused unless they agree."""
     mu = 1.81e-5  # Pa s, air at 15 C
-    v = config.load("gamera", overrides=[f"env.dynamic_viscosity={mu}", "env.rho=1.2"])
+    v = config.load_vehicle("gamera", overrides=[f"env.dynamic_viscosity={mu}", "env.rho=1.2"])
     assert v.env.nu == pytest.approx(mu / 1.2, rel=1e-15)
     assert config.vehicle_from_dict(config.to_dict(v)) == v  # the resolved pair agrees
     with pytest.raises(ConfigError, match=r"^env\.dynamic_viscosity=1\.81e-05 is invalid: "
                                           r"allowed unset while env\.nu=1e-05"):
-        config.load("gamera", overrides=[f"env.dynamic_viscosity={mu}", "env.nu=1e-5"])
+        config.load_vehicle("gamera", overrides=[f"env.dynamic_viscosity={mu}", "env.nu=1e-5"])
     with pytest.raises(ConfigError, match=r"^env\.dynamic_viscosity=-1\.0 is invalid"):
-        config.load("gamera", overrides=["env.dynamic_viscosity=-1.0"])
-    assert config.load("gamera").env.nu == 1.5236e-5  # the kinematic default, unchanged
+        config.load_vehicle("gamera", overrides=["env.dynamic_viscosity=-1.0"])
+    assert config.load_vehicle("gamera").env.nu == 1.5236e-5  # the kinematic default, unchanged
 
 
 def test_overlapping_discs_refused_unless_allowed(caplog):
@@ -400,19 +400,19 @@ def test_overlapping_discs_refused_unless_allowed(caplog):
                                           r"is invalid: allowed a hub at least R0 \+ R1 = 13\.8 m "
                                           r"in plan from rotors\[0\]'s .*no rotor-rotor "
                                           r"interference; aero\.allow_overlap = true"):
-        config.load("gamera", overrides=["rotors.all.radius=6.9"])
-    config.load("gamera", overrides=["rotors.all.radius=6.89"])  # 13.78 < 13.788: fine
+        config.load_vehicle("gamera", overrides=["rotors.all.radius=6.9"])
+    config.load_vehicle("gamera", overrides=["rotors.all.radius=6.89"])  # 13.78 < 13.788: fine
     caplog.clear()
-    config.load("gamera", overrides=["rotors.all.radius=6.9", "aero.allow_overlap=true"])
+    config.load_vehicle("gamera", overrides=["rotors.all.radius=6.9", "aero.allow_overlap=true"])
     warned = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING
               and r.name == "hphjax.vehicle.validation"]
     assert len(warned) == 4  # each neighbouring pair of the square, once
     assert all("discs overlap in plan" in w and "no rotor-rotor interference" in w
                for w in warned)
     # the coaxial preset (one axis) opts in explicitly; refused without the flag
-    assert config.load("coaxial").aero.allow_overlap is True
+    assert config.load_vehicle("coaxial").aero.allow_overlap is True
     with pytest.raises(ConfigError, match=r"^rotors\[1\]\.position=.*hub distance|"
                                           r"^rotors\[1\]\.position=\(0\.0, 0\.0, -1\.0\)"):
-        config.load("coaxial", overrides=["aero.allow_overlap=false"])
+        config.load_vehicle("coaxial", overrides=["aero.allow_overlap=false"])
     # tip propellers (mounted on a blade) are not carrier discs: Da Vinci III loads as before
-    assert not config.load("da_vinci_iii").aero.allow_overlap
+    assert not config.load_vehicle("da_vinci_iii").aero.allow_overlap

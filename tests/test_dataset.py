@@ -193,8 +193,8 @@ def test_a_sweep_into_a_store_of_the_earlier_npz_format_is_refused(tmp_path):
     d = tmp_path / "old"
     (d / "chunks").mkdir(parents=True)
     (d / "manifest.json").write_text("{}")
-    v = config.load(preset="gamera")
+    v = config.load_vehicle(preset="gamera")
     with pytest.raises(ConfigError, match=r"earlier \.npz format") as e:
-        sweep.run(v, sweep.make_grid(["dihedral_deg=0,1"]), d, resume=True)
+        sweep.run_sweep(v, sweep.make_grid(["dihedral_deg=0,1"]), d, resume=True)
     assert "\n" not in str(e.value) and sorted(p.name for p in d.iterdir()) == [
         "chunks", "manifest.json"]

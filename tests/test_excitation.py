@@ -89,10 +89,10 @@ def test_paired_records_are_the_odd_part_and_the_reference_the_difference(tiny):
     N = 12
 
     def run():
-        ys = jax.vmap(lambda s: excitation.experiment(sim, d, raw, N, s)[1])(
+        ys = jax.vmap(lambda s: excitation.excite(sim, d, raw, N, s)[1])(
             jnp.array([1.0, -1.0, 0.0]))
-        u, yp = excitation.experiment(sim, d, paired, N, 1.0)
-        return ys, u, yp, excitation.experiment(sim, d, ref, N, 1.0)[1]
+        u, yp = excitation.excite(sim, d, paired, N, 1.0)
+        return ys, u, yp, excitation.excite(sim, d, ref, N, 1.0)[1]
 
     y3, u, yp, yr = (np.asarray(a) for a in jax.jit(run)())
     ys = dict(zip((1.0, -1.0, 0.0), y3))

@@ -226,7 +226,7 @@ def test_text_of_every_command_renders():
 def test_every_performance_key_has_a_label_and_unit():
     """`hphjax performance` text: each key of `hover_performance` is labelled (none printed as
     its raw key), the OGE/IGE quantities say which, and dimensional ones carry their unit."""
-    res = performance.hover_performance(config.load("gamera"), height_ratio=0.1)
+    res = performance.hover_performance(config.load_vehicle("gamera"), height_ratio=0.1)
     missing = [k for k in res if k not in report_text._LABELS]
     assert not missing, missing
     for k in res:
@@ -253,14 +253,14 @@ def test_base_with_fewer_rotors_warns(tmp_path, capsys, caplog, monkeypatch):
     f = tmp_path / "one.toml"
     f.write_text('base = "gamera"\nname = "one"\n[[rotors]]\nname = "solo"\n'
                  'position = [0.0, 0.0, 0.0]\n')
-    assert config.load(path=f).n_rotors == 1
+    assert config.load_vehicle(path=f).n_rotors == 1
     warned = [r for r in caplog.records if r.name == "hphjax.vehicle.config"]
     assert len(warned) == 1 and warned[0].levelno == logging.WARNING
     assert "1 [[rotors]]" in warned[0].getMessage()
     assert "all 4 rotors" in warned[0].getMessage()
     assert capsys.readouterr().err == ""
     caplog.clear()
-    config.load(preset="da_vinci_iii_reported")  # same count: no warning
+    config.load_vehicle(preset="da_vinci_iii_reported")  # same count: no warning
     assert not caplog.records
     monkeypatch.chdir(tmp_path)
     assert cli.main(["export-mjcf", "--config", str(f)]) == 0

@@ -41,7 +41,7 @@ MASS_TOL = 0.01  # the presets round the published pounds to 0.1 kg
 
 @pytest.mark.parametrize("name", sorted(PUBLISHED))
 def test_flown_presets_weigh_what_was_published(name):
-    v = config.load(preset=name)
+    v = config.load_vehicle(preset=name)
     assert v.rider.mass is not None and v.rider.mass > 40
     assert v.record.flight_time is not None and v.record.source
     vb, summary = rider.on_board(v)
@@ -63,7 +63,7 @@ def test_atlas_rotor_hover_power_against_momentum_theory():
     Helicopter Aerodynamics, eqs. 2.15 and 3.95: P = kappa P_ideal + P0, with
     P0 = rho/2 sum_j Nb c_j dr (Omega r_j)^3 Cd), the profile sums taken here over the
     preset's element chords."""
-    v = config.load(preset="atlas", overrides=['aero.ground_effect="none"'])
+    v = config.load_vehicle(preset="atlas", overrides=['aero.ground_effect="none"'])
     hp = performance.hover_performance(v, rotor=0, rpm=9.7, height_ratio=2.0)
     r = v.rotors[0]
     rho, om = v.env.rho, 9.7 * 2 * math.pi / 60

@@ -158,9 +158,9 @@ def test_ideal_twist_gives_uniform_inflow(loads):
 def test_target_cl_reproduces_the_da_vinci_propeller_twist():
     """The preset's tip propellers were twisted by hand for alpha = 3 deg at the design point
     (2-decimal pitch list); target_cl = Cl_alpha * 3 deg reproduces it."""
-    ref = config.load("da_vinci_iii").rotors[1].pitch_deg
+    ref = config.load_vehicle("da_vinci_iii").rotors[1].pitch_deg
     cl = 6.45 * math.radians(3.0)
-    v = config.load("da_vinci_iii", overrides=[
+    v = config.load_vehicle("da_vinci_iii", overrides=[
         "rotors.1.pitch_deg=5.0", f"rotors.1.geometry={{target_cl={cl!r}}}"])
     np.testing.assert_allclose(v.rotors[1].pitch_deg, ref, atol=0.006)
 
@@ -211,7 +211,7 @@ def test_round_trip_and_a_free_element_count():
 ])
 def test_bad_geometry_is_one_line_naming_the_field(geometry, pattern):
     with pytest.raises(ConfigError) as err:
-        config.load("gamera", overrides=[f"rotors.0.geometry={geometry}"])
+        config.load_vehicle("gamera", overrides=[f"rotors.0.geometry={geometry}"])
     msg = str(err.value)
     assert "\n" not in msg and re.search(pattern, msg), msg
 
@@ -227,8 +227,8 @@ def test_any_station_table_resolves_inside_its_range_or_is_refused(xs, ys, metho
     xs = sorted(xs)
     g = f'{{r={xs!r}, chord={ys!r}, interpolation="{method}"}}'
     try:
-        v = config.load("test_stand", overrides=[f"rotors.0.geometry={g}",
-                                                 f"rotors.0.n_elements={n}"])
+        v = config.load_vehicle("test_stand", overrides=[f"rotors.0.geometry={g}",
+                                                         f"rotors.0.n_elements={n}"])
     except ConfigError as err:
         msg = str(err)
         assert "\n" not in msg and msg.startswith(("rotors[0].geometry.", "rotors[0].chord",

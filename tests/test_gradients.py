@@ -76,13 +76,13 @@ def test_parse_params_and_errors():
 
 def test_set_values_matches_config_overrides():
     """theta written into a Design == the Design of the vehicle with the TOML overrides."""
-    v = config.load("gamera")
+    v = config.load_vehicle("gamera")
     sim = rollout.make_simulator(v)
     params = G.parse_params("dihedral_deg,carrier_z_m,pitch_scale.1,mass_scale,roll_deg,"
                             "height_m,rpm", v.n_rotors)
     theta = np.array([-3.5, -0.4, 1.07, 1.1, 4.0, 1.5, 21.0])
     d1 = G.set_values(sim.default_design(), params, jnp.asarray(theta))
-    v2 = config.load("gamera", overrides=G.config_overrides(params, theta))
+    v2 = config.load_vehicle("gamera", overrides=G.config_overrides(params, theta))
     d2 = rollout.make_simulator(v2).default_design()
     for leaf in ("dihedral", "carrier_z", "pitch_scale", "mass_scale", "attitude", "height",
                  "omega_cmd", "omega0"):
@@ -96,7 +96,7 @@ def test_orbit_converged_baseline_values():
     """The thesis-size baseline on the tuner's value path: the attitude pair just inside
     the circle (0.9594 at dt 10 ms, the value of linearize.floquet), then heave 0.944
     (thesis ch. 4: "just inside"), and the period-mean thrust balancing the weight."""
-    sim = rollout.make_simulator(config.load("gamera", overrides=FULL))
+    sim = rollout.make_simulator(config.load_vehicle("gamera", overrides=FULL))
     base = sim.default_design()
     params = G.parse_params(VARY, sim.vehicle)
     val = jax.jit(G.floquet_fn(sim, params, linearize.period_steps(sim, base)))

@@ -42,7 +42,7 @@ FAR_FORCE = 1e-12  # N at 0.25 m above ground
 
 @functools.cache
 def drop_sim(duration: float):
-    v = config.load("gamera", overrides=[*DROP, f"sim.duration={duration}"])
+    v = config.load_vehicle("gamera", overrides=[*DROP, f"sim.duration={duration}"])
     sim = rollout.make_simulator(v)
     return sim, jax.jit(sim.rollout)
 
@@ -175,8 +175,8 @@ def test_start_from_rest_does_not_touch_the_ground(tiny):
     """``shapes.TINY`` from rest at 0.65 m (it sinks during the spin-up, staying above 0.3 m):
     ground on == ground off, the contact force far above the ground being nothing."""
     off = tiny.jitted("sim.rollout(d)", lambda: tiny.sim.rollout)(tiny.design)
-    sim = rollout.make_simulator(config.load("gamera", overrides=[*tiny.sets,
-                                                                  "ground.enabled=true"]))
+    sim = rollout.make_simulator(config.load_vehicle("gamera", overrides=[*tiny.sets,
+                                                                          "ground.enabled=true"]))
     assert sim.ground.enabled
     on = jax.jit(sim.rollout)(sim.default_design())
     print(f"lowest height {float(off.pos[:, 2].min()):.4f} m")
@@ -189,7 +189,7 @@ def test_thesis_baseline_does_not_touch_the_ground():
     """Gamera 5 s from 0.65 m (sinks to about 0.4 m): ground on == ground off."""
     trs = []
     for on in ("true", "false"):
-        v = config.load("gamera", overrides=["sim.duration=5.0", f"ground.enabled={on}"])
+        v = config.load_vehicle("gamera", overrides=["sim.duration=5.0", f"ground.enabled={on}"])
         sim = rollout.make_simulator(v)
         trs.append(jax.jit(sim.rollout)(sim.default_design()))
     on, off = trs
@@ -207,7 +207,7 @@ def test_blade_tip_contact_points_follow_the_outermost_element(preset, sets, ran
     pose (tilted, rotors turned, hinges and chain joints deflected) == the tip built here from
     MuJoCo C's mj_kinematics of the outermost element site of each blade: (1 - r) R further
     along the blade, which in the element frame is -spin y (y = z x x = -spin e_r)."""
-    v = config.load(preset, overrides=list(sets))
+    v = config.load_vehicle(preset, overrides=list(sets))
     b = model.build(v)
     m, idx = b.mj_model, b.index
     gc = ground_contact.make(v, idx, blade_tips=True)

@@ -266,12 +266,12 @@ def test_sweep_lifted_identification_of_the_da_vinci_matches_floquet(tmp_path):
     over quarter periods, the lifted identification; its growth rate equals the exact
     Floquet exponent of the same cells (the monodromy by jacfwd in the same sweep) to 1 %,
     and the verdict is unstable with the band above zero."""
-    v = config.load(preset="da_vinci_iii", overrides=["ground.enabled=false", "sim.dt=0.01",
-                                                      "sim.duration=12"])
+    v = config.load_vehicle(preset="da_vinci_iii", overrides=["ground.enabled=false", "sim.dt=0.01",
+                                                              "sim.duration=12"])
     an = sweep.Analysis(t_start=1.0, thumb_samples=0, excite=True, floquet=True,
                         exc_periods=3, exc_samples_per_period=20, exc_hold=5, exc_records=24,
                         exc_start="orbit", exc_amplitude=1e-10, xid_lifted=True)
-    res = sweep.run(v, sweep.make_grid(["carrier_z_m=-1:1:2"]), tmp_path / "s", an, batch=2)
+    res = sweep.run_sweep(v, sweep.make_grid(["carrier_z_m=-1:1:2"]), tmp_path / "s", an, batch=2)
     a = res.arrays
     exact = np.asarray(a["sigma_fl"], float)
     assert np.all(exact > 0.1), exact
@@ -294,10 +294,10 @@ def excited_sweep(tmp_path_factory):
     5 deg roll, `Analysis(excite=True, floquet=True)` with the default experiment, one
     device, 2 cells per step (the level start's 0 and +1 deg cells together): (analysis,
     result)."""
-    v = config.load(preset="gamera", overrides=EXCITED_SETS)
+    v = config.load_vehicle(preset="gamera", overrides=EXCITED_SETS)
     an = sweep.Analysis(t_start=1.0, thumb_samples=0, excite=True, floquet=True)
-    res = sweep.run(v, sweep.make_grid(EXCITED_GRID), tmp_path_factory.mktemp("xs") / "s",
-                    an, batch=2)
+    res = sweep.run_sweep(v, sweep.make_grid(EXCITED_GRID), tmp_path_factory.mktemp("xs") / "s",
+                          an, batch=2)
     return an, res
 
 
@@ -378,7 +378,7 @@ def test_sweep_floquet_cells(tiny, excited_sweep):
     np.testing.assert_array_equal(a["floquet_mu"][0], a["floquet_mu"][1])
     assert np.all(a["rho_id"][0] != a["rho_id"][1])
     assert np.all(np.isfinite(a["rho_fl"]))
-    v = config.load(preset="gamera", overrides=EXCITED_SETS)
+    v = config.load_vehicle(preset="gamera", overrides=EXCITED_SETS)
     dt, dt_sample = v.sim.dt, v.sim.sample_dt
     assert (dt, dt_sample) == (0.02, 0.04)
     np.testing.assert_allclose(a["rho_fl_per_sample"],
@@ -393,7 +393,7 @@ def _pair_parts(sim, base, raw, N):
     rollout, odd part (y(+u) - y(-u)) / 2, excited minus reference y(u) - y(0), even part
     (y(+u) + y(-u)) / 2 - y(0))."""
     d = _apply_values(sim, base, ("dihedral_deg",), jnp.array([-4.5]))
-    f = jax.jit(jax.vmap(lambda s: excitation.experiment(sim, d, raw, N, s)))
+    f = jax.jit(jax.vmap(lambda s: excitation.excite(sim, d, raw, N, s)))
     u, y = (np.asarray(x) for x in f(jnp.array([1.0, -1.0, 0.0])))
     return u[0], 0.5 * (y[0] - y[1]), y[0] - y[2], 0.5 * (y[0] + y[1]) - y[2]
 
@@ -454,7 +454,7 @@ def test_pairs_remove_the_quadratic_mode_of_an_unstable_gamera():
     k = int(np.argmin(np.abs(np.asarray(fine["values"]) + 4.5)))
     exact = float(fine["sigma_fl"][k])
     assert abs(exact - 0.17456) < 1e-5
-    v = config.load(preset="gamera", overrides=["ground.enabled=false"])
+    v = config.load_vehicle(preset="gamera", overrides=["ground.enabled=false"])
     sim = rollout.make_simulator(v)
     base = sim.default_design()
     an = sweep.Analysis(excite=True)

@@ -71,7 +71,7 @@ def ref_kg(z_over_r: float) -> float:
 
 @functools.cache
 def vehicle(inflow: str, extra: tuple[str, ...] = ()):
-    v = config.load("gamera", overrides=[f'aero.inflow="{inflow}"', *extra])
+    v = config.load_vehicle("gamera", overrides=[f'aero.inflow="{inflow}"', *extra])
     b = model.build(v)
     return v, b.index, aero.element_props(v, b.index)
 
@@ -234,8 +234,9 @@ def test_pitt_peters_with_bemt_converges_to_momentum_steady_inflow(mode):
 
 def test_pitt_peters_rollout_carries_the_state():
     """In a rollout the state starts at 0, grows with the thrust, and stays finite."""
-    v = config.load("gamera", overrides=['aero.inflow="pitt_peters"', "rotors.all.n_elements=3",
-                                         "sim.duration=2.0", "ground.enabled=false"])
+    v = config.load_vehicle("gamera", overrides=['aero.inflow="pitt_peters"',
+                                                 "rotors.all.n_elements=3",
+                                                 "sim.duration=2.0", "ground.enabled=false"])
     sim = rollout.make_simulator(v)
     d = sim.default_design()
     mx, props = sim.model(d)

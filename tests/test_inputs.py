@@ -1,7 +1,7 @@
 """Hard inputs: every bad value gives one line naming the field and the allowed
 range (`ConfigError`; exit code 2 through the CLI) before any compute, never a traceback.
 
-In-process `config.load` checks (cheap), a property test over every numeric field of the
+In-process `config.load_vehicle` checks (cheap), a property test over every numeric field of the
 vehicle description (validation + MuJoCo compile, no simulation), and a few subprocess CLI
 runs whose errors come before JAX compiles anything.
 """
@@ -37,7 +37,7 @@ PRESET_DIR = ROOT / "hphjax" / "presets"  # the shipped presets, one TOML each
 
 def _load_error(*sets: str, preset: str = "gamera") -> str:
     with pytest.raises(ConfigError) as err:
-        config.load(preset, overrides=list(sets))
+        config.load_vehicle(preset, overrides=list(sets))
     msg = str(err.value)
     assert "\n" not in msg
     return msg
@@ -94,7 +94,7 @@ def _load_error(*sets: str, preset: str = "gamera") -> str:
 ])
 def test_nonsense_is_refused_with_the_field_and_range(override, pattern):
     if pattern is None:
-        config.load("gamera", overrides=[override])
+        config.load_vehicle("gamera", overrides=[override])
         return
     t0 = time.perf_counter()
     msg = _load_error(override)
@@ -103,7 +103,7 @@ def test_nonsense_is_refused_with_the_field_and_range(override, pattern):
 
 
 def test_the_vehicle_total_of_blade_elements_is_bounded():
-    config.load("gamera", overrides=["rotors.all.n_elements=200"])  # 4 x 2 x 200 = 1600
+    config.load_vehicle("gamera", overrides=["rotors.all.n_elements=200"])  # 4 x 2 x 200 = 1600
     msg = _load_error("rotors.all.n_blades=16", "rotors.all.n_elements=200")
     assert re.match(r"^rotors\[2\]\.n_elements=200 is invalid: allowed at most 6400 blade "
                     r"elements .*9600 up to rotor 2", msg), msg
@@ -117,7 +117,7 @@ def test_huge_integers_in_a_toml_file_fail_fast(tmp_path):
         t0 = time.perf_counter()
         with pytest.raises(ConfigError, match=rf"rotors\[0\]\.{key}={value} is invalid: "
                                               r"allowed an integer 1\.\."):
-            config.load(path=f)
+            config.load_vehicle(path=f)
         assert time.perf_counter() - t0 < 5.0
 
 
@@ -132,7 +132,7 @@ def test_wrong_shapes_in_a_toml_file_give_one_line(tmp_path, text, pattern):
     f = tmp_path / "bad.toml"
     f.write_text(f'base = "gamera"\n{text}\n')
     with pytest.raises(ConfigError) as err:
-        config.load(path=f)
+        config.load_vehicle(path=f)
     assert re.search(pattern, str(err.value)) and "\n" not in str(err.value), str(err.value)
 
 
@@ -140,7 +140,7 @@ def test_set_into_a_non_table_gives_one_line(tmp_path):
     f = tmp_path / "bad.toml"
     f.write_text('base = "gamera"\ncarrier = 3\n')
     with pytest.raises(ConfigError, match=r"^carrier=3 is invalid: allowed a table"):
-        config.load(path=f, overrides=["carrier.mass=20"])
+        config.load_vehicle(path=f, overrides=["carrier.mass=20"])
 
 
 @pytest.mark.parametrize("preset", ["../presets/gamera", "hphjax/presets/gamera.toml",
@@ -151,13 +151,13 @@ def test_preset_takes_names_only(preset):
     shipped = sorted(f.stem for f in PRESET_DIR.glob("*.toml"))
     assert "gamera" in shipped
     with pytest.raises(ConfigError) as err:
-        config.load(preset)
+        config.load_vehicle(preset)
     m = re.fullmatch(r"preset=(.*) is invalid: allowed (.*) \(a file: use --config PATH\)",
                      str(err.value))
     assert m and m.group(1) == repr(preset), str(err.value)
     assert m.group(2).split(", ") == shipped
     with pytest.raises(ConfigError) as err:
-        config.load("nope")
+        config.load_vehicle("nope")
     m = re.fullmatch(r"preset='nope' is invalid: allowed (.*)", str(err.value))
     assert m and m.group(1).split(", ") == shipped, str(err.value)
     assert "--config" not in str(err.value)
@@ -165,12 +165,12 @@ def test_preset_takes_names_only(preset):
 
 def test_floquet_needs_a_rotor_speed():
     """``--set powerplant.rpm=0 --floquet`` was an OverflowError (infinite period)."""
-    v = config.load("gamera", overrides=["powerplant.rpm=0"])  # valid for a simulation
+    v = config.load_vehicle("gamera", overrides=["powerplant.rpm=0"])  # valid for a simulation
     with pytest.raises(ConfigError, match=r"^powerplant\.rpm=0\.0 is invalid: allowed >= "
                                           r"0\.\d+ RPM for the Floquet analysis"):
         config.check_floquet(v)
-    config.check_floquet(config.load("gamera"))
-    v = config.load("gamera", overrides=["rotors.1.rpm=0.001"])
+    config.check_floquet(config.load_vehicle("gamera"))
+    v = config.load_vehicle("gamera", overrides=["rotors.1.rpm=0.001"])
     with pytest.raises(ConfigError, match=r"^rotors\[1\]\.rpm=0\.001 is invalid"):
         config.check_floquet(v)
 
@@ -380,7 +380,7 @@ def test_any_value_of_any_numeric_field_is_validated_or_refused_by_name(preset, 
     path, _ = field
     text = f"{path}={value}"
     try:
-        v = config.load(preset, overrides=[text])
+        v = config.load_vehicle(preset, overrides=[text])
     except ConfigError as err:
         msg = str(err)
         assert "\n" not in msg and _names_field(msg, path), (text, msg)
@@ -416,7 +416,7 @@ def test_extreme_combinations_of_sizes_and_masses_compile_or_are_refused(preset,
         vec = vec or path.endswith(("inertia", "position"))
         lines.append(f"{path}={_toml([float(abs(x))] * 3 if vec else x)}")
     try:
-        v = config.load(preset, overrides=lines)
+        v = config.load_vehicle(preset, overrides=lines)
     except ConfigError as err:
         msg = str(err)
         paths = [p for (p, _), _ in sets] + ["rotors.0.blade", "rotors.0.elastic.flap_stiffness",
@@ -583,12 +583,12 @@ def test_tip_speed_stays_below_the_speed_of_sound():
                     r"rotors\[0\]\.radius=6\.5 m: a tip speed", msg), msg
     msg = _load_error("rotors.2.rpm=600")
     assert msg.startswith("rotors[2].rpm=600.0 is invalid: allowed <= 503.9 RPM"), msg
-    config.load("gamera", overrides=["powerplant.rpm=500"])
+    config.load_vehicle("gamera", overrides=["powerplant.rpm=500"])
     from hphjax.analysis import performance
 
     with pytest.raises(ConfigError, match=r"^rpm=600\.0 is invalid: allowed 0 < rpm <= "
                                           r"503\.9 \(a tip speed"):
-        performance.hover_performance(config.load("gamera"), rpm=600.0)
+        performance.hover_performance(config.load_vehicle("gamera"), rpm=600.0)
 
 
 def test_an_invalid_mujoco_gl_is_one_line(monkeypatch, capsys):
@@ -605,15 +605,15 @@ def test_a_config_that_is_not_toml_text_is_one_line(tmp_path):
     f.write_bytes(b"\xff\xfe\x00 not utf-8 \x89PNG")
     with pytest.raises(ConfigError, match=r"^config='.*binary\.toml' is invalid: allowed a "
                                           r"UTF-8 TOML text file$"):
-        config.load(path=f)
+        config.load_vehicle(path=f)
     with pytest.raises(ConfigError, match=r"allowed an existing TOML file"):
-        config.load(path=tmp_path)
+        config.load_vehicle(path=tmp_path)
     deep = tmp_path / "deep.toml"
     deep.write_text("a = " + "[" * 5000 + "]" * 5000 + "\n")
     with pytest.raises(ConfigError, match=r"allowed TOML nested less than \d+ levels deep"):
-        config.load(path=deep)
+        config.load_vehicle(path=deep)
     with pytest.raises(ConfigError, match=r"^--set sim\.dt: value nested too deeply$"):
-        config.load("gamera", overrides=["sim.dt=" + "[" * 5000 + "]" * 5000])
+        config.load_vehicle("gamera", overrides=["sim.dt=" + "[" * 5000 + "]" * 5000])
 
 
 def _numeric_flags(command: str) -> list[tuple[str, type]]:

@@ -111,8 +111,8 @@ def test_orbit_verdict_is_relative_to_the_unit_circle(tiny, fl_case):
 @pytest.mark.regression
 def test_baseline_verdict_matches_thesis():
     """Thesis ch. 4: the Gamera baseline is stable with eigenvalues just inside the circle."""
-    v = config.load("gamera", overrides=["sim.dt=0.01", "ground.enabled=false",
-                                         "sim.sample_dt=0.01"])
+    v = config.load_vehicle("gamera", overrides=["sim.dt=0.01", "ground.enabled=false",
+                                                 "sim.sample_dt=0.01"])
     fl = linearize.floquet(rollout.make_simulator(v))
     a = np.sort(np.abs(fl.multipliers))[::-1]
     assert fl.verdict == "stable" and 0.9 < a[0] < 1.0
@@ -154,7 +154,7 @@ def test_undriven_rotor_pid_integral_is_neutral():
     """Da Vinci III: the main rotor turns on a free bearing (driven = false); the integral of
     its unregulated speed error never feeds back, so every Floquet path holds it out (the
     driven tip propellers keep theirs)."""
-    v = config.load(preset="da_vinci_iii")
+    v = config.load_vehicle(preset="da_vinci_iii")
     sim = rollout.make_simulator(v)
     np.testing.assert_array_equal(sim.index.driven_mask(), [False, True, True])
     names = np.array(linearize.state_names(sim))

@@ -37,8 +37,8 @@ BLADES = [s for s in TINY if s.startswith("rotors.")]  # TINY's 3 elements per b
 
 @pytest.fixture(scope="module")
 def rider_run():
-    v = config.load(preset="gamera", overrides=[*BLADES, f"sim.duration={DUR}",
-                                                'powerplant.mode="rider"'])
+    v = config.load_vehicle(preset="gamera", overrides=[*BLADES, f"sim.duration={DUR}",
+                                                        'powerplant.mode="rider"'])
     sim = rollout.make_simulator(v)
     d = sim.default_design()
     run = jax.jit(sim.rollout)
@@ -71,7 +71,7 @@ def test_cp_fit_exact_at_60s_and_close_elsewhere(dataset):
 
 
 def _params(**kw):
-    v = config.load(preset="gamera", overrides=['powerplant.mode="rider"'])
+    v = config.load_vehicle(preset="gamera", overrides=['powerplant.mode="rider"'])
     return rider.default_params(v).replace(**kw)
 
 
@@ -207,8 +207,8 @@ def test_energy_bookkeeping(rider_run):
     np.testing.assert_allclose(eb["e_loss"], (1 - float(d.rider.efficiency)) * eb["e_rider"],
                                rtol=1e-12)
     # dt / 2 over the first 2 s
-    v2 = config.load(preset="gamera", overrides=[*BLADES, "sim.duration=2", "sim.dt=0.0025",
-                                                 'powerplant.mode="rider"'])
+    v2 = config.load_vehicle(preset="gamera", overrides=[*BLADES, "sim.duration=2", "sim.dt=0.0025",
+                                                         'powerplant.mode="rider"'])
     sim2 = rollout.make_simulator(v2)
     tr2 = jax.jit(sim2.rollout)(d)
     eb2 = mission.energy_balance(sim2, d, tr2)
@@ -230,8 +230,8 @@ def test_pid_mode_has_no_rider_state_and_is_unchanged(tiny):
     assert tr.rider is None and not any(k.startswith("rider") for k in tr.to_numpy())
     om = 20 * 2 * math.pi / 60
     assert float(tr.torque_peak[1, 0]) == pytest.approx((600.0 + 300.0 * 0.02) * om, rel=1e-12)
-    v2 = config.load(preset="gamera", overrides=[*tiny.sets, "rider.power_60s=900",
-                                                 'pilot.law="profile"'])
+    v2 = config.load_vehicle(preset="gamera", overrides=[*tiny.sets, "rider.power_60s=900",
+                                                         'pilot.law="profile"'])
     sim2 = rollout.make_simulator(v2)
     tr2 = jax.jit(sim2.rollout)(sim2.default_design())
     for a, b in zip(jax.tree.leaves(tr), jax.tree.leaves(tr2)):
@@ -330,7 +330,7 @@ def test_mission_vmaps_and_differentiates():
 ])
 def test_config_errors_name_the_field(sets, field):
     with pytest.raises(errors.ConfigError) as err:
-        config.load(preset="gamera", overrides=sets)
+        config.load_vehicle(preset="gamera", overrides=sets)
     assert str(err.value).startswith(field) and "\n" not in str(err.value)
 
 
@@ -365,7 +365,7 @@ def test_mission_needs_the_pilot_on_board(tmp_path, capsys):
     assert "\n" not in err and "rider.mass" in err and "--pilot-mass" in err
     assert not out.exists()
     with pytest.raises(errors.ConfigError, match="rider.mass"):
-        rider.on_board(config.load(preset="gamera"))
+        rider.on_board(config.load_vehicle(preset="gamera"))
 
 
 @pytest.mark.parametrize("argv, flag", [
@@ -469,7 +469,7 @@ def test_on_board_is_one_rigid_body_with_the_rider():
     """The carrier with its rider (eqs. R9-R10) against MuJoCo's own composite of two bodies:
     a frame body and a rider body welded to it, compiled by MuJoCo; the free joint's mass
     matrix at the frame origin (mass, first moment, rotational diagonal) is compared."""
-    v = config.load(preset="gamera", overrides=[
+    v = config.load_vehicle(preset="gamera", overrides=[
         "rider.mass=70", "rider.position=[0.0, 0.0, -0.6]", "rider.inertia=[9.0, 8.0, 3.0]",
         "rider.cg_offset=[0.0, 0.0]", "carrier.inertia=[300.0, 310.0, 600.0]"])
     vb, summary = rider.on_board(v)
@@ -503,7 +503,8 @@ def test_on_board_moves_the_com_by_the_cg_offset():
     """A horizontal offset: the hubs move by -G_xy, so the whole vehicle's COM (MuJoCo's, of
     the compiled model) sits off the hubs' centroid by the mass-weighted offset computed here
     from the parts; the compiled total mass is the summary's gross mass."""
-    v = config.load(preset="gamera", overrides=["rider.mass=60", "rider.cg_offset=[0.04, 0.1]"])
+    v = config.load_vehicle(preset="gamera",
+                            overrides=["rider.mass=60", "rider.cg_offset=[0.04, 0.1]"])
     vb, summary = rider.on_board(v)
     mj = model.build(vb).mj_model
     d = mujoco.MjData(mj)
@@ -540,7 +541,7 @@ def test_a_flight_with_the_pilot_off_centre_drifts(tmp_path, capsys):
 
 
 def test_rider_mode_refuses_joint_damping():
-    v = config.load(preset="gamera", overrides=[
+    v = config.load_vehicle(preset="gamera", overrides=[
         'powerplant.mode="rider"', 'rotors.all.blade="hinge"', "rotors.all.hinge.damping=50",
         "rotors.all.hinge.stiffness=1000"])
     sim = rollout.make_simulator(v)

@@ -143,7 +143,7 @@ def test_no_hover_says_why(tmp_path, capsys):
 def test_simulation_started_on_trim_stays_on_the_orbit(tiny, ref):
     """initial.trim = true: 50 s without a spin-up transient stay within 1 mm of the
     orbit height (a start from rest drops far below it first)."""
-    v = config.load("gamera", overrides=[*TINY, "sim.duration=50", "initial.trim=true"])
+    v = config.load_vehicle("gamera", overrides=[*TINY, "sim.duration=50", "initial.trim=true"])
     tr = hphjax.simulate(rollout.make_simulator(v))
     z_orbit = float(ref.orbit_state[2])
     assert np.abs(np.asarray(tr.pos[:, 2]) - z_orbit).max() < 1e-3

@@ -95,7 +95,8 @@ def _loads(v, height_ratio):
 
 @pytest.mark.parametrize("height_ratio", [2.0, 0.1])
 def test_bemt_with_the_linear_parabolic_table_reproduces_the_closed_form(height_ratio):
-    base = config.load("test_stand", overrides=["rotors.0.pitch_deg=[2,3,4,5,6,7,8,8.5,9,9.5]"])
+    base = config.load_vehicle("test_stand",
+                               overrides=["rotors.0.pitch_deg=[2,3,4,5,6,7,8,8.5,9,9.5]"])
     af = base.rotors[0].airfoil
     t = polars.linear_parabolic_table(af.cl_alpha, af.cd0, af.k)
     tab = schema.AirfoilTable(alpha_deg=tuple(t["alpha_deg"]), reynolds=tuple(t["reynolds"]),
@@ -120,7 +121,7 @@ def test_named_polar_reaches_the_vehicle_and_the_example_config_is_the_stored_ta
     raw = tomllib.loads(path.read_text())["rotor_template"]["airfoil"]["table"]
     for key in ("alpha_deg", "reynolds", "cl", "cd"):
         assert raw[key] == t[key], key
-    vc = config.load(path=path)
+    vc = config.load_vehicle(path=path)
     assert vc.rotors[3].airfoil.table == config.airfoil_table("e387")
     # E387 is cambered: zero lift near -3.6 deg (NeuralFoil; UIUC wind-tunnel data: about -3 to
     # -4 deg), and Cl at 5 deg near 0.95 at Re 3e5
@@ -166,7 +167,7 @@ def test_closed_form_inflow_of_a_shifted_linear_table_is_eq_2_50_at_theta_minus_
     at theta - alpha0, with the linear polar and with the table."""
     a0 = -3.6
     sets = ["rotors.0.pitch_deg=[-1,0,1,2,3,4,4.5,5,5.5,6]", f"rotors.0.airfoil.alpha0_deg={a0}"]
-    base = config.load("test_stand", overrides=sets)
+    base = config.load_vehicle("test_stand", overrides=sets)
     af = base.rotors[0].airfoil
     t = polars.linear_parabolic_table(af.cl_alpha, af.cd0, af.k, alpha0_deg=a0)
     tab = schema.AirfoilTable(alpha_deg=tuple(t["alpha_deg"]), reynolds=tuple(t["reynolds"]),
@@ -193,9 +194,9 @@ def _gamera_hover_power_oge(polar: str, inflow: str) -> float:
     import jax
 
     rpm = 20.0
-    g = config.load("gamera")
+    g = config.load_vehicle("gamera")
     target = float(model.build(g).mj_model.body_mass.sum()) * g.env.g / g.n_rotors
-    stand = config.load("test_stand")
+    stand = config.load_vehicle("test_stand")
     r = stand.rotors[0]
     tip_re = 2 * math.pi * rpm / 60 * r.radius * r.chord / stand.env.nu
     v = config.load_with_polar(preset="test_stand", polar=polar, reynolds=0.75 * tip_re,
@@ -234,8 +235,8 @@ def test_e387_gamera_oge_hover_power_with_the_closed_form_inflow_is_positive_and
 def test_polar_by_name_in_the_vehicle_config_is_the_stored_table():
     """``rotors.N.airfoil.polar``: the stored table with its fitted cl_alpha and alpha0_deg
     (`polars.airfoil_config`), the same table as experiments/configs/gamera_e387.toml."""
-    v = config.load("gamera", overrides=['rotors.all.airfoil.polar="e387"'])
-    vc = config.load(path=ROOT / "experiments" / "configs" / "gamera_e387.toml")
+    v = config.load_vehicle("gamera", overrides=['rotors.all.airfoil.polar="e387"'])
+    vc = config.load_vehicle(path=ROOT / "experiments" / "configs" / "gamera_e387.toml")
     ref = polars.airfoil_config("e387")
     for r, rc in zip(v.rotors, vc.rotors, strict=True):
         assert r.airfoil.table == rc.airfoil.table == config.airfoil_table("e387")
@@ -243,12 +244,12 @@ def test_polar_by_name_in_the_vehicle_config_is_the_stored_table():
         assert r.airfoil.cl_alpha == ref["cl_alpha"]
         assert r.airfoil.alpha0_deg == ref["alpha0_deg"]
     assert -4.5 < v.rotors[0].airfoil.alpha0_deg < -3.0  # E387: cambered
-    one = config.load("gamera", overrides=['rotors.1.airfoil.polar="naca0012"'])
+    one = config.load_vehicle("gamera", overrides=['rotors.1.airfoil.polar="naca0012"'])
     assert one.rotors[1].airfoil.table == config.airfoil_table("naca0012")
     assert one.rotors[0].airfoil.table is None
     for bad in ('"e388"', "5"):
         with pytest.raises(errors.ConfigError) as err:
-            config.load("gamera", overrides=[f"rotors.0.airfoil.polar={bad}"])
+            config.load_vehicle("gamera", overrides=[f"rotors.0.airfoil.polar={bad}"])
         msg = str(err.value)
         assert "\n" not in msg and msg.startswith("rotors[0].airfoil.polar=")
         assert "is invalid: allowed one of " + ", ".join(polars.names()) in msg

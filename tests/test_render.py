@@ -15,7 +15,7 @@ W, H = 160, 120
 
 @pytest.fixture(scope="module")
 def camera():
-    v = config.load("gamera")
+    v = config.load_vehicle("gamera")
     m = cli_render.render_model(v)
     try:
         cam = cli_render.Camera(m, cli_render.vehicle_extent(v), W, H)

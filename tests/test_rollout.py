@@ -23,7 +23,7 @@ BALANCE_TOL = 5e-3
 
 @pytest.fixture(scope="session")
 def short_sim():
-    v = config.load("gamera", overrides=["sim.duration=5.0", "sim.sample_dt=0.05"])
+    v = config.load_vehicle("gamera", overrides=["sim.duration=5.0", "sim.sample_dt=0.05"])
     sim = rollout.make_simulator(v)
     return sim, jax.jit(sim.rollout)
 
@@ -138,7 +138,7 @@ def test_timestep_convergence():
     """Halving dt changes the thesis-size 50 s baseline's final height by < 1 %."""
     heights = []
     for dt in (0.005, 0.0025):
-        v = config.load("gamera", overrides=[f"sim.dt={dt}", "sim.sample_dt=0.05"])
+        v = config.load_vehicle("gamera", overrides=[f"sim.dt={dt}", "sim.sample_dt=0.05"])
         sim = rollout.make_simulator(v)
         tr = jax.jit(sim.rollout)(sim.default_design())
         heights.append(float(tr.pos[-1, 2]))
@@ -157,8 +157,8 @@ def test_perturbed_mass_moves_com_and_rotor_mass(short_sim):
     d = d.replace(mass_scale=d.mass_scale.at[0].set(1.1), inertia_scale=d.inertia_scale.at[1]
                   .set(1.3))
     mx = design_lib.apply(sim.built.mjx_model, sim.index, d)
-    v2 = config.load("gamera", overrides=["rotors.0.mass_scale=1.1",
-                                          "rotors.1.inertia_scale=1.3"])
+    v2 = config.load_vehicle("gamera", overrides=["rotors.0.mass_scale=1.1",
+                                                  "rotors.1.inertia_scale=1.3"])
     m2 = model.build(dataclasses.replace(v2, sim=sim.vehicle.sim)).mj_model
     for name in ("body_mass", "body_inertia", "body_ipos"):
         np.testing.assert_allclose(getattr(mx, name), getattr(m2, name), rtol=1e-12,
@@ -179,7 +179,7 @@ def test_design_values_in_the_description_do_not_change_the_program():
     values reach it as the traced `Design`), so they share one compilation; a structural
     value (a PID gain) gives another program."""
     def text(sets):
-        sim = rollout.make_simulator(config.load("gamera", overrides=[*TINY, *sets]))
+        sim = rollout.make_simulator(config.load_vehicle("gamera", overrides=[*TINY, *sets]))
         f = jax.jit(lambda d: sim.rollout(d, n_steps=4, sample_every=2))
         return f.lower(sim.default_design()).as_text()
 

@@ -38,7 +38,7 @@ GRID_B = ["dihedral_deg=-2:2:3", "carrier_z_m=-0.5,0.5"]  # same names, other va
 
 
 def _run(v, out, grid=GRID, resume=False, on_event=None, **kw):
-    """sweep.run with the reference layout; (result, progress events, its logged lines as
+    """sweep.run_sweep with the reference layout; (result, progress events, its logged lines as
     the CLI writes them on stderr).
     ``on_event``: also called with every progress event, as it happens."""
     events: list[dict] = []
@@ -49,8 +49,8 @@ def _run(v, out, grid=GRID, resume=False, on_event=None, **kw):
         if on_event:
             on_event(e)
     with contextlib.redirect_stderr(err), cli_mod._stderr_logging():  # its logged lines
-        res = sweep.run(v, sweep.make_grid(grid), out, ANALYSIS, batch=2, chunk_size=2,
-                        resume=resume, progress=progress, **kw)
+        res = sweep.run_sweep(v, sweep.make_grid(grid), out, ANALYSIS, batch=2, chunk_size=2,
+                              resume=resume, progress=progress, **kw)
     return res, events, err.getvalue()
 
 
@@ -66,7 +66,7 @@ def _main(argv, capsys, monkeypatch):
 
 @pytest.fixture(scope="module")
 def vehicle():
-    return config.load(preset="gamera", overrides=SETS)
+    return config.load_vehicle(preset="gamera", overrides=SETS)
 
 
 @pytest.fixture(scope="module")
@@ -168,10 +168,10 @@ def test_analysis_options_checked_in_the_api(vehicle, tmp_path):
                dict(box_half_width=float("nan")), dict(runaway_speed=float("inf")),
                dict(t_start=2.0, t_stop=1.0)):
         with pytest.raises(ConfigError, match="is invalid: allowed") as e:
-            sweep.run(vehicle, sweep.make_grid(GRID), tmp_path / "x", sweep.Analysis(**kw))
+            sweep.run_sweep(vehicle, sweep.make_grid(GRID), tmp_path / "x", sweep.Analysis(**kw))
         assert "\n" not in str(e.value)
     with pytest.raises(ConfigError, match=r"chunk_size=0 is invalid: allowed an integer >= 1"):
-        sweep.run(vehicle, sweep.make_grid(GRID), tmp_path / "x", ANALYSIS, chunk_size=0)
+        sweep.run_sweep(vehicle, sweep.make_grid(GRID), tmp_path / "x", ANALYSIS, chunk_size=0)
     assert not (tmp_path / "x").exists()
 
 
@@ -227,8 +227,8 @@ def test_step_too_large_for_memory_refused(vehicle, tmp_path):
     """A device step of 1e8 cells (batch=1e8: the 6 cells padded to it) cannot fit
     the memory: refused with the numbers, nothing written."""
     with pytest.raises(ConfigError) as e:
-        sweep.run(vehicle, sweep.make_grid(GRID), tmp_path / "m", ANALYSIS, batch=10**8,
-                  chunk_size=10**8)
+        sweep.run_sweep(vehicle, sweep.make_grid(GRID), tmp_path / "m", ANALYSIS, batch=10**8,
+                        chunk_size=10**8)
     msg = str(e.value)
     assert msg.startswith("batch is too large: a device step of 100,000,000 cells") and \
         "GiB of working memory" in msg and "available: allowed at most" in msg, msg

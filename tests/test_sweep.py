@@ -114,20 +114,20 @@ def test_grid_factorial_order_and_samples():
     ("rpm=0", "grid rpm=0 is outside the valid range"),
 ])
 def test_validate_one_line(spec, needle):
-    v = config.load(preset="gamera")
+    v = config.load_vehicle(preset="gamera")
     with pytest.raises(ConfigError) as e:
         sweep.validate(sweep.make_grid([spec]), v)
     assert needle in str(e.value) and "\n" not in str(e.value)
 
 
 def test_validate_vehicle_specific():
-    dv = config.load(preset="da_vinci_iii")
+    dv = config.load_vehicle(preset="da_vinci_iii")
     with pytest.raises(ConfigError, match="not driven"):
         sweep.validate(sweep.make_grid(["rpm.0=6"]), dv)
     with pytest.raises(ConfigError, match="mounted on a blade"):
         sweep.validate(sweep.make_grid(["dihedral_deg.1=3"]), dv)
     sweep.validate(sweep.make_grid(["carrier_z_m=-1:1:11", "rpm=300:400:3"]), dv)
-    g = config.load(preset="gamera")
+    g = config.load_vehicle(preset="gamera")
     with pytest.raises(ConfigError, match="--floquet"):
         sweep.validate(sweep.make_grid(["rpm=18:22:3"]), g, sweep.Analysis(floquet=True))
     for h in (-1.0, 0.0, float("nan")):  # the Floquet settle must start above the ground
@@ -154,8 +154,8 @@ def test_cli_out_of_range_fails_before_compute(tmp_path, capsys):
 
 def test_parameter_map_writes_the_design():
     """Each named parameter lands in its Design leaf, in SI units (eager, no jit)."""
-    v = config.load(preset="gamera",
-                    overrides=["sim.duration=1", "initial.rotor_speed_fraction=0.5"])
+    v = config.load_vehicle(preset="gamera",
+                            overrides=["sim.duration=1", "initial.rotor_speed_fraction=0.5"])
     sim = rollout.make_simulator(v)
     base = sim.default_design()
     # (per rotor: two axes on the same Design entries, dihedral_deg and dihedral_deg.2,
@@ -214,7 +214,7 @@ def test_plots_do_not_import_jax():
 
 @pytest.fixture(scope="module")
 def vehicle():
-    return config.load(preset="gamera", overrides=SETS)
+    return config.load_vehicle(preset="gamera", overrides=SETS)
 
 
 @pytest.fixture(scope="module")
@@ -234,8 +234,8 @@ def reference(vehicle, tmp_path_factory):
     """The uninterrupted, unsharded run: one device, 2 cells per device and per chunk."""
     out = tmp_path_factory.mktemp("ref")
     events = []
-    res = sweep.run(vehicle, sweep.make_grid(GRID), out, ANALYSIS, batch=2, chunk_size=2,
-                    progress=events.append)
+    res = sweep.run_sweep(vehicle, sweep.make_grid(GRID), out, ANALYSIS, batch=2, chunk_size=2,
+                          progress=events.append)
     return res, out, events
 
 
@@ -323,12 +323,12 @@ def test_below_ground_counts_as_leaving_the_box(reference, sim):
 
 def test_resume_guards(reference, tmp_path):
     _, out, _ = reference
-    v = config.load(preset="gamera", overrides=SETS)
+    v = config.load_vehicle(preset="gamera", overrides=SETS)
     with pytest.raises(ConfigError, match="already holds a sweep"):
-        sweep.run(v, sweep.make_grid(GRID), out, ANALYSIS, batch=2, chunk_size=2)
+        sweep.run_sweep(v, sweep.make_grid(GRID), out, ANALYSIS, batch=2, chunk_size=2)
     with pytest.raises(ConfigError, match="grid") as e:
-        sweep.run(v, sweep.make_grid(["dihedral_deg=-4:4:3", "carrier_z_m=-0.5,0.6"]), out,
-                  ANALYSIS, batch=2, chunk_size=2, resume=True)
+        sweep.run_sweep(v, sweep.make_grid(["dihedral_deg=-4:4:3", "carrier_z_m=-0.5,0.6"]), out,
+                        ANALYSIS, batch=2, chunk_size=2, resume=True)
     assert "\n" not in str(e.value)
 
 

@@ -85,7 +85,7 @@ def test_cli_tune_reduces_the_spectral_radius_and_writes_a_loadable_design(
     # the result is the best iterate (all feasible: the lowest loss)
     assert res["best_iter"] == int(np.argmin([r["loss"] for r in h]))
     # the TOML: base preset + the start's --set lines + the tuned values, for --config
-    v = config.load(path=out / "design.toml")
+    v = config.load_vehicle(path=out / "design.toml")
     assert v.name == "gamera_tuned" and v.ground.enabled is False and v.sim.dt == 0.02
     assert v.rotors[0].n_elements == 3
     np.testing.assert_allclose([r.dihedral_deg for r in v.rotors], res["final_theta"][0],

@@ -53,7 +53,7 @@ def test_numpy_bemt_matches_hphjax_at_the_same_stations(preset, rpm, zr):
     from hphjax.vehicle import config
 
     V = _validation()
-    v = config.load(preset=preset)
+    v = config.load_vehicle(preset=preset)
     r, af = v.rotors[0], v.rotors[0].airfoil
     pitches = np.array([2.0, 5.0, 8.0])
     h = V.hphjax_sweep(v, pitches, rpm, zr)
@@ -81,7 +81,7 @@ def test_committed_validation_results_are_current_and_consistent():
     c = d["cases"]["fstr_z01"]
     from hphjax.vehicle import config
 
-    v = config.load(preset=c["preset"])
+    v = config.load_vehicle(preset=c["preset"])
     af = v.rotors[0].airfoil
     pol = V.LinearPolar(af.cl_alpha, af.cd0, af.k, af.cl_max, af.cd90)
     vt = 2 * math.pi * c["rpm"] / 60 * c["radius_m"]

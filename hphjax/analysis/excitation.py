@@ -71,7 +71,7 @@ from hphjax.vehicle.derived import rotor_rpm
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.units import rpm_to_rad_s
 
-__all__ = ["CHANNELS", "OUTPUTS", "Excitation", "channel_scale", "experiment",
+__all__ = ["CHANNELS", "OUTPUTS", "Excitation", "channel_scale", "excite",
            "input_matrix", "linearity", "signals"]
 
 CHANNELS = ("fx", "fy", "fz", "mx", "my", "mz")
@@ -246,10 +246,10 @@ def _outputs(tr, exc: Excitation) -> jax.Array:
     return jnp.concatenate([parts[o] for o in exc.outputs], axis=-1)
 
 
-def experiment(sim, design: Design, exc: Excitation, steps: int,
-               scale: float | jax.Array = 1.0,
-               start: Design | None = None,
-               state0: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
+def excite(sim, design: Design, exc: Excitation, steps: int,
+           scale: float | jax.Array = 1.0,
+           start: Design | None = None,
+           state0: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
     """Run the designed experiment of one design (pure; jit / vmap / grad).
 
     Args:
@@ -319,7 +319,7 @@ def linearity(sim, design: Design, exc: Excitation, steps: int) -> dict[str, jax
     """
     scales = jnp.asarray([1.0, 0.5, 2.0], design.height.dtype)
     x0 = _orbit_start(sim, start_design(sim, design), exc, steps)  # one solve for all three
-    ys = jax.vmap(lambda s: experiment(sim, design, exc, steps, s, state0=x0)[1])(scales)
+    ys = jax.vmap(lambda s: excite(sim, design, exc, steps, s, state0=x0)[1])(scales)
     ref = jnp.max(jnp.abs(ys[0]))
     return {name: jnp.max(jnp.abs(ys[k] / scales[k] - ys[0])) / ref
             for k, name in ((1, "half"), (2, "double"))}

@@ -289,7 +289,7 @@ def identify_excited(u: jax.Array, y: jax.Array, dt: float,
     order use `identified_radius`.
 
     Args:
-      u: ([C,] R, S, m) inputs, y: ([C,] R, S, l) outputs (`hphjax.analysis.excitation.experiment`),
+      u: ([C,] R, S, m) inputs, y: ([C,] R, S, l) outputs (`hphjax.analysis.excitation.excite`),
         R >= 2 records. dt: sample time of u, y (s). opts: `IdentifyOptions`.
 
     Returns: dict (leading C axis when batched) of z_id (K,) complex eigenvalues

@@ -26,7 +26,7 @@ def cmd_export(args) -> dict:
     if not target.parent.is_dir():
         raise ConfigError(f"--netcdf {target} is invalid: the folder {target.parent} does not "
                           "exist")
-    ds = dataset.load_dataset(args.dir)
+    ds = dataset.load_sweep(args.dir)
     try:
         path = dataset.to_netcdf(ds, target)
     except OSError as err:

@@ -160,7 +160,7 @@ def load_vehicle(args):
     """The vehicle of ``--preset`` / ``--config`` (default preset ``gamera``) and ``--set``."""
     if not args.preset and not args.config:
         args.preset = "gamera"
-    return config.load(preset=args.preset, path=args.config, overrides=args.set)
+    return config.load_vehicle(preset=args.preset, path=args.config, overrides=args.set)
 
 
 # MUJOCO_GL values that `import mujoco` accepts on Linux (anything else raises at import)

@@ -154,7 +154,7 @@ def excited(sim, design, args, floquet_mu) -> dict:
              f"({T:.3g} s each){' from the periodic orbit' if exc.start == 'orbit' else ''}"
              " ...")
     t0 = time.perf_counter()
-    u, y = jax.jit(lambda d: excitation.experiment(sim, d, exc, steps))(design)
+    u, y = jax.jit(lambda d: excitation.excite(sim, d, exc, steps))(design)
     r = identify.identify_excited(u, y, steps // exc.samples_per_period * sim.dt, opts)
     r = {k: np.asarray(x) for k, x in r.items()}
     progress(f"identified in {time.perf_counter() - t0:.1f} s (compile included)")

@@ -130,10 +130,10 @@ def cmd_sweep(args) -> dict:
     progress(f"{v.name}: {grid.n_cells} cells {dict(zip(grid.dims, grid.shape))}, "
              f"{v.n_steps} steps each; {jax.local_device_count()} local "
              f"{jax.devices()[0].platform} device(s), building ...")
-    res = sweep.run(v, grid, args.out, analysis, batch=args.batch, chunk_size=args.chunk,
-                    resume=args.resume, progress=ProgressBar(check=check_interrupt),
-                    run_meta={"argv": sys.argv[1:], "preset": args.preset,
-                              "config": args.config, "overrides": list(args.set)})
+    res = sweep.run_sweep(v, grid, args.out, analysis, batch=args.batch, chunk_size=args.chunk,
+                          resume=args.resume, progress=ProgressBar(check=check_interrupt),
+                          run_meta={"argv": sys.argv[1:], "preset": args.preset,
+                                    "config": args.config, "overrides": list(args.set)})
     if jax.process_index() != 0:
         return {"process": jax.process_index(), "done": True}
     out = sweep.summary(res)

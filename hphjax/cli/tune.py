@@ -83,7 +83,7 @@ def _vary(args, v):
     Floquet path's fixed period) and, for ``tune``, the ``--bounds`` resolved against them:
     one-line `ConfigError` s, before any model is built."""
     try:
-        params = params_lib.parse(args.vary, v)
+        params = params_lib.parse_params(args.vary, v)
         if args.path == "floquet":
             G._check_floquet_params(params)
     except ValueError as err:

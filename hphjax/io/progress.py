@@ -22,7 +22,7 @@ class ProgressBar:
     """Chunk progress on stderr: cells done, cells/s, ETA (a bar on a terminal); also the
     compile and each device step inside a chunk (``wants_detail``).
 
-    The ``progress`` callback of `hphjax.sweep.run`: called with each event's dict. ``stream``
+    The ``progress`` callback of `hphjax.sweep.run_sweep`: called with each event's dict. ``stream``
     (default: ``sys.stderr`` when made) receives the lines, ``width`` is the bar's length in
     characters, and ``check`` (optional) is called first at every event: the CLI passes its
     check for a Ctrl-C whose exception a callback swallowed, to stop between chunks.

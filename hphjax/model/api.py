@@ -68,7 +68,7 @@ def simulator(preset: str | None = None, *, config_file: str | None = None,
     ``--set``-style overrides (``["ground.enabled=false", "rotors.0.mass_scale=1.1"]``)."""
     if preset is None and config_file is None:
         preset = "gamera"
-    return make_simulator(config.load(preset=preset, path=config_file, overrides=list(set)))
+    return make_simulator(config.load_vehicle(preset=preset, path=config_file, overrides=list(set)))
 
 
 # compiled rollouts per simulator, dropped with it

@@ -78,15 +78,11 @@ __all__ = [
 # The parameter table, its selection and setter live in `hphjax.vehicle.params` (one home);
 # re-exported here for the gradient API.
 Param = params_lib.Param
-PARAMS = params_lib.TABLE
+PARAMS = params_lib.PARAMETERS
 get_values = params_lib.get_values
 set_values = params_lib.set_values
 config_overrides = params_lib.config_overrides
-
-
-def parse_params(spec: str | Sequence[str], vehicle_or_n) -> tuple[Param, ...]:
-    """``"dihedral_deg,carrier_z_m,pitch_scale.0"`` -> Params (`hphjax.vehicle.params.parse`)."""
-    return params_lib.parse(spec, vehicle_or_n)
+parse_params = params_lib.parse_params
 
 
 def check_bounds(params: Sequence[Param], theta) -> None:

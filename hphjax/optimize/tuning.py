@@ -51,7 +51,7 @@ from hphjax.vehicle import params as params_lib
 
 # normalised coordinates: one unit of the optimiser is this step of the parameter (the
 # table's tuning scale, `hphjax.vehicle.params`)
-TUNE_SCALES = {name: p.tune_scale for name, p in params_lib.TABLE.items()}
+TUNE_SCALES = {name: p.tune_scale for name, p in params_lib.PARAMETERS.items()}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -11,11 +11,11 @@ One subpackage, split by concern:
   markers: nothing compiled), with its parts `hphjax.sweep.files` (exclusive temporaries,
   atomic publishing), `hphjax.sweep.claims` (chunk claims), `hphjax.sweep.capacity`
   (``--out``, memory and disk checks) and `hphjax.sweep.report` (`SweepResult`, `summary`);
-- `hphjax.sweep.dataset`: the store read back (`load_dataset`: an `xarray.Dataset`; `load`:
+- `hphjax.sweep.dataset`: the store read back (`load_sweep`: an `xarray.Dataset`; `load`:
   numpy arrays + metadata; `to_netcdf`);
-- `hphjax.sweep.run`: `run` (chunks -> store, resume, multi-process).
+- `hphjax.sweep.run`: `run_sweep` (chunks -> store, resume, multi-process).
 
-Every name is re-exported here: ``from hphjax import sweep; sweep.run(...)``.
+Every name is re-exported here: ``from hphjax import sweep; sweep.run_sweep(...)``.
 
 A sweep evaluates one compiled function over a grid of designs. Each cell is
 
@@ -30,7 +30,7 @@ Data flow::
                vmap(rollout) -> window, figures of merit, thumbnails [+ Floquet]
     --stage 2: identification + eigenvalues (one device on CPU; fused into stage 1 on GPU)
     --> the zarr chunks of every field's array in OUT, then OUT/chunks/chunk_NNNNN.done
-    --> `load` (numpy arrays + metadata) or `load_dataset` (xarray.Dataset)
+    --> `load` (numpy arrays + metadata) or `load_sweep` (xarray.Dataset)
 
 Numbers do not depend on the number of devices: the per-device batch (``batch``) is part of
 the sweep's arguments and every cell sits in the same vmap lane whatever the device count,
@@ -56,7 +56,7 @@ another cell.
 
 # the private helpers too: tests and other modules use them as ``sweep._name``
 from hphjax.analysis.verdicts import DIVERGED, FLOQUET_VERDICT, LEFT_BOX, NOT_IDENTIFIED, OK, STATUS
-from hphjax.sweep.dataset import finish, load, load_dataset, to_netcdf
+from hphjax.sweep.dataset import finish, load, load_sweep, to_netcdf
 from hphjax.sweep.evaluate import (  # noqa: F401
     MIN_BATCH,
     Evaluator,
@@ -82,7 +82,7 @@ from hphjax.sweep.run import (  # noqa: F401
     _run,
     _wait_for,
     describe_device,
-    run,
+    run_sweep,
 )
 from hphjax.sweep.store import (  # noqa: F401
     FORMAT,
@@ -110,7 +110,7 @@ __all__ = [
     "Analysis", "Evaluator", "cell_bytes", "check_analysis", "default_batch", "floquet_steps",
     "make_evaluator",
     "FORMAT", "STORE_HASH", "UNITS", "SweepResult", "check_capacity", "check_chunk",
-    "check_out", "chunk_files", "chunk_path", "claim_path", "finish", "load", "load_dataset",
+    "check_out", "chunk_files", "chunk_path", "claim_path", "finish", "load", "load_sweep",
     "read_manifest", "store_hash", "summary", "to_netcdf",
-    "describe_device", "run",
+    "describe_device", "run_sweep",
 ]

@@ -1,4 +1,4 @@
-"""A sweep's store read back: as an `xarray.Dataset` (`load_dataset`), as numpy arrays
+"""A sweep's store read back: as an `xarray.Dataset` (`load_sweep`), as numpy arrays
 and metadata (`load`, read through the Dataset), and as netCDF (`to_netcdf`).
 
 The store is plain zarr (v3), so ``xarray.open_zarr(OUT)`` opens it without hphjax:
@@ -6,7 +6,7 @@ dims named after the grid parameters (``cell`` for sampled grids, the parameters
 coordinates), coordinates in their units, every field a variable with ``units`` and
 ``description`` attributes, modes and records along named trailing dims, the provenance
 (vehicle TOML, grid, analysis, versions, device, dtype, git revision) in ``ds.attrs``.
-`load_dataset` is that, loaded into memory, with the cells of unfinished chunks masked.
+`load_sweep` is that, loaded into memory, with the cells of unfinished chunks masked.
 """
 
 from __future__ import annotations
@@ -75,7 +75,7 @@ def _open(out: Path) -> tuple[dict, xr.Dataset, np.ndarray]:
     return m, ds, done
 
 
-def load_dataset(out: str | Path) -> xr.Dataset:
+def load_sweep(out: str | Path) -> xr.Dataset:
     """The sweep in ``out`` as an in-memory `xarray.Dataset` (`hphjax.load_sweep`).
 
     Cells of chunks not yet done are masked (NaN; False for flags; -1 for codes) and
@@ -87,7 +87,7 @@ def load_dataset(out: str | Path) -> xr.Dataset:
 
 def load(out: str | Path) -> SweepResult:
     """A finished sweep's arrays (grid-shaped, ``coord:NAME`` for the coordinates) and
-    metadata, read through `load_dataset`; a one-line `ConfigError` when the folder holds
+    metadata, read through `load_sweep`; a one-line `ConfigError` when the folder holds
     no finished sweep or its files cannot be read."""
     out = Path(out)
     m, ds, done = _open(out)
@@ -166,7 +166,7 @@ def from_netcdf(path: str | Path) -> xr.Dataset:
 
 
 def to_netcdf(ds: xr.Dataset, path: str | Path) -> Path:
-    """Write ``ds`` (`load_dataset`) to a netCDF file (scipy's netCDF-3 writer); a
+    """Write ``ds`` (`load_sweep`) to a netCDF file (scipy's netCDF-3 writer); a
     one-line `ConfigError` when scipy is not installed."""
     if importlib.util.find_spec("scipy") is None:
         raise ConfigError("netCDF export needs the scipy package: pip install 'hphjax[netcdf]'")

@@ -180,8 +180,8 @@ class Evaluator:
             out.update(bmap(self._floquet)(designs))
         if self.analysis.excite:
             exc = self.analysis.excitation()
-            xu, xy = jax.vmap(lambda d: excitation.experiment(self.sim, d, exc,
-                                                              self.steps_exc))(designs)
+            xu, xy = jax.vmap(lambda d: excitation.excite(self.sim, d, exc,
+                                                          self.steps_exc))(designs)
             out.update(exc_u=xu, exc_y=xy)
         return out
 

@@ -27,7 +27,7 @@ if TYPE_CHECKING:
 
 # The named parameters are the one table of `hphjax.vehicle.params` (name -> `Parameter`: unit,
 # bounds, help, per-rotor, which rotors, Design leaf).
-PARAMETERS = params_lib.TABLE
+PARAMETERS = params_lib.PARAMETERS
 
 
 def _split_name(name: str) -> tuple[str, int | None]:
@@ -196,12 +196,12 @@ def validate(grid: Grid, v, analysis: Analysis | None = None) -> None:
             raise ConfigError(f"grid {a.name}: rotor {_split_name(a.name)[1]} does not exist "
                               f"(the vehicle {v.name!r} has rotors 0..{nr - 1})")
         try:
-            params_lib.parse([a.name], v)
+            params_lib.parse_params([a.name], v)
         except ConfigError as err:
             raise ConfigError(f"grid {err}") from None
-    # together: two axes writing the same Design entries are refused (params.parse)
+    # together: two axes writing the same Design entries are refused (params.parse_params)
     try:
-        sel = params_lib.parse(list(grid.names), v)
+        sel = params_lib.parse_params(list(grid.names), v)
     except ConfigError as err:
         raise ConfigError(f"grid: {err}") from None
     for a, p in zip(grid.axes, sel):
@@ -223,4 +223,4 @@ def validate(grid: Grid, v, analysis: Analysis | None = None) -> None:
 def _apply_values(sim, base, names: tuple[str, ...], vals):
     """Design with the swept values written in (traced; ``vals`` (P,) in user units):
     `hphjax.vehicle.params.set_values`, the one setter."""
-    return params_lib.set_values(base, params_lib.parse(list(names), sim.vehicle), vals)
+    return params_lib.set_values(base, params_lib.parse_params(list(names), sim.vehicle), vals)

@@ -18,7 +18,7 @@ from hphjax.analysis.verdicts import STATUS, VERDICTS_ID
 @dataclasses.dataclass
 class SweepResult:
     """Loaded results: ``arrays`` shaped by the grid dims (+ trailing dims), ``meta``, the
-    store's ``path`` (`hphjax.sweep.load_dataset` reads it as an `xarray.Dataset`)."""
+    store's ``path`` (`hphjax.sweep.load_sweep` reads it as an `xarray.Dataset`)."""
 
     arrays: dict[str, np.ndarray]
     meta: dict

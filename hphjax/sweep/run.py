@@ -62,11 +62,11 @@ def _check_layout(batch, chunk_size) -> None:
                               + (" (a multiple of batch)" if name == "chunk_size" else ""))
 
 
-def run(v, grid: Grid, out: str | Path, analysis: Analysis = Analysis(), *,  # noqa: B008
-        batch: int | None = None, chunk_size: int | None = None, resume: bool = False,
-        sim=None, progress: Callable[[dict], None] | None = None, devices=None,
-        fused: bool | None = None, run_meta: dict | None = None,
-        wait_timeout: float = 24 * 3600.0) -> SweepResult:
+def run_sweep(v, grid: Grid, out: str | Path, analysis: Analysis = Analysis(),  # noqa: B008
+              *, batch: int | None = None, chunk_size: int | None = None, resume: bool = False,
+              sim=None, progress: Callable[[dict], None] | None = None, devices=None,
+              fused: bool | None = None, run_meta: dict | None = None,
+              wait_timeout: float = 24 * 3600.0) -> SweepResult:
     """Run (or resume) a sweep into ``out`` and return the assembled results.
 
     Args:

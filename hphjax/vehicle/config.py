@@ -302,8 +302,8 @@ def _nested_set(d: dict, parts: list, value: Any) -> None:
     d[parts[-1]] = value
 
 
-def load(preset: str | None = None, path: str | Path | None = None,
-         overrides: Sequence[str] = ()) -> Vehicle:
+def load_vehicle(preset: str | None = None, path: str | Path | None = None,
+                 overrides: Sequence[str] = ()) -> Vehicle:
     """Load, override and validate a vehicle (preset name or TOML path)."""
     return vehicle_from_dict(apply_overrides(load_dict(preset, path), overrides))
 
@@ -318,7 +318,7 @@ def airfoil_table(name: str) -> AirfoilTable:
 def load_with_polar(preset: str | None = None, path: str | Path | None = None,
                     polar: str = "e387", overrides: Sequence[str] = (),
                     reynolds: float | None = None) -> Vehicle:
-    """`load` with every rotor on the stored ``polar`` table
+    """`load_vehicle` with every rotor on the stored ``polar`` table
     (`hphjax.vehicle.polars.with_polar`)."""
     data = apply_overrides(load_dict(preset, path), overrides)
     return vehicle_from_dict(polars.with_polar(data, polar, reynolds))

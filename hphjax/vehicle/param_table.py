@@ -1,4 +1,4 @@
-"""The rows of the one design-parameter table (`TABLE`, `Parameter`): plain data, no JAX.
+"""The rows of the one design-parameter table (`PARAMETERS`, `Parameter`): plain data, no JAX.
 
 Each row holds what `hphjax.vehicle.params` describes: the user name, the `Design` leaf it
 writes, units, bounds, config key, tuning scale and the path restrictions. The CLI's help
@@ -36,7 +36,7 @@ class Parameter:
     initial_condition: bool = False
 
 
-TABLE: dict[str, Parameter] = {p.name: p for p in (
+PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
     Parameter("dihedral_deg", "dihedral", "deg", _DEG, (-30.0, 30.0),
               "rotor disc tilt about the axis normal to the arm, + = outer edge up",
               "dihedral_deg", 1.0, per_rotor=True, rotors="carrier"),

@@ -1,19 +1,20 @@
 """The one design-parameter table: every named parameter a sweep, a gradient, a tuning run
 or the CLI can vary, and the one function that writes its values into a `Design`.
 
-Each row of `TABLE` says: the user name (``dihedral_deg``), the `hphjax.model.design.Design` leaf
-it writes (and the component of a vector leaf), which rotors an "every rotor" form touches
-(``carrier`` = carrier-mounted rotors, ``driven`` = rotors whose motor acts, ``all``), the
-unit and the SI factor, the bounds (user units), the vehicle-config key (for the TOML a
-tuning run writes back), the tuning scale (one normalised optimiser unit), the reference
-step of an elasticity at a zero value, whether it changes the rotor period (then the
-Floquet path, whose period is a static number of steps, cannot vary it) and whether it is
-an initial condition (then the hover orbit, and its multipliers, do not depend on it).
+Each row of `PARAMETERS` says: the user name (``dihedral_deg``), the
+`hphjax.model.design.Design` leaf it writes (and the component of a vector leaf), which
+rotors an "every rotor" form touches (``carrier`` = carrier-mounted rotors, ``driven`` =
+rotors whose motor acts, ``all``), the unit and the SI factor, the bounds (user units), the
+vehicle-config key (for the TOML a tuning run writes back), the tuning scale (one normalised
+optimiser unit), the reference step of an elasticity at a zero value, whether it changes the
+rotor period (then the Floquet path, whose period is a static number of steps, cannot vary
+it) and whether it is an initial condition (then the hover orbit, and its multipliers, do
+not depend on it).
 
 A `Param` is one selected parameter: a row plus an optional rotor (``pitch_scale.2``) and
-the rotor indices it writes, resolved once from the vehicle (`parse`). `set_values` writes a
-vector of values (user units, traced) into a design: the single setter behind the sweep's
-grid, the gradients, the tuner and `hphjax.model.hover`.
+the rotor indices it writes, resolved once from the vehicle (`parse_params`). `set_values`
+writes a vector of values (user units, traced) into a design: the single setter behind the
+sweep's grid, the gradients, the tuner and `hphjax.model.hover`.
 
 Two selections that write the same entries of one leaf (``dihedral_deg.0`` beside
 ``dihedral_deg``) are refused: the later one would silently overwrite the earlier.
@@ -30,7 +31,7 @@ import numpy as np
 
 from hphjax.vehicle.derived import rotor_parent
 from hphjax.vehicle.errors import ConfigError
-from hphjax.vehicle.param_table import TABLE, Parameter
+from hphjax.vehicle.param_table import PARAMETERS, Parameter
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,7 +47,7 @@ class Param:
 
     @property
     def spec(self) -> Parameter:
-        return TABLE[self.kind]
+        return PARAMETERS[self.kind]
 
     @property
     def unit(self) -> str:
@@ -100,14 +101,14 @@ def _rotor_masks(vehicle_or_n) -> tuple[int, np.ndarray, np.ndarray]:
 def describe(width: int = 100) -> str:
     """Help text: one line per parameter with unit, bounds and meaning (CLI --help)."""
     lines = []
-    for p in TABLE.values():
+    for p in PARAMETERS.values():
         unit = f" {p.unit}" if p.unit else ""
         rotor = " (NAME.N: one rotor)" if p.per_rotor else ""
         lines.append(f"{p.name}: {p.help}, {p.bounds[0]:g}..{p.bounds[1]:g}{unit}{rotor}")
     return "\n".join(line[:width] for line in lines)
 
 
-def parse(spec: str | Sequence[str], vehicle_or_n) -> tuple[Param, ...]:
+def parse_params(spec: str | Sequence[str], vehicle_or_n) -> tuple[Param, ...]:
     """``"dihedral_deg,carrier_z_m,pitch_scale.0"`` (or a list) -> selected `Param` s.
 
     ``vehicle_or_n``: the `Vehicle` (or `Simulator`; resolves which rotors each every-rotor
@@ -119,16 +120,16 @@ def parse(spec: str | Sequence[str], vehicle_or_n) -> tuple[Param, ...]:
         raise ConfigError(f"design parameters {spec!r}: an empty entry between commas")
     names = [s for s in names if s]
     if not names:
-        raise ConfigError("no design parameters given: allowed " + ", ".join(TABLE))
+        raise ConfigError("no design parameters given: allowed " + ", ".join(PARAMETERS))
     n, mounted, driven = _rotor_masks(vehicle_or_n)
     out: list[Param] = []
     for name in names:
         m = re.fullmatch(r"([a-z_]+)(?:\.(\d+))?", name)
         kind = m.group(1) if m else name
-        if not m or kind not in TABLE:
+        if not m or kind not in PARAMETERS:
             raise ConfigError(f"unknown design parameter {name!r}: allowed "
-                              + ", ".join(TABLE) + " (rotor fields also as NAME.N)")
-        row = TABLE[kind]
+                              + ", ".join(PARAMETERS) + " (rotor fields also as NAME.N)")
+        row = PARAMETERS[kind]
         rotor = None if m.group(2) is None else int(m.group(2))
         if rotor is not None:
             if not row.per_rotor:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from hphjax.cli.options import EXCITATION_DESTS, add_excitation_args, add_vehicle_args
 from hphjax.io.results import CLAIM_TIMEOUT_S
-from hphjax.vehicle.param_table import TABLE
+from hphjax.vehicle.param_table import PARAMETERS
 
 IMPL = "hphjax.cli.sweep"  # the module that runs the commands (`hphjax.cli.main`)
 
@@ -16,7 +16,7 @@ def params_names() -> str:
     ranges (for --help)."""
     return "; ".join(f"{p.name}{'[.N]' if p.per_rotor else ''} "
                      f"{p.bounds[0]:g}..{p.bounds[1]:g}{(' ' + p.unit) if p.unit else ''}"
-                     for p in TABLE.values())
+                     for p in PARAMETERS.values())
 
 
 def register(sub) -> None:
