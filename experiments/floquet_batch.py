@@ -40,6 +40,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import hphjax
 
+    hphjax.configure()  # float64 (the orbit solver) and the compilation cache, as the CLI
     sim = hphjax.simulator("gamera", set=sets)
     base = sim.default_design()
     dih = np.linspace(a.lo, a.hi, a.n)

@@ -4,6 +4,7 @@ The public API (the layers behind it are listed in docs/concepts.md, "Model and 
 
     import jax, hphjax
 
+    hphjax.configure()                               # float64 (and the compilation cache)
     sim = hphjax.simulator("gamera", set=["ground.enabled=false"])
     design = sim.default_design()                    # hphjax.Design: the traced values
     tr = hphjax.trim(sim, design)                    # hover equilibrium (free height)
@@ -26,18 +27,20 @@ ignored device split) go to `logging`, on loggers under ``hphjax`` (one per modu
 shows warnings on stderr unless the program configures logging itself, and the CLI prints
 them there with its ``hphjax: warning:`` prefix.
 
-Precision: the first use of this API turns on JAX's float64 (``jax_enable_x64``), as the
-CLI does, so that Python and CLI give the same numbers (orbit residuals of 1e-12,
-identification and eigenvalue derivatives need it). Set ``HPHJAX_FLOAT32=1`` before to keep
-float32; `floquet` then refuses with a message saying so. Attributes are imported lazily, so
-``import hphjax`` (and the CLI's start-up) stays cheap; ``hphjax/__init__.pyi`` lists them, with
-their homes, for type checkers.
+Precision: ``import hphjax`` changes no JAX setting. `configure` turns on float64
+(``jax_enable_x64``), as the CLI does, so that Python and CLI give the same numbers; call it
+(or ``jax.config.update("jax_enable_x64", True)``) before building a simulator. The rollout
+and the trim also run in float32; what needs float64 (`floquet`: orbit residuals of 1e-12;
+`identify`, `identify_excited`, `run_sweep`: N4SID; `sensitivity`, `tune`: eigenvalue
+derivatives) refuses float32 with a one-line `ConfigError` saying so
+(`hphjax.model.precision.require_float64`). Attributes are imported lazily, so ``import
+hphjax`` (and the CLI's start-up) stays cheap; ``hphjax/__init__.pyi`` lists them, with their
+homes, for type checkers.
 """
 
 from __future__ import annotations
 
 import importlib
-import os
 
 __version__ = "0.1.0"
 
@@ -84,18 +87,9 @@ _API = {
 __all__ = sorted(_API)
 
 
-def _precision() -> None:
-    import jax  # noqa: PLC0415 - ``import hphjax`` stays cheap: JAX loads with the first name
-
-
-    if os.environ.get("HPHJAX_FLOAT32", "") not in ("1", "true", "yes"):
-        jax.config.update("jax_enable_x64", True)
-
-
 def __getattr__(name: str):
     if name not in _API:
         raise AttributeError(f"module 'hphjax' has no attribute {name!r}")
-    _precision()
     mod, attr = _API[name]
     value = getattr(importlib.import_module(mod), attr)
     globals()[name] = value

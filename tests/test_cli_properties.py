@@ -174,6 +174,10 @@ def _one_line(argv: list[str], tmp_path: Path) -> tuple[int | None, str]:
      "--samples=5 has no effect here: allowed with --sampling random | lhs"),
     (["sweep", "--grid", "dihedral_deg=-5:inf:3"], "values must be finite"),
     (["sweep", "--grid", "dihedral_deg=0", "--force-claims"], "--force-claims has no effect"),
+    (["sweep", "--grid", "dihedral_deg=0", "--float32"], "--float32 has no effect here: "
+                                                         "allowed without --float32"),
+    (["tune", "--vary", "dihedral_deg", "--float32"], "--float32 has no effect here"),
+    (["sensitivity", "--float32"], "--float32 has no effect here"),
     (["sweep", "--grid", "dihedral_deg=0", "--coordinator", "host", "--num-processes", "1",
       "--process-id", "0"], "--coordinator='host' is invalid: allowed HOST:PORT"),
     (["export-mjcf", "--float32"], "--float32 has no effect here"),

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from hphjax.analysis import linalg, sysid, sysid_metrics
+from hphjax.model.precision import require_float64
 from hphjax.vehicle.checks import ensure
 
 OUTPUT_NAMES = ["u", "v", "w", "x", "y", "z", "p", "q", "r"]
@@ -50,7 +51,7 @@ def window_slice(n_samples: int, dt_sample: float, t_start: float,
 
 def identify(tr, dt_sample: float, order: int | None = 3, t_start: float = 5.0,
              t_stop: float | None = None, inputs=None, **kw) -> sysid.StateSpace:
-    """N4SID model of the thesis's u -> y data of one trajectory (float64 recommended).
+    """N4SID model of the thesis's u -> y data of one trajectory (float64).
 
     ``inputs``: the rotor indices (static) whose drive torque is an input; default all.
     Undriven rotors (a free bearing: the Da Vinci III main rotor) must be left out, their
@@ -60,6 +61,7 @@ def identify(tr, dt_sample: float, order: int | None = 3, t_start: float = 5.0,
     the model is identified from one of each group and its B, D columns shared equally among
     the group (the minimum-norm split: B u is the same). Eager (the grouping reads the data).
     """
+    require_float64("identify", "N4SID")
     u, y = thesis_io(tr)
     if inputs is not None:
         u = u[:, np.asarray(inputs)]
@@ -298,6 +300,7 @@ def identify_excited(u: jax.Array, y: jax.Array, dt: float,
       singular_values (l i,), rho_id (), sigma_id () 1/s, sigma_lo, sigma_hi (),
       verdict_id () int into `hphjax.analysis.verdicts.VERDICTS_ID`, identified () bool, dt_id () s.
     """
+    require_float64("identify_excited", "N4SID")
     u, y = jnp.asarray(u), jnp.asarray(y)
     batched = u.ndim == 4
     if opts.lifted:

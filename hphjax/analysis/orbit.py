@@ -53,6 +53,7 @@ from hphjax.analysis import linalg, stability
 from hphjax.analysis.verdicts import VERDICTS, floquet_code
 from hphjax.model import hover as trim_lib
 from hphjax.model.design import Design
+from hphjax.model.precision import require_float64
 from hphjax.model.rollout import _layout, pack, unpack
 from hphjax.model.rotations import quat_exp, quat_log, quat_mul
 from hphjax.vehicle.derived import rotor_rpm
@@ -392,8 +393,8 @@ def floquet(sim, design: Design | None = None, *, steps: int | None = None,
     """Floquet multipliers of the hover orbit of a design (pure; jit / vmap / grad).
 
     ``jax.grad(lambda d: floquet(sim, d).radius)(design)`` differentiates through the orbit
-    by the implicit function theorem. Needs float64 (``jax_enable_x64``; `hphjax` turns it on
-    at import): the orbit residual must reach 1e-12.
+    by the implicit function theorem. Needs float64 (``jax_enable_x64``: `hphjax.configure`):
+    the orbit residual must reach 1e-12.
 
     Args:
       sim: the vehicle's `hphjax.model.rollout.Simulator`. design: default the vehicle's own.
@@ -407,7 +408,7 @@ def floquet(sim, design: Design | None = None, *, steps: int | None = None,
     Returns: `FloquetResult`.
     """
     design = sim.default_design() if design is None else design
-    _require_float64(design)
+    require_float64("floquet", "the orbit residual must reach 1e-12", design.height.dtype)
     steps = period_steps(sim, design) if steps is None else int(steps)
     opt = Options(settle_periods=int(settle_periods), max_iter=int(max_iter), tol=float(tol))
     x_start = start_state(sim, design, start) if x0 is None else x0
@@ -460,13 +461,6 @@ def floquet_at(sim, design: Design, xs: jax.Array, steps: int, *, residual=None,
                          monodromy_full=M_full,
                          thrust=means[0], power=means[1], hover_z=means[2], weight=weight,
                          verdict=jnp.where(ok, v, 3), steps=int(steps), dt=float(sim.dt))
-
-
-def _require_float64(design: Design) -> None:
-    if design.height.dtype != jnp.float64:
-        raise ConfigError("floquet needs float64: the orbit residual must reach 1e-12 "
-                          "(design arrays are float32: call "
-                          "jax.config.update('jax_enable_x64', True) before building them)")
 
 
 def names_reduced(sim) -> tuple[list[str], list[str]]:

@@ -4,5 +4,6 @@ values (`design`), the aerodynamics (`aero`: BEMT, inflow, ground effect, elemen
 ground contact, the powerplant, rider and pilot, the rotation conversions (`rotations`:
 quaternions, Euler angles, rotation vectors and matrices), position integration and 3-vector
 kernels (`integrate`, `vec3`), the MJX import (`_mjx`), the hover trim every rollout may start
-from (`hover`), the time response (`rollout`: `Simulator`, `Trajectory`, the state pack/unpack)
-and the user-level constructors (`api`). Imports only the vehicle layer below it."""
+from (`hover`), the time response (`rollout`: `Simulator`, `Trajectory`, the state pack/unpack),
+the user-level constructors (`api`) and the check of the results that need float64
+(`precision`). Imports only the vehicle layer below it."""

@@ -51,7 +51,8 @@ def shard_batch(f: Callable, devices: Sequence, always: bool = False
 
 def configure(float64: bool = True, cache_dir: str | None = None,
               host_devices: int | None = 1) -> None:
-    """JAX settings of the CLI for scripts: precision, the persistent compilation cache
+    """JAX settings of the CLI for scripts: precision (float64 unless ``float64`` is False;
+    ``import hphjax`` changes no JAX setting), the persistent compilation cache
     (``cache_dir``, default ``$HPHJAX_JAX_CACHE`` or ``~/.cache/hphjax/jax``) and the CPU's
     split into ``host_devices`` XLA devices (`split_host_devices`; default 1: unchanged)."""
     split_host_devices(host_devices)

@@ -47,6 +47,7 @@ from hphjax.analysis import orbit as orbit_lib
 from hphjax.analysis import stability
 from hphjax.analysis import sysid as sysid_lib
 from hphjax.model.design import Design
+from hphjax.model.precision import require_float64
 from hphjax.model.rollout import Simulator
 from hphjax.vehicle import params as params_lib
 from hphjax.vehicle.errors import ConfigError
@@ -349,6 +350,7 @@ def sensitivity(sim: Simulator, base: Design, params: Sequence[Param], path: str
     unless ``sysid_kw`` names them. Returns a JSON-able dict: ``rows`` (one per output
     with value, derivative and elasticity per parameter), ``E`` (n_out, P), labels.
     """
+    require_float64("sensitivity", "eigenvalue derivatives", base.height.dtype)
     params = tuple(params)
     theta = get_values(base, params)
     labels: list[str]

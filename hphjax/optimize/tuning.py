@@ -39,6 +39,7 @@ import optax
 
 from hphjax.analysis import orbit as orbit_lib
 from hphjax.model.design import Design
+from hphjax.model.precision import require_float64
 from hphjax.model.rollout import Simulator
 from hphjax.optimize import gradients as G
 from hphjax.optimize.limits import (
@@ -165,6 +166,7 @@ def tune(sim: Simulator, base: Design, params: Sequence[G.Param], *,
         raise ValueError(f"objective {objective!r}: allowed {', '.join(OBJECTIVES)}")
     if path not in PATHS:
         raise ValueError(f"path {path!r}: allowed {', '.join(PATHS)}")
+    require_float64("tune", "eigenvalue derivatives", base.height.dtype)
     params = tuple(params)
     P = len(params)
     theta0 = np.asarray(G.get_values(base, params), dtype=float)

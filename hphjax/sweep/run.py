@@ -18,6 +18,7 @@ from hphjax.io import results as results_lib
 from hphjax.io.results import dumps
 from hphjax.model import design as design_lib
 from hphjax.model import rollout
+from hphjax.model.precision import require_float64
 from hphjax.sweep.dataset import finish
 from hphjax.sweep.evaluate import MIN_BATCH, cell_bytes, default_batch, make_evaluator
 from hphjax.sweep.grid import Grid, validate
@@ -70,7 +71,7 @@ def run_sweep(v, grid: Grid, out: str | Path, analysis: Analysis = Analysis(),  
     """Run (or resume) a sweep into ``out`` and return the assembled results.
 
     Args:
-      v: the vehicle (`hphjax.vehicle.schema.Vehicle`). Float64 needs ``jax_enable_x64``.
+      v: the vehicle (`hphjax.vehicle.schema.Vehicle`). Needs float64 (`hphjax.configure`).
       grid: the cells (`make_grid`); validated before anything is built or compiled.
       out: folder of the sweep's zarr store (`hphjax.sweep.store`).
       analysis: the per-cell options (part of the manifest).
@@ -96,6 +97,7 @@ def run_sweep(v, grid: Grid, out: str | Path, analysis: Analysis = Analysis(),  
     check_analysis(analysis, v)
     _check_layout(batch, chunk_size)
     validate(grid, v, analysis)  # before any compute or file
+    require_float64("run_sweep", "the N4SID identification of every cell")
     check_out(out)
     pid, nproc = _process_info()
     manifest_path = out / MANIFEST

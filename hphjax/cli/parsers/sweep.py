@@ -81,6 +81,8 @@ def register(sub) -> None:
         (("num_processes", "process_id"), lambda a: a.coordinator is not None,
          "with --coordinator"),
         (("force_claims",), lambda a: a.resume, "with --resume"),
+        (("float32",), lambda a: False, "without --float32 (the identification of every cell "
+                                        "runs in float64)"),
     ))
 
     s = sub.add_parser("plot", help="figures of a finished sweep folder")

@@ -21,6 +21,10 @@ PATH_RULES = (
 )
 """The flags of one `--path` only (`hphjax.cli.check_flags_act`)."""
 
+FLOAT64_RULE = (("float32",), lambda a: False,
+                "without --float32 (eigenvalue derivatives run in float64)")
+"""``--float32`` refused: `hphjax.tune` and `hphjax.sensitivity` need float64."""
+
 
 def _common(p) -> None:
     p.add_argument("--path", choices=("floquet", "sysid"), default="floquet",
@@ -63,7 +67,7 @@ def register(sub) -> None:
     _common(s)
     s.add_argument("--out", default="runs/tune", help="output folder")
     s.set_defaults(run=f"{IMPL}:cmd_tune", flag_check=f"{IMPL}:_check_flags",
-                   flag_rules=PATH_RULES)
+                   flag_rules=(*PATH_RULES, FLOAT64_RULE))
 
     s = sub.add_parser("sensitivity",
                        help="gradients and elasticities of |mu|, thrust, power, hover height")
@@ -75,5 +79,6 @@ def register(sub) -> None:
     s.add_argument("--out", default="runs/sensitivity", help="output folder")
     s.set_defaults(run=f"{IMPL}:cmd_sensitivity", flag_check=f"{IMPL}:_check_flags",
                    flag_rules=(
-        *PATH_RULES, (("settle_periods",), lambda a: False,
-                      "with hphjax tune (sensitivity starts Newton from the hover trim)")))
+        *PATH_RULES, FLOAT64_RULE, (("settle_periods",), lambda a: False,
+                                    "with hphjax tune (sensitivity starts Newton from the "
+                                    "hover trim)")))
