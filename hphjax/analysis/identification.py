@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from hphjax.analysis import linalg, sysid, sysid_metrics
+from hphjax.model.precision import require_float64
 from hphjax.vehicle.checks import ensure
 
 OUTPUT_NAMES = ["u", "v", "w", "x", "y", "z", "p", "q", "r"]
@@ -118,6 +119,7 @@ def identify(tr, dt_sample: float, order: int | None = 3, t_start: float = 5.0,
     identical inputs); an input that duplicates none of them singly (constant, or a
     combination of several) gets zero columns. Eager (the selection reads the data).
     """
+    require_float64("identify", "N4SID")
     n = len(tr["torque"] if isinstance(tr, dict) else tr.torque)
     u, y = thesis_io(tr, window_slice(n, dt_sample, t_start, t_stop), inputs)
     keep = np.asarray(active_channels(u, y)[0])
@@ -344,7 +346,7 @@ def identify_excited(u: jax.Array, y: jax.Array, dt: float,
     order use `identified_radius`.
 
     Args:
-      u: ([C,] R, S, m) inputs, y: ([C,] R, S, l) outputs (`hphjax.analysis.excitation.experiment`),
+      u: ([C,] R, S, m) inputs, y: ([C,] R, S, l) outputs (`hphjax.analysis.excitation.excite`),
         R >= 2 records. dt: sample time of u, y (s). opts: `IdentifyOptions`.
 
     Returns: dict (leading C axis when batched) of z_id (K,) complex eigenvalues
@@ -353,6 +355,7 @@ def identify_excited(u: jax.Array, y: jax.Array, dt: float,
       singular_values (l i,), rho_id (), sigma_id () 1/s, sigma_lo, sigma_hi (),
       verdict_id () int into `hphjax.analysis.verdicts.VERDICTS_ID`, identified () bool, dt_id () s.
     """
+    require_float64("identify_excited", "N4SID")
     u, y = jnp.asarray(u), jnp.asarray(y)
     batched = u.ndim == 4
     if opts.lifted:

@@ -51,7 +51,8 @@ def shard_batch(f: Callable, devices: Sequence, always: bool = False
 
 def configure(float64: bool = True, cache_dir: str | None = None,
               host_devices: int | None = 1) -> None:
-    """JAX settings of the CLI for scripts: precision, the persistent compilation cache
+    """JAX settings of the CLI for scripts: precision (float64 unless ``float64`` is False;
+    ``import hphjax`` changes no JAX setting), the persistent compilation cache
     (``cache_dir``, default ``$HPHJAX_JAX_CACHE`` or ``~/.cache/hphjax/jax``) and the CPU's
     split into ``host_devices`` XLA devices (`split_host_devices`; default 1: unchanged)."""
     split_host_devices(host_devices)
@@ -68,7 +69,7 @@ def simulator(preset: str | None = None, *, config_file: str | None = None,
     ``--set``-style overrides (``["ground.enabled=false", "rotors.0.mass_scale=1.1"]``)."""
     if preset is None and config_file is None:
         preset = "gamera"
-    return make_simulator(config.load(preset=preset, path=config_file, overrides=list(set)))
+    return make_simulator(config.load_vehicle(preset=preset, path=config_file, overrides=list(set)))
 
 
 # compiled rollouts per simulator, dropped with it

@@ -47,6 +47,7 @@ from hphjax.analysis import identification, stability
 from hphjax.analysis import orbit as orbit_lib
 from hphjax.analysis import sysid as sysid_lib
 from hphjax.model.design import Design
+from hphjax.model.precision import require_float64
 from hphjax.model.rollout import Simulator
 from hphjax.vehicle import params as params_lib
 from hphjax.vehicle.errors import ConfigError
@@ -74,15 +75,11 @@ __all__ = [
 # The parameter table, its selection and setter live in `hphjax.vehicle.params` (one home);
 # re-exported here for the gradient API.
 Param = params_lib.Param
-PARAMS = params_lib.TABLE
+PARAMS = params_lib.PARAMETERS
 get_values = params_lib.get_values
 set_values = params_lib.set_values
 config_overrides = params_lib.config_overrides
-
-
-def parse_params(spec: str | Sequence[str], vehicle_or_n) -> tuple[Param, ...]:
-    """``"dihedral_deg,carrier_z_m,pitch_scale.0"`` -> Params (`hphjax.vehicle.params.parse`)."""
-    return params_lib.parse(spec, vehicle_or_n)
+parse_params = params_lib.parse_params
 
 
 def check_bounds(params: Sequence[Param], theta) -> None:
@@ -291,6 +288,7 @@ def sensitivity(sim: Simulator, base: Design, params: Sequence[Param], path: str
     unless ``sysid_kw`` names them. Returns a JSON-able dict: ``rows`` (one per output
     with value, derivative and elasticity per parameter), ``E`` (n_out, P), labels.
     """
+    require_float64("sensitivity", "eigenvalue derivatives", base.height.dtype)
     params = tuple(params)
     theta = get_values(base, params)
     labels: list[str]

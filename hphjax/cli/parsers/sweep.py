@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from hphjax.cli.options import EXCITATION_DESTS, add_excitation_args, add_vehicle_args
 from hphjax.io.results import CLAIM_TIMEOUT_S
-from hphjax.vehicle.param_table import TABLE
+from hphjax.vehicle.param_table import PARAMETERS
 
 IMPL = "hphjax.cli.sweep"  # the module that runs the commands (`hphjax.cli.main`)
 
@@ -16,7 +16,7 @@ def params_names() -> str:
     ranges (for --help)."""
     return "; ".join(f"{p.name}{'[.N]' if p.per_rotor else ''} "
                      f"{p.bounds[0]:g}..{p.bounds[1]:g}{(' ' + p.unit) if p.unit else ''}"
-                     for p in TABLE.values())
+                     for p in PARAMETERS.values())
 
 
 def register(sub) -> None:
@@ -81,6 +81,8 @@ def register(sub) -> None:
         (("num_processes", "process_id"), lambda a: a.coordinator is not None,
          "with --coordinator"),
         (("force_claims",), lambda a: a.resume, "with --resume"),
+        (("float32",), lambda a: False, "without --float32 (the identification of every cell "
+                                        "runs in float64)"),
     ))
 
     s = sub.add_parser("plot", help="figures of a finished sweep folder")
