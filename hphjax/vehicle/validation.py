@@ -116,6 +116,42 @@ def _check_geometry(g: Geometry, p: str, x0: float) -> None:
                "pitch_75_deg/twist_deg, pitch_tip_deg, target_cl)")
 
 
+def _target_cl_pitch(v: Vehicle, i: int, x: Any, chord: Any, cla: Any) -> tuple:
+    """Rotor ``i``'s per-element pitch (deg) giving its `Geometry.target_cl` at the design
+    point; ``chord`` / ``cla`` its resolved values, or None for the rotor's own."""
+    r = v.rotors[i]
+    g = r.geometry
+    n = r.n_elements
+    p = f"rotors[{i}]"
+    chord = chord or _per_element(r.chord, n, f"{p}.chord")
+    cla = cla or _per_element(r.airfoil.cl_alpha, n, f"{p}.airfoil.cl_alpha")
+    a0 = _per_element(r.airfoil.alpha0_deg, n, f"{p}.airfoil.alpha0_deg")
+    for c, a, z in zip(chord, cla, a0):
+        ensure(1e-3 <= c <= 20.0, f"{p}.chord", c, "1e-3..20 m")
+        ensure(0 < a <= 20.0, f"{p}.airfoil.cl_alpha", a, "0 < x <= 20 1/rad")
+        ensure(-20.0 <= z <= 20.0, f"{p}.airfoil.alpha0_deg", z,
+               "-20..20 deg (zero-lift angle; cambered sections -8..0)")
+    vax = design_axial_velocity(v, i)
+    rpm = rotor_rpm(v, i)
+    ensure(vax == 0.0 or (_finite(rpm) and rpm > 0) and _finite(vax), f"{p}.geometry.target_cl",
+           g.target_cl, f"with a rotor speed > 0 (the design point's axial velocity "
+           f"{vax:g} m/s needs Omega)")
+    om = rpm_to_rad_s(rpm) if vax != 0.0 else 1.0
+    # angle of attack for target_cl (eq. 2.41 with the zero-lift angle)
+    alpha = [math.degrees(g.target_cl / a) + z for a, z in zip(cla, a0)]
+    theta = list(alpha)
+    for _ in range(200):  # (G4) fixed point theta = alpha + phi(theta): a contraction
+        phi = _inflow_angles_deg(r.n_blades, r.radius, x, chord, theta, cla, om, vax, a0)
+        nxt = [a + f for a, f in zip(alpha, phi)]
+        done = max(abs(u - w) for u, w in zip(nxt, theta)) < 1e-13
+        theta = nxt
+        if done:
+            break
+    ensure(all(abs(t) < 90.0 for t in theta), f"{p}.geometry.target_cl", g.target_cl,
+           "a target whose design pitch stays below 90 deg at every element")
+    return tuple(theta)
+
+
 def _resolve_rotor(v: Vehicle, i: int) -> Rotor:
     """Rotor ``i`` with its `Geometry` resolved onto the element centres (per-element tuples
     in ``chord``, ``pitch_deg``, ``airfoil.cl_alpha/cd0/k``); unchanged without one."""
@@ -154,34 +190,7 @@ def _resolve_rotor(v: Vehicle, i: int) -> Rotor:
     elif g.pitch_tip_deg is not None:
         new["pitch_deg"] = tuple(g.pitch_tip_deg / xj for xj in x)  # (G3)
     elif g.target_cl is not None:
-        chord = new.get("chord") or _per_element(r.chord, n, f"{p}.chord")
-        cla = af.get("cl_alpha") or _per_element(r.airfoil.cl_alpha, n,
-                                                 f"{p}.airfoil.cl_alpha")
-        a0 = _per_element(r.airfoil.alpha0_deg, n, f"{p}.airfoil.alpha0_deg")
-        for c, a, z in zip(chord, cla, a0):
-            ensure(1e-3 <= c <= 20.0, f"{p}.chord", c, "1e-3..20 m")
-            ensure(0 < a <= 20.0, f"{p}.airfoil.cl_alpha", a, "0 < x <= 20 1/rad")
-            ensure(-20.0 <= z <= 20.0, f"{p}.airfoil.alpha0_deg", z,
-                   "-20..20 deg (zero-lift angle; cambered sections -8..0)")
-        vax = design_axial_velocity(v, i)
-        rpm = rotor_rpm(v, i)
-        ensure(vax == 0.0 or (_finite(rpm) and rpm > 0) and _finite(vax), f"{p}.geometry.target_cl",
-               g.target_cl, f"with a rotor speed > 0 (the design point's axial velocity "
-               f"{vax:g} m/s needs Omega)")
-        om = rpm_to_rad_s(rpm) if vax != 0.0 else 1.0
-        # angle of attack for target_cl (eq. 2.41 with the zero-lift angle)
-        alpha = [math.degrees(g.target_cl / a) + z for a, z in zip(cla, a0)]
-        theta = list(alpha)
-        for _ in range(200):  # (G4) fixed point theta = alpha + phi(theta): a contraction
-            phi = _inflow_angles_deg(r.n_blades, r.radius, x, chord, theta, cla, om, vax, a0)
-            nxt = [a + f for a, f in zip(alpha, phi)]
-            done = max(abs(u - w) for u, w in zip(nxt, theta)) < 1e-13
-            theta = nxt
-            if done:
-                break
-        ensure(all(abs(t) < 90.0 for t in theta), f"{p}.geometry.target_cl", g.target_cl,
-               "a target whose design pitch stays below 90 deg at every element")
-        new["pitch_deg"] = tuple(theta)
+        new["pitch_deg"] = _target_cl_pitch(v, i, x, new.get("chord"), af.get("cl_alpha"))
     if af:
         new["airfoil"] = dataclasses.replace(r.airfoil, **af)
     out = dataclasses.replace(r, **new)
@@ -321,124 +330,181 @@ def validate(v: Vehicle) -> Vehicle:
            f"1..{MAX_ROTORS} rotors")
     v = resolve_geometry(v)
     total = 0
-    for i, r in enumerate(v.rotors):
-        p = f"rotors[{i}]"
-        ensure(_label_ok(r.name), f"{p}.name", r.name, LABEL_RULE)
-        # sizes first: everything below allocates per element
-        _int_in(r.n_elements, f"{p}.n_elements", 1, MAX_ELEMENTS,
-                "every element's BEMT is computed each step; results converge by ~20")
-        _int_in(r.n_blades, f"{p}.n_blades", 1, MAX_BLADES,
-                "each blade is a body of the multi-body model")
-        total += r.n_elements * r.n_blades
-        ensure(total <= MAX_ELEMENTS_TOTAL, f"{p}.n_elements", r.n_elements,
-               f"at most {MAX_ELEMENTS_TOTAL} blade elements in the whole vehicle "
-               f"(n_blades x n_elements summed over rotors; {total} up to rotor {i})")
-        _in(r.radius, f"{p}.radius", 0.05, 50.0, "m",
-            "the largest helicopter rotors are 17 m; human-powered ones up to 20 m")
-        ensure(r.spin in (1, -1) and not isinstance(r.spin, bool), f"{p}.spin", r.spin,
-               "+1 or -1")
-        ensure(_finite(r.root_cutout) and 0.0 <= r.root_cutout < 1.0, f"{p}.root_cutout",
-               r.root_cutout, "0 <= x < 1")
-        ensure(len(r.position) == 3 and all(_finite(x) and abs(x) <= 100 for x in r.position),
-               f"{p}.position", r.position, "three numbers -100..100 m")
-        ensure(_finite(r.dihedral_deg) and abs(r.dihedral_deg) <= 45, f"{p}.dihedral_deg",
-               r.dihedral_deg, "-45..45 deg")
-        _in(r.hub_mass, f"{p}.hub_mass", 1e-3, 1e3, "kg")
-        n = r.n_elements
-        for name, lo, hi, unit in (("chord", 1e-3, 20.0, "m"),
-                                   ("element_mass", 1e-4, 1e3, "kg")):
-            vals = _per_element(getattr(r, name), n, f"{p}.{name}")
-            ensure(all(lo <= x <= hi for x in vals), f"{p}.{name}", getattr(r, name),
-                   f"{_fmt(lo)}..{_fmt(hi)} {unit}")
-        pitch = _per_element(r.pitch_deg, n, f"{p}.pitch_deg")
-        af = r.airfoil
-        for name, lo, hi, unit, lo_open in (
-                ("cl_alpha", 0.0, 20.0, "1/rad (thin-aerofoil theory: 2 pi)", True),
-                ("cd0", 0.0, 1.0, "", False), ("k", 0.0, 1.0, "", False),
-                ("alpha0_deg", -20.0, 20.0, "deg (zero-lift angle; cambered sections -8..0)",
-                 False)):
-            vals = _per_element(getattr(af, name), n, f"{p}.airfoil.{name}")
-            rng = f"{_fmt(lo)} < x <= {_fmt(hi)}" if lo_open else f"{_fmt(lo)}..{_fmt(hi)}"
-            ensure(all((lo < x if lo_open else lo <= x) and x <= hi for x in vals),
-                   f"{p}.airfoil.{name}", getattr(af, name), f"{rng} {unit}".rstrip())
-        _in(af.cl_max, f"{p}.airfoil.cl_max", 0.0, 100.0, lo_open=True,
-            why="real sections stay below 5; a large value turns stall off")
-        _in(af.cd90, f"{p}.airfoil.cd90", 0.0, 3.0, why="a flat plate broadside: 1.98")
-        for s, name in ((r.mass_scale, "mass_scale"), (r.inertia_scale, "inertia_scale"),
-                        (r.pitch_scale, "pitch_scale")):
-            ensure(_finite(s) and 0.1 <= s <= 10, f"{p}.{name}", s, "0.1..10")
-        eff = [x * r.pitch_scale for x in pitch]
-        for x in eff:
-            ensure(abs(x) < 90.0, f"{p}.pitch_deg", x, "|pitch| < 90 deg")
-        _validate_rotor_extras(v, i)
-        rpm = rotor_rpm(v, i)
-        if _finite(rpm) and _finite(r.radius):
-            rpm_max = rad_s_to_rpm(SPEED_OF_SOUND / r.radius)
-            ensure(rpm <= rpm_max, f"{p}.rpm" if r.rpm is not None else "powerplant.rpm", rpm,
-                   f"<= {rpm_max:.4g} RPM for {p}.radius={r.radius:g} m: a tip speed Omega R "
-                   f"below the speed of sound, {SPEED_OF_SOUND:g} m/s (the BEMT here is "
-                   "incompressible)")
-        v_ax = design_axial_velocity(v, i)
-        # a blade twisted by its geometry (pitch stations or a twist law) is checked on the
-        # effective angle at the design inflow also in hover: its root pitch is large
-        twisted = r.geometry is not None and bool(_pitch_sources(r.geometry))
-        phi = design_inflow_angles_deg(v, i) if v_ax != 0.0 or twisted else (0.0,) * n
-        k = rotor_parent(v, i)
-        src = (f" = Omega r of rotors[{k}]'s blade: its rpm and radius, {p}.mount_r"
-               if r.design_axial_velocity is None and k >= 0 else "")
-        at = (f" at the design point (axial velocity V = {v_ax:.4g} m/s{src}, "
-              f"{rotor_rpm(v, i):.4g} RPM, eq. 2.50 inflow)" if v_ax != 0.0 else "")
-        if af.table is None:
-            a0 = _per_element(af.alpha0_deg, n, f"{p}.airfoil.alpha0_deg")
-            for j, x in enumerate(eff):
-                lim = stall_angle_deg(af, j)
-                zl = f" - alpha0 {a0[j]:.2f} deg" if a0[j] != 0.0 else ""
-                if v_ax == 0.0 and not twisted:
-                    ensure(abs(x - a0[j]) < lim, f"{p}.pitch_deg", x,
-                           f"|pitch{zl}| below the stall angle cl_max/cl_alpha = {lim:.2f} deg")
-                else:
-                    ensure(abs(x - phi[j] - a0[j]) < lim, f"{p}.pitch_deg[{j}]", x,
-                           f"|pitch - inflow angle {phi[j]:.2f} deg{zl}| (the effective angle "
-                           f"of attack) below the stall angle cl_max/cl_alpha = {lim:.2f} "
-                           f"deg{at}")
+    for i in range(len(v.rotors)):
+        total = _validate_rotor(v, i, total)
+    _validate_carrier(v)
+    _validate_powerplant(v)
+    _validate_aero(v)
+    _validate_ground(v)
+    v = _validate_env(v)
+    _validate_sim(v)
+    _validate_initial(v)
+    _validate_rider(v)
+    return v
+
+
+def _validate_rotor(v: Vehicle, i: int, total: int) -> int:
+    """Check rotor ``i``; return ``total`` plus its blade elements (n_blades x n_elements)."""
+    r = v.rotors[i]
+    p = f"rotors[{i}]"
+    ensure(_label_ok(r.name), f"{p}.name", r.name, LABEL_RULE)
+    # sizes first: everything below allocates per element
+    _int_in(r.n_elements, f"{p}.n_elements", 1, MAX_ELEMENTS,
+            "every element's BEMT is computed each step; results converge by ~20")
+    _int_in(r.n_blades, f"{p}.n_blades", 1, MAX_BLADES,
+            "each blade is a body of the multi-body model")
+    total += r.n_elements * r.n_blades
+    ensure(total <= MAX_ELEMENTS_TOTAL, f"{p}.n_elements", r.n_elements,
+           f"at most {MAX_ELEMENTS_TOTAL} blade elements in the whole vehicle "
+           f"(n_blades x n_elements summed over rotors; {total} up to rotor {i})")
+    _in(r.radius, f"{p}.radius", 0.05, 50.0, "m",
+        "the largest helicopter rotors are 17 m; human-powered ones up to 20 m")
+    ensure(r.spin in (1, -1) and not isinstance(r.spin, bool), f"{p}.spin", r.spin,
+           "+1 or -1")
+    ensure(_finite(r.root_cutout) and 0.0 <= r.root_cutout < 1.0, f"{p}.root_cutout",
+           r.root_cutout, "0 <= x < 1")
+    ensure(len(r.position) == 3 and all(_finite(x) and abs(x) <= 100 for x in r.position),
+           f"{p}.position", r.position, "three numbers -100..100 m")
+    ensure(_finite(r.dihedral_deg) and abs(r.dihedral_deg) <= 45, f"{p}.dihedral_deg",
+           r.dihedral_deg, "-45..45 deg")
+    _in(r.hub_mass, f"{p}.hub_mass", 1e-3, 1e3, "kg")
+    eff = _check_rotor_elements(r, p)
+    _validate_rotor_extras(v, i)
+    _check_design_point(v, i, eff)
+    if r.element_inertia is not None:
+        _inertia_ok(r.element_inertia, f"{p}.element_inertia", 1e-9, 1e4)
+    return total
+
+
+def _check_rotor_elements(r: Rotor, p: str) -> list[float]:
+    """Check rotor ``r``'s per-element values and scales; return its effective pitch (deg)."""
+    n = r.n_elements
+    for name, lo, hi, unit in (("chord", 1e-3, 20.0, "m"),
+                               ("element_mass", 1e-4, 1e3, "kg")):
+        vals = _per_element(getattr(r, name), n, f"{p}.{name}")
+        ensure(all(lo <= x <= hi for x in vals), f"{p}.{name}", getattr(r, name),
+               f"{_fmt(lo)}..{_fmt(hi)} {unit}")
+    pitch = _per_element(r.pitch_deg, n, f"{p}.pitch_deg")
+    af = r.airfoil
+    for name, lo, hi, unit, lo_open in (
+            ("cl_alpha", 0.0, 20.0, "1/rad (thin-aerofoil theory: 2 pi)", True),
+            ("cd0", 0.0, 1.0, "", False), ("k", 0.0, 1.0, "", False),
+            ("alpha0_deg", -20.0, 20.0, "deg (zero-lift angle; cambered sections -8..0)",
+             False)):
+        vals = _per_element(getattr(af, name), n, f"{p}.airfoil.{name}")
+        rng = f"{_fmt(lo)} < x <= {_fmt(hi)}" if lo_open else f"{_fmt(lo)}..{_fmt(hi)}"
+        ensure(all((lo < x if lo_open else lo <= x) and x <= hi for x in vals),
+               f"{p}.airfoil.{name}", getattr(af, name), f"{rng} {unit}".rstrip())
+    _in(af.cl_max, f"{p}.airfoil.cl_max", 0.0, 100.0, lo_open=True,
+        why="real sections stay below 5; a large value turns stall off")
+    _in(af.cd90, f"{p}.airfoil.cd90", 0.0, 3.0, why="a flat plate broadside: 1.98")
+    for s, name in ((r.mass_scale, "mass_scale"), (r.inertia_scale, "inertia_scale"),
+                    (r.pitch_scale, "pitch_scale")):
+        ensure(_finite(s) and 0.1 <= s <= 10, f"{p}.{name}", s, "0.1..10")
+    eff = [x * r.pitch_scale for x in pitch]
+    for x in eff:
+        ensure(abs(x) < 90.0, f"{p}.pitch_deg", x, "|pitch| < 90 deg")
+    return eff
+
+
+def _check_design_point(v: Vehicle, i: int, eff: list[float]) -> None:
+    """Check rotor ``i``'s tip speed and its effective angles of attack at the design point."""
+    r = v.rotors[i]
+    p = f"rotors[{i}]"
+    n = r.n_elements
+    af = r.airfoil
+    rpm = rotor_rpm(v, i)
+    if _finite(rpm) and _finite(r.radius):
+        rpm_max = rad_s_to_rpm(SPEED_OF_SOUND / r.radius)
+        ensure(rpm <= rpm_max, f"{p}.rpm" if r.rpm is not None else "powerplant.rpm", rpm,
+               f"<= {rpm_max:.4g} RPM for {p}.radius={r.radius:g} m: a tip speed Omega R "
+               f"below the speed of sound, {SPEED_OF_SOUND:g} m/s (the BEMT here is "
+               "incompressible)")
+    v_ax = design_axial_velocity(v, i)
+    # a blade twisted by its geometry (pitch stations or a twist law) is checked on the
+    # effective angle at the design inflow also in hover: its root pitch is large
+    twisted = r.geometry is not None and bool(_pitch_sources(r.geometry))
+    phi = design_inflow_angles_deg(v, i) if v_ax != 0.0 or twisted else (0.0,) * n
+    k = rotor_parent(v, i)
+    src = (f" = Omega r of rotors[{k}]'s blade: its rpm and radius, {p}.mount_r"
+           if r.design_axial_velocity is None and k >= 0 else "")
+    at = (f" at the design point (axial velocity V = {v_ax:.4g} m/s{src}, "
+          f"{rotor_rpm(v, i):.4g} RPM, eq. 2.50 inflow)" if v_ax != 0.0 else "")
+    if af.table is None:
+        _check_stall(r, p, eff, phi, v_ax == 0.0 and not twisted, at)
+    else:
+        _check_airfoil_table(r, p, eff, phi, at)
+
+
+def _check_stall(r: Rotor, p: str, eff: list[float], phi: Any, hover: bool,
+                 at: str) -> None:
+    """Check every element's effective angle of attack stays below the stall angle."""
+    af = r.airfoil
+    n = r.n_elements
+    a0 = _per_element(af.alpha0_deg, n, f"{p}.airfoil.alpha0_deg")
+    for j, x in enumerate(eff):
+        lim = stall_angle_deg(af, j)
+        zl = f" - alpha0 {a0[j]:.2f} deg" if a0[j] != 0.0 else ""
+        if hover:
+            ensure(abs(x - a0[j]) < lim, f"{p}.pitch_deg", x,
+                   f"|pitch{zl}| below the stall angle cl_max/cl_alpha = {lim:.2f} deg")
         else:
-            t = af.table
-            ensure(len(t.alpha_deg) >= 2 and list(t.alpha_deg) == sorted(t.alpha_deg),
-                   f"{p}.airfoil.table.alpha_deg", t.alpha_deg, "at least 2 increasing angles")
-            ensure(all(_finite(x) and abs(x) <= 180 for x in t.alpha_deg),
-                   f"{p}.airfoil.table.alpha_deg", t.alpha_deg, "angles -180..180 deg")
-            ensure(len(t.reynolds) >= 1 and list(t.reynolds) == sorted(t.reynolds),
-                   f"{p}.airfoil.table.reynolds", t.reynolds, "increasing Reynolds numbers")
-            ensure(all(_finite(x) and 0 < x <= 1e9 for x in t.reynolds),
-                   f"{p}.airfoil.table.reynolds", t.reynolds, "Reynolds numbers 0 < Re <= 1e9")
-            for name in ("cl", "cd"):
-                tab = getattr(t, name)
-                ok = len(tab) == len(t.reynolds) and all(len(row) == len(t.alpha_deg)
-                                                          for row in tab)
-                ensure(ok, f"{p}.airfoil.table.{name}", f"{len(tab)} rows",
-                       f"{len(t.reynolds)} rows of {len(t.alpha_deg)} values")
-                lo = -10.0 if name == "cl" else 0.0
-                ensure(all(_finite(x) and lo <= x <= 10 for row in tab for x in row),
-                       f"{p}.airfoil.table.{name}", "a value", f"numbers {_fmt(lo)}..10")
-            for j, x in enumerate(eff):
-                a = x - phi[j]
-                ensure(t.alpha_deg[0] <= a <= t.alpha_deg[-1], f"{p}.pitch_deg", x,
-                       f"pitch - inflow angle ({a:.2f} deg) inside the airfoil table "
-                       f"{t.alpha_deg[0]}..{t.alpha_deg[-1]} deg{at}")
-        if r.element_inertia is not None:
-            _inertia_ok(r.element_inertia, f"{p}.element_inertia", 1e-9, 1e4)
+            ensure(abs(x - phi[j] - a0[j]) < lim, f"{p}.pitch_deg[{j}]", x,
+                   f"|pitch - inflow angle {phi[j]:.2f} deg{zl}| (the effective angle "
+                   f"of attack) below the stall angle cl_max/cl_alpha = {lim:.2f} "
+                   f"deg{at}")
+
+
+def _check_airfoil_table(r: Rotor, p: str, eff: list[float], phi: Any, at: str) -> None:
+    """Check rotor ``r``'s airfoil table and that its angles of attack fall inside it."""
+    af = r.airfoil
+    t = af.table
+    ensure(len(t.alpha_deg) >= 2 and list(t.alpha_deg) == sorted(t.alpha_deg),
+           f"{p}.airfoil.table.alpha_deg", t.alpha_deg, "at least 2 increasing angles")
+    ensure(all(_finite(x) and abs(x) <= 180 for x in t.alpha_deg),
+           f"{p}.airfoil.table.alpha_deg", t.alpha_deg, "angles -180..180 deg")
+    ensure(len(t.reynolds) >= 1 and list(t.reynolds) == sorted(t.reynolds),
+           f"{p}.airfoil.table.reynolds", t.reynolds, "increasing Reynolds numbers")
+    ensure(all(_finite(x) and 0 < x <= 1e9 for x in t.reynolds),
+           f"{p}.airfoil.table.reynolds", t.reynolds, "Reynolds numbers 0 < Re <= 1e9")
+    for name in ("cl", "cd"):
+        tab = getattr(t, name)
+        ok = len(tab) == len(t.reynolds) and all(len(row) == len(t.alpha_deg)
+                                                  for row in tab)
+        ensure(ok, f"{p}.airfoil.table.{name}", f"{len(tab)} rows",
+               f"{len(t.reynolds)} rows of {len(t.alpha_deg)} values")
+        lo = -10.0 if name == "cl" else 0.0
+        ensure(all(_finite(x) and lo <= x <= 10 for row in tab for x in row),
+               f"{p}.airfoil.table.{name}", "a value", f"numbers {_fmt(lo)}..10")
+    for j, x in enumerate(eff):
+        a = x - phi[j]
+        ensure(t.alpha_deg[0] <= a <= t.alpha_deg[-1], f"{p}.pitch_deg", x,
+               f"pitch - inflow angle ({a:.2f} deg) inside the airfoil table "
+               f"{t.alpha_deg[0]}..{t.alpha_deg[-1]} deg{at}")
+
+
+def _validate_carrier(v: Vehicle) -> None:
+    """The ``[carrier]`` section."""
     c = v.carrier
     _in(c.mass, "carrier.mass", 1e-3, 1e4, "kg")
     ensure(isinstance(c.fixed, bool), "carrier.fixed", c.fixed, "true or false")
     ensure(_finite(c.com_z) and abs(c.com_z) <= 20, "carrier.com_z", c.com_z, "-20..20 m")
     if c.inertia is not None:
         _inertia_ok(c.inertia, "carrier.inertia", 1e-6, 1e6)
+
+
+def _validate_powerplant(v: Vehicle) -> None:
+    """The ``[powerplant]`` section's speed, gains and torque limit."""
     pp = v.powerplant
     ensure(_finite(pp.rpm) and 0 <= pp.rpm <= 2000, "powerplant.rpm", pp.rpm, "0..2000 RPM")
     for name, unit in (("kp", "N m s/rad"), ("ki", "N m/rad"), ("kd", "N m s^2/rad")):
         _in(getattr(pp, name), f"powerplant.{name}", 0.0, 1e6, unit)
     if pp.torque_limit is not None:
         _in(pp.torque_limit, "powerplant.torque_limit", 0.0, 1e6, "N m", lo_open=True)
+
+
+def _validate_aero(v: Vehicle) -> None:
+    """The ``[aero]`` section (and the rotors' disc overlap)."""
     a = v.aero
     ensure(a.inflow in INFLOW_MODELS, "aero.inflow", a.inflow, " | ".join(INFLOW_MODELS))
     ensure(a.ground_effect in GROUND_EFFECT_MODELS, "aero.ground_effect", a.ground_effect,
@@ -461,6 +527,10 @@ def validate(v: Vehicle) -> Vehicle:
     if a.ground_effect == "table":
         ensure(len(zr) >= 2 and len(zr) == len(kg) and list(zr) == sorted(zr),
                "aero.ge_z_over_r", zr, "at least 2 increasing values, as many as aero.ge_kg")
+
+
+def _validate_ground(v: Vehicle) -> None:
+    """The ``[ground]`` section."""
     gr = v.ground
     for name, hi, unit in (("stiffness", 1e9, "N/m"), ("damping", 1e7, "N s/m"),
                            ("friction", 10.0, "")):
@@ -470,6 +540,10 @@ def validate(v: Vehicle) -> Vehicle:
                "> 0 N/m while ground.enabled")
     ensure(_finite(gr.smoothing) and 1e-6 <= gr.smoothing <= 1.0, "ground.smoothing",
            gr.smoothing, "1e-6..1 m")
+
+
+def _validate_env(v: Vehicle) -> Vehicle:
+    """The ``[env]`` section; ``v`` with ``env.nu`` from ``env.dynamic_viscosity`` if given."""
     e = v.env
     _in(e.rho, "env.rho", 0.0, 100.0, "kg/m^3", "sea-level air 1.225; Venus's surface 65",
         lo_open=True)
@@ -485,6 +559,11 @@ def validate(v: Vehicle) -> Vehicle:
                f"a value giving nu = mu / env.rho in 1e-8..1 m^2/s (here {nu:.4g})")
         v = dataclasses.replace(v, env=dataclasses.replace(e, nu=nu))
     _in(e.ground_z, "env.ground_z", -1e4, 1e4, "m")
+    return v
+
+
+def _validate_sim(v: Vehicle) -> None:
+    """The ``[sim]`` section: step, duration and sampling."""
     s = v.sim
     ensure(_finite(s.dt) and 1e-5 <= s.dt <= 0.05, "sim.dt", s.dt, "1e-5..0.05 s")
     ensure(s.integrator in ("euler", "rk4"), "sim.integrator", s.integrator, "euler | rk4")
@@ -504,6 +583,10 @@ def validate(v: Vehicle) -> Vehicle:
     ensure(_whole(samples), "sim.duration", s.duration,
            f"a multiple of sim.sample_dt={_fmt(s.sample_dt)} s (here {samples:.6g} samples, "
            "not a whole number)")
+
+
+def _validate_initial(v: Vehicle) -> None:
+    """The ``[initial]`` section."""
     ini = v.initial
     ensure(_finite(ini.height) and -10 <= ini.height <= 1000, "initial.height", ini.height,
            "-10..1000 m")
@@ -516,8 +599,6 @@ def validate(v: Vehicle) -> Vehicle:
                f"initial.{name}", val, f"three numbers -{_fmt(hi)}..{_fmt(hi)} {unit}")
     ensure(_finite(ini.rotor_speed_fraction) and 0.0 <= ini.rotor_speed_fraction <= 2.0,
            "initial.rotor_speed_fraction", ini.rotor_speed_fraction, "0..2")
-    _validate_rider(v)
-    return v
 
 
 def _validate_rider(v: Vehicle) -> None:
