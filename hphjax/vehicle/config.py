@@ -30,37 +30,45 @@ from hphjax.vehicle.validation import validate
 log = logging.getLogger(__name__)
 
 
-def _convert(tp: Any, value: Any, path: str) -> Any:
-    """Convert a TOML value to the annotated type ``tp``; raise ConfigError naming ``path``."""
-    origin = typing.get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
-        args = typing.get_args(tp)
-        if value is None and type(None) in args:
-            return None
-        errors = []
-        for a in args:
-            if a is type(None):
-                continue
-            try:
-                return _convert(a, value, path)
-            except ConfigError as err:
-                errors.append(err)
-        raise errors[0] if errors else ConfigError(f"{path}: bad value {value!r}")
-    if dataclasses.is_dataclass(tp):
-        if isinstance(tp, type) and isinstance(value, tp):
-            return value
-        if not isinstance(value, dict):
-            raise ConfigError(f"{path}={_short(value)} is invalid: allowed a table of fields")
-        return from_dict(tp, value, path)
-    if origin is tuple:
-        args = typing.get_args(tp)
-        if not isinstance(value, list | tuple):
-            raise ConfigError(f"{path}={_short(value)} is invalid: allowed a list")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(args[0], x, f"{path}[{i}]") for i, x in enumerate(value))
-        if len(value) != len(args):
-            raise ConfigError(f"{path}={_short(value)} is invalid: allowed a list of {len(args)}")
-        return tuple(_convert(a, x, f"{path}[{i}]") for i, (a, x) in enumerate(zip(args, value)))
+def _convert_union(tp: Any, value: Any, path: str) -> Any:
+    """Convert ``value`` to the first member of union ``tp`` that accepts it."""
+    args = typing.get_args(tp)
+    if value is None and type(None) in args:
+        return None
+    errors = []
+    for a in args:
+        if a is type(None):
+            continue
+        try:
+            return _convert(a, value, path)
+        except ConfigError as err:
+            errors.append(err)
+    raise errors[0] if errors else ConfigError(f"{path}: bad value {value!r}")
+
+
+def _convert_dataclass(tp: Any, value: Any, path: str) -> Any:
+    """Convert a TOML table to dataclass ``tp`` (an instance of it passes through)."""
+    if isinstance(tp, type) and isinstance(value, tp):
+        return value
+    if not isinstance(value, dict):
+        raise ConfigError(f"{path}={_short(value)} is invalid: allowed a table of fields")
+    return from_dict(tp, value, path)
+
+
+def _convert_tuple(tp: Any, value: Any, path: str) -> tuple:
+    """Convert a TOML list to tuple type ``tp`` (``tuple[X, ...]`` or fixed length)."""
+    args = typing.get_args(tp)
+    if not isinstance(value, list | tuple):
+        raise ConfigError(f"{path}={_short(value)} is invalid: allowed a list")
+    if len(args) == 2 and args[1] is Ellipsis:
+        return tuple(_convert(args[0], x, f"{path}[{i}]") for i, x in enumerate(value))
+    if len(value) != len(args):
+        raise ConfigError(f"{path}={_short(value)} is invalid: allowed a list of {len(args)}")
+    return tuple(_convert(a, x, f"{path}[{i}]") for i, (a, x) in enumerate(zip(args, value)))
+
+
+def _convert_scalar(tp: Any, value: Any, path: str) -> Any:
+    """Convert a TOML value to ``float``, ``int``, ``bool`` or ``str``."""
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{path}={_short(value)} is invalid: allowed a number")
@@ -82,6 +90,18 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
             raise ConfigError(f"{path}={_short(value)} is invalid: allowed a string")
         return value
     raise ConfigError(f"{path}: unsupported type {tp}")
+
+
+def _convert(tp: Any, value: Any, path: str) -> Any:
+    """Convert a TOML value to the annotated type ``tp``; raise ConfigError naming ``path``."""
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        return _convert_union(tp, value, path)
+    if dataclasses.is_dataclass(tp):
+        return _convert_dataclass(tp, value, path)
+    if origin is tuple:
+        return _convert_tuple(tp, value, path)
+    return _convert_scalar(tp, value, path)
 
 
 def from_dict(cls: type, data: dict, path: str = "") -> Any:

@@ -114,48 +114,69 @@ def parse(spec: str | Sequence[str], vehicle_or_n) -> tuple[Param, ...]:
     form writes: carrier-mounted for dihedral and spacing, driven for rpm) or a rotor count
     (every rotor). Raises `ConfigError` naming the bad entry and the allowed names.
     """
+    names = _split_names(spec)
+    n, mounted, driven = _rotor_masks(vehicle_or_n)
+    out = [_parse_one(name, n, mounted, driven) for name in names]
+    if len({p.name for p in out}) != len(out):
+        raise ConfigError(f"design parameters repeated: {names}")
+    _check_disjoint(out)
+    return tuple(out)
+
+
+def _split_names(spec: str | Sequence[str]) -> list[str]:
+    """The non-empty entries of a comma-separated spec (or a list); `ConfigError` if none."""
     names = [s.strip() for s in (spec.split(",") if isinstance(spec, str) else spec)]
     if isinstance(spec, str) and any(not s for s in names) and spec.strip():
         raise ConfigError(f"design parameters {spec!r}: an empty entry between commas")
     names = [s for s in names if s]
     if not names:
         raise ConfigError("no design parameters given: allowed " + ", ".join(TABLE))
-    n, mounted, driven = _rotor_masks(vehicle_or_n)
-    out: list[Param] = []
-    for name in names:
-        m = re.fullmatch(r"([a-z_]+)(?:\.(\d+))?", name)
-        kind = m.group(1) if m else name
-        if not m or kind not in TABLE:
-            raise ConfigError(f"unknown design parameter {name!r}: allowed "
-                              + ", ".join(TABLE) + " (rotor fields also as NAME.N)")
-        row = TABLE[kind]
-        rotor = None if m.group(2) is None else int(m.group(2))
-        if rotor is not None:
-            if not row.per_rotor:
-                raise ConfigError(f"{name!r}: {kind} is not a per-rotor parameter")
-            if not 0 <= rotor < n:
-                raise ConfigError(f"{name!r}: rotor index must be 0..{n - 1}")
-        targets: tuple[int, ...] | None = None
-        if row.per_rotor or row.rotors != "all":
-            sel = np.arange(n) if rotor is None else np.array([rotor])
-            if row.rotors == "carrier":
-                bad = sel[~mounted[sel]]
-                if rotor is not None and bad.size:
-                    raise ConfigError(f"{name!r}: applies to carrier-mounted rotors only "
-                                      f"(rotor {rotor} is mounted on a blade)")
-                sel = sel[mounted[sel]]
-            elif row.rotors == "driven":
-                if rotor is not None and not driven[rotor]:
-                    raise ConfigError(f"{name!r}: rotor {rotor} is not driven (free "
-                                      "bearing): no speed command")
-                sel = sel[driven[sel]]
-            if sel.size == 0:
-                raise ConfigError(f"{name!r}: no rotor of this vehicle takes it "
-                                  f"({row.rotors} rotors only)")
-            targets = tuple(int(i) for i in sel)
-        out.append(Param(name=name, kind=kind, rotor=rotor, targets=targets))
-    if len({p.name for p in out}) != len(out):
-        raise ConfigError(f"design parameters repeated: {names}")
+    return names
+
+
+def _parse_one(name: str, n: int, mounted: np.ndarray, driven: np.ndarray) -> Param:
+    """One entry (``KIND`` or ``KIND.N``) -> its `Param`, with the rotors it writes."""
+    m = re.fullmatch(r"([a-z_]+)(?:\.(\d+))?", name)
+    kind = m.group(1) if m else name
+    if not m or kind not in TABLE:
+        raise ConfigError(f"unknown design parameter {name!r}: allowed "
+                          + ", ".join(TABLE) + " (rotor fields also as NAME.N)")
+    row = TABLE[kind]
+    rotor = None if m.group(2) is None else int(m.group(2))
+    if rotor is not None:
+        if not row.per_rotor:
+            raise ConfigError(f"{name!r}: {kind} is not a per-rotor parameter")
+        if not 0 <= rotor < n:
+            raise ConfigError(f"{name!r}: rotor index must be 0..{n - 1}")
+    targets: tuple[int, ...] | None = None
+    if row.per_rotor or row.rotors != "all":
+        targets = _targets(name, row, rotor, n, mounted, driven)
+    return Param(name=name, kind=kind, rotor=rotor, targets=targets)
+
+
+def _targets(name: str, row: Parameter, rotor: int | None, n: int, mounted: np.ndarray,
+             driven: np.ndarray) -> tuple[int, ...]:
+    """The rotors entry ``name`` writes: ``rotor`` or every rotor its row applies to."""
+    sel = np.arange(n) if rotor is None else np.array([rotor])
+    if row.rotors == "carrier":
+        bad = sel[~mounted[sel]]
+        if rotor is not None and bad.size:
+            raise ConfigError(f"{name!r}: applies to carrier-mounted rotors only "
+                              f"(rotor {rotor} is mounted on a blade)")
+        sel = sel[mounted[sel]]
+    elif row.rotors == "driven":
+        if rotor is not None and not driven[rotor]:
+            raise ConfigError(f"{name!r}: rotor {rotor} is not driven (free "
+                              "bearing): no speed command")
+        sel = sel[driven[sel]]
+    if sel.size == 0:
+        raise ConfigError(f"{name!r}: no rotor of this vehicle takes it "
+                          f"({row.rotors} rotors only)")
+    return tuple(int(i) for i in sel)
+
+
+def _check_disjoint(out: Sequence[Param]) -> None:
+    """`ConfigError` where two parameters write the same entries of a `Design` leaf."""
     seen: list[tuple[str, object, str]] = []
     for p in out:
         for leaf, entry in p.entries():
@@ -165,7 +186,6 @@ def parse(spec: str | Sequence[str], vehicle_or_n) -> tuple[Param, ...]:
                     raise ConfigError(f"design parameters {owner!r} and {p.name!r} write "
                                       f"the same entries of Design.{leaf}: give one of them")
         seen.extend((leaf, entry, p.name) for leaf, entry in p.entries())
-    return tuple(out)
 
 
 def check_values(params: Sequence[Param], values, what: str = "") -> None:
