@@ -18,6 +18,42 @@ from jax.profiler import ProfileData
 from hphjax_bench.timing import _best_of, _round_steps, batch_designs
 
 
+def _hlo_table(hlo_text: str, name: str) -> dict[int, str]:
+    """Rows ``id -> text`` of the table ``name`` (e.g. FileNames) of an HLO module's text."""
+    m = re.search(rf"^{name}\n(.*?)(?:\n\n|\Z)", hlo_text, re.S | re.M)
+    return dict(re.findall(r"^(\d+) (.*)$", m.group(1), re.M)) if m else {}
+
+
+def _hlo_tables(hlo_text: str) -> tuple[dict, dict, dict, dict]:
+    """An HLO module's file names, function names, file locations (file id, function id)
+    and stack frames (file location id, parent frame id), each by id."""
+    files = {int(k): v.strip('"') for k, v in _hlo_table(hlo_text, "FileNames").items()}
+    funcs = {int(k): v.strip('"') for k, v in _hlo_table(hlo_text, "FunctionNames").items()}
+    locs = {int(k): (int(re.search(r"file_name_id=(\d+)", v).group(1)),
+                     int(re.search(r"function_name_id=(\d+)", v).group(1)))
+            for k, v in _hlo_table(hlo_text, "FileLocations").items()}
+    frames = {int(k): (int(re.search(r"file_location_id=(\d+)", v).group(1)),
+                       int(m.group(1)) if (m := re.search(r"parent_frame_id=(\d+)", v))
+                       else 0)
+              for k, v in _hlo_table(hlo_text, "StackFrames").items()}
+    return files, funcs, locs, frames
+
+
+def _frame_source(frame: int, files: dict, funcs: dict, locs: dict,
+                  frames: dict) -> str | None:
+    """``"file.py:function"`` of the innermost hphjax(_bench) or mujoco frame of a stack."""
+    seen = 0
+    while frame in frames and seen < 64:  # innermost frame in hphjax(_bench) or mujoco
+        loc, frame = frames[frame][0], frames[frame][1]
+        seen += 1
+        f, fn = locs.get(loc, (0, 0))
+        path = files.get(f, "")
+        for pkg in ("hphjax_bench/", "hphjax/", "mujoco/"):  # the benchmarks' first
+            if pkg in path:
+                return f"{path[path.rindex(pkg):]}:{funcs.get(fn, '?')}"
+    return None
+
+
 def _hlo_sources(hlo_text: str) -> dict[str, dict]:
     """Instruction name -> {"sources": the functions its code comes from ("file.py:function",
     the innermost hphjax / hphjax_bench / mujoco frame of every instruction of its fused
@@ -28,32 +64,7 @@ def _hlo_sources(hlo_text: str) -> dict[str, dict]:
     module's text (its FileNames / FunctionNames / FileLocations / StackFrames tables and
     op_name metadata)."""
 
-    def table(name: str) -> dict[int, str]:
-        m = re.search(rf"^{name}\n(.*?)(?:\n\n|\Z)", hlo_text, re.S | re.M)
-        return dict(re.findall(r"^(\d+) (.*)$", m.group(1), re.M)) if m else {}
-
-    files = {int(k): v.strip('"') for k, v in table("FileNames").items()}
-    funcs = {int(k): v.strip('"') for k, v in table("FunctionNames").items()}
-    locs = {int(k): (int(re.search(r"file_name_id=(\d+)", v).group(1)),
-                     int(re.search(r"function_name_id=(\d+)", v).group(1)))
-            for k, v in table("FileLocations").items()}
-    frames = {int(k): (int(re.search(r"file_location_id=(\d+)", v).group(1)),
-                       int(m.group(1)) if (m := re.search(r"parent_frame_id=(\d+)", v))
-                       else 0)
-              for k, v in table("StackFrames").items()}
-
-    def where(frame: int) -> str | None:
-        seen = 0
-        while frame in frames and seen < 64:  # innermost frame in hphjax(_bench) or mujoco
-            loc, frame = frames[frame][0], frames[frame][1]
-            seen += 1
-            f, fn = locs.get(loc, (0, 0))
-            path = files.get(f, "")
-            for pkg in ("hphjax_bench/", "hphjax/", "mujoco/"):  # the benchmarks' first
-                if pkg in path:
-                    return f"{path[path.rindex(pkg):]}:{funcs.get(fn, '?')}"
-        return None
-
+    files, funcs, locs, frames = _hlo_tables(hlo_text)
     comps: dict[str, Counter] = {}
     cur = None
     calls: dict[str, str] = {}
@@ -74,7 +85,7 @@ def _hlo_sources(hlo_text: str) -> dict[str, dict]:
             if (c := re.search(r"calls=%([\w.\-]+)", line)):
                 calls[m.group(1)] = c.group(1)
             if cur is not None and (fr := re.search(r"stack_frame_id=(\d+)", line)):
-                w = where(int(fr.group(1)))
+                w = _frame_source(int(fr.group(1)), files, funcs, locs, frames)
                 if w:
                     comps[cur][w] += 1
                     comps.setdefault("%" + m.group(1), Counter())[w] += 1

@@ -64,6 +64,45 @@ def check_c_peer(sim, steps: int = 200, batch: int = 2) -> dict:
             "ok": bool(err < PEER_TOL and err_ls < PEER_TOL), "moved": moved}
 
 
+def _numba_peers(sim, loads, q0, v0, pid0, steps: int, repeat: int, final: np.ndarray,
+                 lock: dict) -> tuple[dict, dict[str, dict]]:
+    """The numba lockstep variants (layouts x thread counts): ``(info, runs by row name)``;
+    ``info`` says why they were skipped where numba is missing or the loads don't fit."""
+    info: dict
+    numba_runs: dict[str, dict] = {}
+    if importlib.util.find_spec("numba") is None:
+        info = {"skipped": "numba is not installed (pip install 'hphjax[bench]')"}
+    else:
+        try:
+            nl = numba_loads(loads)
+        except ValueError as e:
+            info = {"skipped": str(e)}
+        else:
+            import numba  # noqa: PLC0415 - optional (see the module docstring)
+
+            info = {"threading_layer": None, "variants": {}}
+            for layout in NUMBA_LAYOUTS:
+                for th in dict.fromkeys((numba.config.NUMBA_NUM_THREADS, 1)):
+                    nb = min((numba_lockstep_rollout(sim, loads, q0, v0, pid0, steps,
+                                                     nl=nl, layout=layout, threads=th)
+                              for _ in range(max(1, repeat))), key=lambda r: r["wall_s"])
+                    name = f"c_lockstep_numba_{layout}_{nb['threads']}t"
+                    numba_runs[name] = nb
+                    info["variants"][name] = {
+                        "layout": layout, "threads": nb["threads"],
+                        "compile_s": nb["compile_s"],
+                        "final_pos_mjx_vs_numba": float(np.abs(nb["qpos"][:, :3] - final)
+                                                        .max())
+                        if sim.index.carrier_free else None,
+                        "final_qpos_numpy_vs_numba": float(np.abs(nb["qpos"] - lock["qpos"])
+                                                           .max())}
+            try:
+                info["threading_layer"] = numba.threading_layer()
+            except ValueError:  # no parallel region ran
+                pass
+    return info, numba_runs
+
+
 def peers(sim, batch: int = 64, steps: int = 2000, repeat: int = 2, devices=None,
           naive_steps: int | None = None, check_steps: int = 200, bare_mjx: bool = True,
           progress: Callable[[str], None] | None = None) -> dict:
@@ -103,37 +142,8 @@ def peers(sim, batch: int = 64, steps: int = 2000, repeat: int = 2, devices=None
                  for _ in range(max(1, repeat))), key=lambda r: r["wall_s"])
     lock = min((lockstep_rollout(sim, loads, q0, v0, pid0, steps)
                 for _ in range(max(1, repeat))), key=lambda r: r["wall_s"])
-    numba_runs: dict[str, dict] = {}
-    if importlib.util.find_spec("numba") is None:
-        out["numba"] = {"skipped": "numba is not installed (pip install 'hphjax[bench]')"}
-    else:
-        try:
-            nl = numba_loads(loads)
-        except ValueError as e:
-            out["numba"] = {"skipped": str(e)}
-        else:
-            import numba  # noqa: PLC0415 - optional (see the module docstring)
-
-            out["numba"] = {"threading_layer": None, "variants": {}}
-            for layout in NUMBA_LAYOUTS:
-                for th in dict.fromkeys((numba.config.NUMBA_NUM_THREADS, 1)):
-                    nb = min((numba_lockstep_rollout(sim, loads, q0, v0, pid0, steps,
-                                                     nl=nl, layout=layout, threads=th)
-                              for _ in range(max(1, repeat))), key=lambda r: r["wall_s"])
-                    name = f"c_lockstep_numba_{layout}_{nb['threads']}t"
-                    numba_runs[name] = nb
-                    out["numba"]["variants"][name] = {
-                        "layout": layout, "threads": nb["threads"],
-                        "compile_s": nb["compile_s"],
-                        "final_pos_mjx_vs_numba": float(np.abs(nb["qpos"][:, :3] - final)
-                                                        .max())
-                        if sim.index.carrier_free else None,
-                        "final_qpos_numpy_vs_numba": float(np.abs(nb["qpos"] - lock["qpos"])
-                                                           .max())}
-            try:
-                out["numba"]["threading_layer"] = numba.threading_layer()
-            except ValueError:  # no parallel region ran
-                pass
+    out["numba"], numba_runs = _numba_peers(sim, loads, q0, v0, pid0, steps, repeat, final,
+                                            lock)
     # the lockstep peer ran the same vehicles as MJX: same final positions
     final_diff = float(np.abs(lock["qpos"][:, :3] - final).max()) if sim.index.carrier_free \
         else None
