@@ -31,6 +31,145 @@ def _lax_map(f: Callable) -> Callable:
     return lambda *args: jax.lax.map(lambda t: f(*t), args)
 
 
+def _id_stages(i_rows: int, order: int, dt_sample: float) -> tuple[Callable, ...]:
+    """The identification's stages, one cell each: ``(hankel, qr, svd, realise, eig)``."""
+
+    def hankel(u, y):  # sysid._factor, steps 1 (pre-processing and Hankel rows)
+        T, m = u.shape
+        l = y.shape[1]
+        ok_u, ok_y = sysid_data._channel_ok(u, y, True)
+        ok = jnp.all(jnp.isfinite(u)) & jnp.all(jnp.isfinite(y)) & jnp.all(ok_u) & \
+            jnp.any(ok_y)
+        su = jnp.where(ok_u, jnp.std(sysid_data._detrend(u, True), axis=0), 1.0)
+        sy = jnp.where(ok_y, jnp.std(sysid_data._detrend(y, True), axis=0), 1.0)
+        u, y = u / su, y / sy
+        i = i_rows
+        j = T - 2 * i + 1
+        hu = sysid_data._block_hankel(u, 2 * i, j)
+        hy = sysid_data._block_hankel(y, 2 * i, j)
+        mi, li = m * i, l * i
+        h = jnp.concatenate([hu[mi:], hu[:mi], hy[:li], hy[li:]], axis=0)
+        h = sysid_data._detrend(h.T, True).T / math.sqrt(j)
+        return h, su, sy, ok
+
+    def qr(h):
+        return jnp.linalg.qr(h.T, mode="r").T
+
+    def svd(L, m):
+        i = i_rows
+        l = L.shape[0] // (2 * i) - m
+        mi, li = m * i, l * i
+        c = 2 * mi + li
+        return linalg._svd(L[c:, mi:c])  # as sysid._factor: LAPACK on the CPU, else Jacobi
+
+    def realise(L, U, s, su, sy, ok):
+        A, B, C, D, sv = sysid._finish(sysid._Factor(L, U, s, su, sy, ok), order, i_rows)
+        return sysid.StateSpace(A, B, C, D, sv, dt=dt_sample)
+
+    def eig(ss, ok):
+        valid = sysid.is_valid(ss) & ok
+        z = jnp.linalg.eigvals(jnp.where(valid, ss.A, jnp.zeros_like(ss.A)))
+        z = z[jnp.argsort(-jnp.abs(z))]
+        return jnp.where(valid, jnp.max(jnp.abs(z)), jnp.nan)
+
+    return hankel, qr, svd, realise, eig
+
+
+def _floquet_stages(sim, ev, a) -> tuple[Callable, Callable]:
+    """The Floquet stages over a batch of cell values: ``(orbit_solve, monodromy)``."""
+
+    def fl_design(design):
+        return design.replace(attitude=jnp.zeros_like(design.attitude),
+                              velocity=jnp.zeros_like(design.velocity),
+                              rates=jnp.zeros_like(design.rates))
+
+    fl_opts = orbit.Options(settle_periods=ev.settle_periods, max_iter=a.floquet_newton)
+    start = "initial" if ev.settle_periods else "trim"
+
+    def s_orbit(x):
+        def one(v):
+            d0 = fl_design(sweep._apply_values(sim, ev.base, ev.names, v))
+            if ev.settle_periods and a.floquet_start_height is not None and \
+                    sim.index.carrier_free:
+                d0 = d0.replace(height=jnp.full_like(d0.height, a.floquet_start_height))
+            xs, res, k = orbit.solve(sim, d0, ev.steps_fl, orbit.start_state(sim, d0, start),
+                                     fl_opts)
+            return xs, res, k
+        return _bmap(ev.fused)(one)(x)
+
+    def s_monodromy(x, xs, res, k):
+        def one(args):
+            v, xs, res, k = args
+            d0 = fl_design(sweep._apply_values(sim, ev.base, ev.names, v))
+            fl = orbit.floquet_at(sim, d0, xs, ev.steps_fl, residual=res, iterations=k,
+                                  orbit_tol=a.floquet_residual_tol,
+                                  neutral_tol=a.neutral_tol)
+            return fl.radius, fl.multipliers
+        if ev.fused:
+            return jax.vmap(lambda *z: one(z))(x, xs, res, k)
+        return jax.lax.map(one, (x, xs, res, k))
+
+    return s_orbit, s_monodromy
+
+
+def _stage_timer(stages: dict[str, dict], repeat: int) -> Callable:
+    """``run(name, fn, *args)``: time stage ``name`` into ``stages``, return its output."""
+
+    def run(name, fn, *args, reps=repeat):
+        """Compile once (first call), then best-of-``reps`` per device step, summed."""
+        st = stages.setdefault(name, {"compile_s": 0.0, "run_s": 0.0, "calls": 0})
+        if "c" not in st:
+            t0 = time.perf_counter()
+            st["c"] = jax.jit(fn).lower(*args).compile()
+            st["compile_s"] = time.perf_counter() - t0
+            jax.block_until_ready(st["c"](*args))  # warm-up
+        best, out = _best_of(st["c"], *args, repeat=reps)
+        st["run_s"] += best
+        st["calls"] += 1
+        return out
+
+    return run
+
+
+def _add_wall(stages: dict[str, dict], name: str, t0: float) -> None:
+    """Add the wall time since ``t0`` to stage ``name`` (one more call)."""
+    st = stages.setdefault(name, {"compile_s": 0.0, "run_s": 0.0, "calls": 0})
+    st["run_s"] += time.perf_counter() - t0
+    st["calls"] += 1
+
+
+def _end_to_end(ev, values: np.ndarray, tmp: Path, rho_staged: np.ndarray) -> dict:
+    """Time the sweep's own `Evaluator.evaluate` (and store) of the same cells."""
+    n = values.shape[0]
+    t0 = time.perf_counter()
+    r1 = ev.evaluate(values)
+    t1 = time.perf_counter()
+    r2 = ev.evaluate(values)
+    t2 = time.perf_counter()
+    t3 = time.perf_counter()
+    _atomic_write_npz(tmp / "e2e.npz", r2)
+    t4 = time.perf_counter()
+    del r1
+    both = np.isfinite(rho_staged) & np.isfinite(r2["rho_id"])
+    return {
+        "first_call_s_incl_compile": t1 - t0, "run_s": t2 - t1, "store_s": t4 - t3,
+        "cells_per_s": n / (t2 - t1 + t4 - t3),
+        "cells_per_s_incl_compile": n / (t1 - t0 + t4 - t3),
+        "rho_id_staged_vs_sweep_max_abs": float(np.abs(rho_staged - r2["rho_id"])[both]
+                                                .max()) if both.any() else None}
+
+
+def _report(progress: Callable[[str], None], stages: dict[str, dict], res_out: dict) -> None:
+    """Report the stage times and the cell rates through ``progress``."""
+    n = res_out["cells"]
+    progress(f"map: {n} cells, stages " + ", ".join(
+        f"{k} {v['run_s']:.3f} s" for k, v in stages.items()))
+    e = res_out.get("end_to_end")
+    progress(f"map: {res_out['cells_per_s_stages']:.2f} cells/s (stage sum)"
+             + (f", {e['cells_per_s']:.2f} cells/s end to end (first call incl. compile "
+                f"{e['first_call_s_incl_compile']:.1f} s)" if e else ""))
+
+
 def map_stages(sim, grid_specs: Sequence[str], analysis=None, batch: int | None = None,
                devices=None, repeat: int = 1, id_forms: Sequence[str] | None = None,
                end_to_end: bool = True, progress: Callable[[str], None] | None = None
@@ -80,93 +219,14 @@ def map_stages(sim, grid_specs: Sequence[str], analysis=None, batch: int | None 
         out, u, y = jax.vmap(ev._reduce)(trs, designs)
         return out, u, y
 
-    def hankel(u, y):  # sysid._factor, steps 1 (pre-processing and Hankel rows)
-        T, m = u.shape
-        l = y.shape[1]
-        ok_u, ok_y = sysid_data._channel_ok(u, y, True)
-        ok = jnp.all(jnp.isfinite(u)) & jnp.all(jnp.isfinite(y)) & jnp.all(ok_u) & \
-            jnp.any(ok_y)
-        su = jnp.where(ok_u, jnp.std(sysid_data._detrend(u, True), axis=0), 1.0)
-        sy = jnp.where(ok_y, jnp.std(sysid_data._detrend(y, True), axis=0), 1.0)
-        u, y = u / su, y / sy
-        i = i_rows
-        j = T - 2 * i + 1
-        hu = sysid_data._block_hankel(u, 2 * i, j)
-        hy = sysid_data._block_hankel(y, 2 * i, j)
-        mi, li = m * i, l * i
-        h = jnp.concatenate([hu[mi:], hu[:mi], hy[:li], hy[li:]], axis=0)
-        h = sysid_data._detrend(h.T, True).T / math.sqrt(j)
-        return h, su, sy, ok
-
-    def qr(h):
-        return jnp.linalg.qr(h.T, mode="r").T
-
-    def svd(L, m):
-        i = i_rows
-        l = L.shape[0] // (2 * i) - m
-        mi, li = m * i, l * i
-        c = 2 * mi + li
-        return linalg._svd(L[c:, mi:c])  # as sysid._factor: LAPACK on the CPU, else Jacobi
-
-    def realise(L, U, s, su, sy, ok):
-        A, B, C, D, sv = sysid._finish(sysid._Factor(L, U, s, su, sy, ok), order, i_rows)
-        return sysid.StateSpace(A, B, C, D, sv, dt=ev.dt_sample)
-
-    def eig(ss, ok):
-        valid = sysid.is_valid(ss) & ok
-        z = jnp.linalg.eigvals(jnp.where(valid, ss.A, jnp.zeros_like(ss.A)))
-        z = z[jnp.argsort(-jnp.abs(z))]
-        return jnp.where(valid, jnp.max(jnp.abs(z)), jnp.nan)
-
-    def fl_design(design):
-        return design.replace(attitude=jnp.zeros_like(design.attitude),
-                              velocity=jnp.zeros_like(design.velocity),
-                              rates=jnp.zeros_like(design.rates))
-
+    hankel, qr, svd, realise, eig = _id_stages(i_rows, order, ev.dt_sample)
     a = analysis
-    fl_opts = orbit.Options(settle_periods=ev.settle_periods, max_iter=a.floquet_newton)
-    start = "initial" if ev.settle_periods else "trim"
-
-    def s_orbit(x):
-        def one(v):
-            d0 = fl_design(sweep._apply_values(sim, ev.base, ev.names, v))
-            if ev.settle_periods and a.floquet_start_height is not None and \
-                    sim.index.carrier_free:
-                d0 = d0.replace(height=jnp.full_like(d0.height, a.floquet_start_height))
-            xs, res, k = orbit.solve(sim, d0, ev.steps_fl, orbit.start_state(sim, d0, start),
-                                     fl_opts)
-            return xs, res, k
-        return _bmap(ev.fused)(one)(x)
-
-    def s_monodromy(x, xs, res, k):
-        def one(args):
-            v, xs, res, k = args
-            d0 = fl_design(sweep._apply_values(sim, ev.base, ev.names, v))
-            fl = orbit.floquet_at(sim, d0, xs, ev.steps_fl, residual=res, iterations=k,
-                                  orbit_tol=a.floquet_residual_tol,
-                                  neutral_tol=a.neutral_tol)
-            return fl.radius, fl.multipliers
-        if ev.fused:
-            return jax.vmap(lambda *z: one(z))(x, xs, res, k)
-        return jax.lax.map(one, (x, xs, res, k))
-
     stages: dict[str, dict] = {}
-
-    def run(name, fn, *args, reps=repeat):
-        """Compile once (first call), then best-of-``reps`` per device step, summed."""
-        st = stages.setdefault(name, {"compile_s": 0.0, "run_s": 0.0, "calls": 0})
-        if "c" not in st:
-            t0 = time.perf_counter()
-            st["c"] = jax.jit(fn).lower(*args).compile()
-            st["compile_s"] = time.perf_counter() - t0
-            jax.block_until_ready(st["c"](*args))  # warm-up
-        best, out = _best_of(st["c"], *args, repeat=reps)
-        st["run_s"] += best
-        st["calls"] += 1
-        return out
+    run = _stage_timer(stages, repeat)
 
     ro, put = mesh_f(s_rollout, list(ev.devices))
     if a.floquet:
+        s_orbit, s_monodromy = _floquet_stages(sim, ev, a)
         orb, _ = mesh_f(s_orbit, list(ev.devices))
         mono, _ = mesh_f(lambda x, xs, r, k: s_monodromy(x, xs, r, k), list(ev.devices))
     m_in = len(ev.input_rotors)
@@ -193,14 +253,10 @@ def map_stages(sim, grid_specs: Sequence[str], analysis=None, batch: int | None 
             res.update(rho_fl=rfl, floquet_mu=mu)
         t0 = time.perf_counter()
         host = {k: np.asarray(v) for k, v in jax.device_get(res).items()}
-        st = stages.setdefault("host_transfer", {"compile_s": 0.0, "run_s": 0.0, "calls": 0})
-        st["run_s"] += time.perf_counter() - t0
-        st["calls"] += 1
+        _add_wall(stages, "host_transfer", t0)
         t0 = time.perf_counter()
         _atomic_write_npz(tmp / f"chunk_{s0 // step:05d}.npz", host)
-        st = stages.setdefault("store", {"compile_s": 0.0, "run_s": 0.0, "calls": 0})
-        st["run_s"] += time.perf_counter() - t0
-        st["calls"] += 1
+        _add_wall(stages, "store", t0)
     for st in stages.values():
         st.pop("c", None)
     main_stages = [k for k in stages if "[" not in k]
@@ -219,30 +275,10 @@ def map_stages(sim, grid_specs: Sequence[str], analysis=None, batch: int | None 
                "cells_per_s_stages": n / total_run if total_run else None}
     rho_staged = np.concatenate([np.asarray(r) for r in rho_staged])[:n]
     if end_to_end:
-        t0 = time.perf_counter()
-        r1 = ev.evaluate(values)
-        t1 = time.perf_counter()
-        r2 = ev.evaluate(values)
-        t2 = time.perf_counter()
-        t3 = time.perf_counter()
-        _atomic_write_npz(tmp / "e2e.npz", r2)
-        t4 = time.perf_counter()
-        del r1
-        both = np.isfinite(rho_staged) & np.isfinite(r2["rho_id"])
-        res_out["end_to_end"] = {
-            "first_call_s_incl_compile": t1 - t0, "run_s": t2 - t1, "store_s": t4 - t3,
-            "cells_per_s": n / (t2 - t1 + t4 - t3),
-            "cells_per_s_incl_compile": n / (t1 - t0 + t4 - t3),
-            "rho_id_staged_vs_sweep_max_abs": float(np.abs(rho_staged - r2["rho_id"])[both]
-                                                    .max()) if both.any() else None}
+        res_out["end_to_end"] = _end_to_end(ev, values, tmp, rho_staged)
     for f in tmp.iterdir():
         f.unlink()
     tmp.rmdir()
     if progress:
-        progress(f"map: {n} cells, stages " + ", ".join(
-            f"{k} {v['run_s']:.3f} s" for k, v in stages.items()))
-        e = res_out.get("end_to_end")
-        progress(f"map: {res_out['cells_per_s_stages']:.2f} cells/s (stage sum)"
-                 + (f", {e['cells_per_s']:.2f} cells/s end to end (first call incl. compile "
-                    f"{e['first_call_s_incl_compile']:.1f} s)" if e else ""))
+        _report(progress, stages, res_out)
     return res_out

@@ -20,6 +20,8 @@ import dataclasses
 import glob
 import os
 import time
+from collections.abc import Callable
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -44,33 +46,8 @@ def _mujoco_library_path() -> str:
 _KERNELS: dict = {}
 
 
-def _numba_kernels() -> dict:
-    """The numba functions of the numba peer (compiled on first call; numba imported here).
-
-    ``loads``: the loads of `NumpyLoads.__call__` for B vehicles, read straight from each
-    ``MjData``'s arrays (typed lists of its views): one ``prange`` over every (vehicle,
-    element) pair for the BEMT (``element``), one over the vehicles for the sums onto bodies,
-    the ground points and the PID loop (``vehicle``). ``rollout_vehicles`` /
-    ``rollout_elements``: ``n_steps`` lockstep steps with ``mj_step1`` / ``mj_step2`` of
-    MuJoCo C called through ``ctypes`` and the same two functions, in one ``prange`` over
-    the vehicles per step, or in three (vehicles, (vehicle, element) pairs, vehicles).
-    """
-    if _KERNELS:
-        return _KERNELS
-    # OpenMP's default active wait spins each thread at a parallel region's end: on an
-    # oversubscribed host a descheduled thread then stalls every region (one or three per
-    # step), and 2 threads run slower than 1; passive waiting sleeps instead. Read by the
-    # OpenMP runtime when numba first starts it; a value the user set is kept.
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-    import numba  # noqa: PLC0415 - optional, after OMP_WAIT_POLICY (module docstring)
-
-    lib = ctypes.CDLL(_mujoco_library_path())
-    step1_c, step2_c = lib.mj_step1, lib.mj_step2
-    for f in (step1_c, step2_c):  # (const mjModel*, mjData*): addresses as 64-bit integers
-        f.argtypes = [ctypes.c_uint64, ctypes.c_uint64]
-        f.restype = None
-    njit = numba.njit(cache=False, fastmath=False, nogil=True)
-    pjit = numba.njit(cache=False, fastmath=False, nogil=True, parallel=True)
+def _inflow_kernels(njit: Callable) -> tuple[Callable, ...]:
+    """The numba inflow helpers: ``(kg_of, lam_closed, prandtl, root_momentum)``."""
 
     @njit
     def kg_of(zr, code, min_ratio, cb_floor, tz, tk):
@@ -104,6 +81,12 @@ def _numba_kernels() -> dict:
             return max(C, -B * B) / (Sp + B)
         return np.sqrt(max(B * B + C, 0.0) + tiny) - B
 
+    return kg_of, lam_closed, prandtl, root_momentum
+
+
+def _section_kernels(njit: Callable) -> tuple[Callable, ...]:
+    """The numba section loads and smooth-ground helpers: ``(section, softplus, sigmoid)``."""
+
     @njit
     def section(theta, UT, UR, UP, chord, dr, cla, cd0, k, cl_max, cd90, alpha0, rho):
         U2 = UT * UT + UR * UR + UP * UP
@@ -136,6 +119,13 @@ def _numba_kernels() -> dict:
     @njit
     def sigmoid(x):
         return 0.5 * (1.0 + np.tanh(0.5 * x))
+
+    return section, softplus, sigmoid
+
+
+def _element_kernel(njit: Callable, kg_of: Callable, lam_closed: Callable, prandtl: Callable,
+                    root_momentum: Callable, section: Callable) -> Callable:
+    """The numba BEMT of one blade element (``element``)."""
 
     @njit
     def element(sxp, sxm, cvel, scom, xipos, e, iprm, fprm, P, el, tz, tk, out):
@@ -189,6 +179,12 @@ def _numba_kernels() -> dict:
         out[3] = c1 * F2 - c2 * F1
         out[4] = c2 * F0 - c0 * F2
         out[5] = c0 * F1 - c1 * F0
+
+    return element
+
+
+def _vehicle_kernel(njit: Callable, softplus: Callable, sigmoid: Callable) -> Callable:
+    """The numba per-vehicle sums onto bodies, ground and PID (``vehicle``)."""
 
     @njit
     def vehicle(fe, cvel, scom, xipos, xpos, xmat, qvel, iprm, fprm, el, gli, glf, gpar,
@@ -256,6 +252,13 @@ def _numba_kernels() -> dict:
             pid_i[j] = integ
             pid_p[j] = err
             oc[pidi[1, j]] = pidf[0, j] * tq
+
+    return vehicle
+
+
+def _parallel_kernels(numba: Any, pjit: Callable, step1_c: Any, step2_c: Any,
+                      element: Callable, vehicle: Callable) -> tuple[Callable, ...]:
+    """The numba ``prange`` kernels: ``(loads, rollout_vehicles, rollout_elements)``."""
 
     @pjit
     def loads(sxp, sxm, cvel, scom, xipos, xpos, xmat, qvel, iprm, fprm, P, el, gli, glf,
@@ -326,6 +329,43 @@ def _numba_kernels() -> dict:
                         ctrl[b])
                 step2_c(mptr, dptr[b])
 
+    return loads, rollout_vehicles, rollout_elements
+
+
+def _numba_kernels() -> dict:
+    """The numba functions of the numba peer (compiled on first call; numba imported here).
+
+    ``loads``: the loads of `NumpyLoads.__call__` for B vehicles, read straight from each
+    ``MjData``'s arrays (typed lists of its views): one ``prange`` over every (vehicle,
+    element) pair for the BEMT (``element``), one over the vehicles for the sums onto bodies,
+    the ground points and the PID loop (``vehicle``). ``rollout_vehicles`` /
+    ``rollout_elements``: ``n_steps`` lockstep steps with ``mj_step1`` / ``mj_step2`` of
+    MuJoCo C called through ``ctypes`` and the same two functions, in one ``prange`` over
+    the vehicles per step, or in three (vehicles, (vehicle, element) pairs, vehicles).
+    """
+    if _KERNELS:
+        return _KERNELS
+    # OpenMP's default active wait spins each thread at a parallel region's end: on an
+    # oversubscribed host a descheduled thread then stalls every region (one or three per
+    # step), and 2 threads run slower than 1; passive waiting sleeps instead. Read by the
+    # OpenMP runtime when numba first starts it; a value the user set is kept.
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    import numba  # noqa: PLC0415 - optional, after OMP_WAIT_POLICY (module docstring)
+
+    lib = ctypes.CDLL(_mujoco_library_path())
+    step1_c, step2_c = lib.mj_step1, lib.mj_step2
+    for f in (step1_c, step2_c):  # (const mjModel*, mjData*): addresses as 64-bit integers
+        f.argtypes = [ctypes.c_uint64, ctypes.c_uint64]
+        f.restype = None
+    njit = numba.njit(cache=False, fastmath=False, nogil=True)
+    pjit = numba.njit(cache=False, fastmath=False, nogil=True, parallel=True)
+
+    kg_of, lam_closed, prandtl, root_momentum = _inflow_kernels(njit)
+    section, softplus, sigmoid = _section_kernels(njit)
+    element = _element_kernel(njit, kg_of, lam_closed, prandtl, root_momentum, section)
+    vehicle = _vehicle_kernel(njit, softplus, sigmoid)
+    loads, rollout_vehicles, rollout_elements = _parallel_kernels(
+        numba, pjit, step1_c, step2_c, element, vehicle)
     _KERNELS.update(loads=loads, rollout_vehicles=rollout_vehicles,
                     rollout_elements=rollout_elements)
     return _KERNELS
