@@ -9,6 +9,7 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import jax
 import numpy as np
@@ -117,12 +118,8 @@ def run(v, grid: Grid, out: str | Path, analysis: Analysis = Analysis(), *,  # n
                 fused, run_meta, wait_timeout, manifest_path, pid, nproc)
 
 
-def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devices, fused,
-         run_meta, wait_timeout, manifest_path, pid, nproc) -> SweepResult:
-    if sim is None:
-        sim = rollout.make_simulator(v)
-    if nproc > 1:
-        sim = _localise(sim)
+def _layout(sim, grid, analysis, batch, chunk_size, devices, fused, nproc) -> tuple:
+    """The evaluator on this process's devices and the chunk size: ``(ev, chunk_size)``."""
     local = tuple(jax.local_devices() if devices is None else devices)
     n_global_dev = jax.device_count() if devices is None else len(local) * nproc
     if batch is None:  # sized to memory, and no more than the grid needs
@@ -135,18 +132,17 @@ def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devic
     if chunk_size % ev.batch:
         raise ConfigError(f"chunk_size={chunk_size} is invalid: allowed a multiple of "
                           f"batch={ev.batch}")
+    return ev, chunk_size
+
+
+def _new_manifest(v, sim, grid, analysis, ev, chunk_size, fields, run_meta) -> dict:
+    """The manifest of this sweep's arguments and layout, with its ``store_hash``."""
     n_cells = grid.n_cells
-    n_chunks = -(-n_cells // chunk_size)
-    dtype = str(ev.base.height.dtype)
-    shapes = ev.result_shapes()
-    fields = {k: {"shape": list(s), "dtype": t} for k, (s, t) in shapes.items()}
-    cpu = ev.devices[0].platform == "cpu"  # (a GPU step lives in device memory)
-    check_capacity(out, n_cells, len(grid.names), int(chunk_size), fields,
-                   ev.step_cells, cell_bytes(sim, analysis) if cpu else 0)
     manifest = {
         "format": FORMAT, "grid": grid.to_dict(), "vehicle": config_lib.to_dict(v),
         "analysis": analysis.to_dict(), "batch": ev.batch, "chunk_size": int(chunk_size),
-        "n_cells": n_cells, "n_chunks": n_chunks, "dtype": dtype,
+        "n_cells": n_cells, "n_chunks": -(-n_cells // chunk_size),
+        "dtype": str(ev.base.height.dtype),
         "fields": fields,
         "status_codes": {str(k): s for k, s in STATUS.items()},
         "floquet_verdict_codes": {str(k): s for k, s in FLOQUET_VERDICT.items()},
@@ -160,7 +156,28 @@ def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devic
         "run": run_meta or {},
     }
     manifest["store_hash"] = store_hash(manifest)
-    (out / "chunks").mkdir(parents=True, exist_ok=True)
+    return manifest
+
+
+def _adopt_manifest(out: Path, old: dict, manifest: dict) -> dict:
+    """The stored manifest ``old`` if it has this sweep's arguments; else `ConfigError`."""
+    a, b = _manifest_key(old), _manifest_key(manifest)
+    diff = [k for k in a if a[k] != b[k]]
+    if diff:
+        raise ConfigError(f"{out} holds a sweep with different arguments "
+                          f"({', '.join(diff)} differ): re-run with the same "
+                          "arguments or choose another --out")
+    if old.get("git_revision") != manifest["git_revision"] or \
+            old.get("versions") != manifest["versions"]:
+        log.info("note: resuming a sweep started with another code revision or "
+                 "package versions")
+    return old
+
+
+def _open_manifest(out: Path, manifest: dict, manifest_path: Path, pid: int,
+                   wait_timeout: float) -> tuple[dict, bool]:
+    """Create the store's manifest (process 0) or read the one there: ``(manifest,
+    resumed)``; the stored one where it has the same arguments."""
     resumed = False
     if pid == 0:
         old = read_manifest(manifest_path) if manifest_path.exists() else None
@@ -174,17 +191,7 @@ def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devic
             if not create_exclusive(manifest_path, text.encode()):
                 old = read_manifest(manifest_path)  # another run created it just now
         if old is not None:
-            a, b = _manifest_key(old), _manifest_key(manifest)
-            diff = [k for k in a if a[k] != b[k]]
-            if diff:
-                raise ConfigError(f"{out} holds a sweep with different arguments "
-                                  f"({', '.join(diff)} differ): re-run with the same "
-                                  "arguments or choose another --out")
-            if old.get("git_revision") != manifest["git_revision"] or \
-                    old.get("versions") != manifest["versions"]:
-                log.info("note: resuming a sweep started with another code revision or "
-                         "package versions")
-            manifest = old
+            manifest = _adopt_manifest(out, old, manifest)
             resumed = True
         remove_leftovers(out)  # temporary files of killed runs
         remove_stale_claims(out)
@@ -193,6 +200,153 @@ def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devic
         old = read_manifest(manifest_path)
         if _manifest_key(old) != _manifest_key(manifest):
             raise ConfigError(f"process {pid}: the sweep in {out} has different arguments")
+    return manifest, resumed
+
+
+@dataclasses.dataclass
+class _ChunkLoop:
+    """This process's chunks of a sweep: computed, or collected from other runs, with the
+    counters of its progress reports."""
+
+    ev: Any
+    out: Path
+    manifest: dict
+    digest: str
+    arrays: Any
+    values: np.ndarray
+    chunk_size: int
+    n_cells: int
+    todo: list[int]
+    progress: Callable[[dict], None] | None
+    wait_timeout: float
+    my_cells: int
+    done_cells: int
+    t0: float = dataclasses.field(default_factory=time.perf_counter)
+    computed: int = 0
+    n_done: int = 0
+    compile_s: float | None = None
+
+    def size(self, k: int) -> int:
+        """The cells of chunk ``k``."""
+        return min(self.chunk_size, self.n_cells - k * self.chunk_size)
+
+    def report(self, k: int, by_other: bool) -> None:
+        """Count chunk ``k`` done and report it to ``progress``."""
+        self.done_cells += self.size(k)
+        self.n_done += 1
+        el = time.perf_counter() - self.t0
+        rate = self.computed / el if el > 0 and self.computed else float("nan")
+        if self.progress:
+            self.progress({"event": "chunk", "chunk": k, "chunks_done": self.n_done,
+                           "chunks_todo": len(self.todo), "cells_done": self.done_cells,
+                           "cells_total": self.my_cells, "cells_per_s": rate,
+                           "eta_s": ((self.my_cells - self.done_cells) / rate if rate > 0
+                                     else float("nan")),
+                           "elapsed_s": el, "first_chunk_s": self.compile_s,
+                           "by_other": by_other})
+
+    def finished(self, k: int) -> bool:
+        """Whether chunk ``k`` is in the store, complete and of this sweep."""
+        return chunk_path(self.out, k).exists() and usable_chunk(
+            self.out, k, self.manifest, self.digest, self.arrays)
+
+    def compute(self, k: int) -> int:
+        """Evaluate chunk ``k`` and write it into the store; returns its cells."""
+        lo, hi = k * self.chunk_size, min(self.n_cells, (k + 1) * self.chunk_size)
+        tc = time.perf_counter()
+        # compile / per-step events go to callbacks that ask for them (the CLI's bar)
+        detail = self.progress if getattr(self.progress, "wants_detail", False) else None
+        n_todo = len(self.todo)
+        res = self.ev.evaluate(self.values[lo:hi], progress=(
+            None if detail is None else
+            lambda e, k=k, f=detail: f({**e, "chunk": k, "chunks_todo": n_todo})))
+        if self.compile_s is None:
+            self.compile_s = time.perf_counter() - tc
+        write_chunk(self.out, k, self.manifest, self.arrays, res, self.digest)
+        return hi - lo
+
+    def claim_pass(self, pending: list[int], throttle: float) -> tuple[bool, dict]:
+        """One pass over ``pending``: collect the chunks other runs finished, compute those
+        this run claims; returns (any progress, the holders of the others' claims)."""
+        progressed = False
+        holders = {}
+        for k in list(pending):
+            if self.finished(k):
+                pending.remove(k)  # finished by another run on this --out
+                self.report(k, True)
+                progressed = True
+                continue
+            claim, who = try_claim(self.out, k)
+            if claim is None:
+                holders[k] = who
+                continue
+            try:
+                if self.finished(k):
+                    pending.remove(k)  # finished just before this claim
+                    self.report(k, True)
+                    progressed = True
+                    continue
+                n = self.compute(k)
+            finally:
+                release(claim)
+            if throttle:  # HPHJAX_SWEEP_THROTTLE_S: slow a sweep down (demos, kill tests)
+                time.sleep(throttle)
+            self.computed += n
+            pending.remove(k)
+            self.report(k, False)
+            progressed = True
+        return progressed, holders
+
+    def wait(self, holders: dict, waiting_since: float | None) -> float:
+        """Note a wait for the chunks ``holders`` hold; `ConfigError` past ``wait_timeout``.
+        Returns the time the wait began."""
+        if waiting_since is None:
+            waiting_since = time.monotonic()
+            ks = sorted(holders)
+            log.info("waiting for %d chunk(s) claimed by other runs on %s (chunk %d: %s)",
+                     len(ks), self.out, ks[0], holders[ks[0]])
+            if self.progress:
+                self.progress({"event": "waiting", "chunks": ks, "holders": dict(holders)})
+        elif time.monotonic() - waiting_since > self.wait_timeout:
+            ks = sorted(holders)
+            raise ConfigError(f"timed out after {self.wait_timeout:.0f} s waiting for "
+                              f"{len(ks)} chunk(s) claimed by other runs (chunk {ks[0]}: "
+                              f"{holders[ks[0]]}); remove {claim_path(self.out, ks[0])} if "
+                              "that run is gone")
+        return waiting_since
+
+    def run(self) -> None:
+        """Work through ``todo`` until every chunk is in the store."""
+        throttle = float(os.environ.get("HPHJAX_SWEEP_THROTTLE_S", "0") or 0)
+        pending = list(self.todo)
+        waiting_since = None
+        while pending:
+            progressed, holders = self.claim_pass(pending, throttle)
+            if not pending or progressed:
+                waiting_since = None
+                continue
+            waiting_since = self.wait(holders, waiting_since)
+            time.sleep(0.2)
+
+
+def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devices, fused,
+         run_meta, wait_timeout, manifest_path, pid, nproc) -> SweepResult:
+    """`run` once the arguments are checked (on this process's default device)."""
+    if sim is None:
+        sim = rollout.make_simulator(v)
+    if nproc > 1:
+        sim = _localise(sim)
+    ev, chunk_size = _layout(sim, grid, analysis, batch, chunk_size, devices, fused, nproc)
+    n_cells = grid.n_cells
+    n_chunks = -(-n_cells // chunk_size)
+    shapes = ev.result_shapes()
+    fields = {k: {"shape": list(s), "dtype": t} for k, (s, t) in shapes.items()}
+    cpu = ev.devices[0].platform == "cpu"  # (a GPU step lives in device memory)
+    check_capacity(out, n_cells, len(grid.names), int(chunk_size), fields,
+                   ev.step_cells, cell_bytes(sim, analysis) if cpu else 0)
+    manifest = _new_manifest(v, sim, grid, analysis, ev, chunk_size, fields, run_meta)
+    (out / "chunks").mkdir(parents=True, exist_ok=True)
+    manifest, resumed = _open_manifest(out, manifest, manifest_path, pid, wait_timeout)
     arrays = ensure_arrays(out, manifest)
     digest = store_hash(manifest)
 
@@ -204,94 +358,24 @@ def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devic
     done_cells = sum(size(k) for k in mine if k not in todo)
     my_cells = sum(size(k) for k in mine)
     values = grid.cell_values()
-    t0 = time.perf_counter()
-    computed = 0
+    loop = _ChunkLoop(ev=ev, out=out, manifest=manifest, digest=digest, arrays=arrays,
+                      values=values, chunk_size=chunk_size, n_cells=n_cells, todo=todo,
+                      progress=progress, wait_timeout=wait_timeout, my_cells=my_cells,
+                      done_cells=done_cells)
     info = {"event": "start", "chunks_total": len(mine), "chunks_todo": len(todo),
             "cells_total": my_cells, "cells_done": done_cells, "process": pid,
             "devices": len(ev.devices), "batch": ev.batch, "chunk_size": chunk_size}
     if progress:
         progress(info)
-    compile_s = None
-    throttle = float(os.environ.get("HPHJAX_SWEEP_THROTTLE_S", "0") or 0)
-    pending = list(todo)
-    n_done = 0
-    waiting_since = None
-
-    def report(k, by_other):
-        nonlocal done_cells, n_done
-        done_cells += size(k)
-        n_done += 1
-        el = time.perf_counter() - t0
-        rate = computed / el if el > 0 and computed else float("nan")
-        if progress:
-            progress({"event": "chunk", "chunk": k, "chunks_done": n_done,
-                      "chunks_todo": len(todo), "cells_done": done_cells,
-                      "cells_total": my_cells, "cells_per_s": rate,
-                      "eta_s": (my_cells - done_cells) / rate if rate > 0 else float("nan"),
-                      "elapsed_s": el, "first_chunk_s": compile_s, "by_other": by_other})
-
-    while pending:
-        progressed = False
-        holders = {}
-        for k in list(pending):
-            if chunk_path(out, k).exists() and usable_chunk(out, k, manifest, digest, arrays):
-                pending.remove(k)  # finished by another run on this --out
-                report(k, True)
-                progressed = True
-                continue
-            claim, who = try_claim(out, k)
-            if claim is None:
-                holders[k] = who
-                continue
-            try:
-                if chunk_path(out, k).exists() and usable_chunk(out, k, manifest, digest, arrays):
-                    pending.remove(k)  # finished just before this claim
-                    report(k, True)
-                    progressed = True
-                    continue
-                lo, hi = k * chunk_size, min(n_cells, (k + 1) * chunk_size)
-                tc = time.perf_counter()
-                # compile / per-step events go to callbacks that ask for them (the CLI's bar)
-                detail = progress if getattr(progress, "wants_detail", False) else None
-                res = ev.evaluate(values[lo:hi], progress=(
-                    None if detail is None else
-                    lambda e, k=k, f=detail: f({**e, "chunk": k, "chunks_todo": len(todo)})))
-                if compile_s is None:
-                    compile_s = time.perf_counter() - tc
-                write_chunk(out, k, manifest, arrays, res, digest)
-            finally:
-                release(claim)
-            if throttle:  # HPHJAX_SWEEP_THROTTLE_S: slow a sweep down (demos, kill tests)
-                time.sleep(throttle)
-            computed += hi - lo
-            pending.remove(k)
-            report(k, False)
-            progressed = True
-        if not pending or progressed:
-            waiting_since = None
-            continue
-        if waiting_since is None:
-            waiting_since = time.monotonic()
-            ks = sorted(holders)
-            log.info("waiting for %d chunk(s) claimed by other runs on %s (chunk %d: %s)",
-                     len(ks), out, ks[0], holders[ks[0]])
-            if progress:
-                progress({"event": "waiting", "chunks": ks, "holders": dict(holders)})
-        elif time.monotonic() - waiting_since > wait_timeout:
-            ks = sorted(holders)
-            raise ConfigError(f"timed out after {wait_timeout:.0f} s waiting for {len(ks)} "
-                              f"chunk(s) claimed by other runs (chunk {ks[0]}: "
-                              f"{holders[ks[0]]}); remove {claim_path(out, ks[0])} if that "
-                              "run is gone")
-        time.sleep(0.2)
-    wall = time.perf_counter() - t0
+    loop.run()
+    wall = time.perf_counter() - loop.t0
     if pid != 0:
         return SweepResult({}, manifest, None)
     _wait_for([chunk_path(out, k) for k in range(n_chunks)], wait_timeout,
               "the chunks of the other processes")
-    timing = {"wall_s": wall, "cells_computed": computed,
-              "first_chunk_s_incl_compile": compile_s,
-              "cells_per_s": computed / wall if wall > 0 and computed else None,
+    timing = {"wall_s": wall, "cells_computed": loop.computed,
+              "first_chunk_s_incl_compile": loop.compile_s,
+              "cells_per_s": loop.computed / wall if wall > 0 and loop.computed else None,
               "processes": nproc, "local_devices": len(ev.devices),
               "device": describe_device(ev.devices[0]), "resumed": resumed}
     return finish(out, timing=timing)
