@@ -80,7 +80,7 @@ def _prandtl_f(n_blades, r, lam):
     return (2.0 / np.pi) * np.arccos(np.clip(np.exp(-f), 0.0, 1.0 - 1e-12))
 
 
-def section_forces(p: NpProps, theta, UT, UR, UP, opts):
+def section_forces(p: NpProps, theta, UT, UR, UP, opts) -> tuple[np.ndarray, np.ndarray]:
     """(Fx, Fz) in the element frame (..., ne), as `hphjax.model.aero.bemt.section_forces`."""
     U2 = UT * UT + UR * UR + UP * UP
     phi = np.arctan2(UP, UT)  # 0 at UT = UP = 0, as the JAX safe branch
@@ -110,7 +110,8 @@ def _root_momentum(B, C):
     return np.where(pos, up_pos, up_neg)
 
 
-def element_forces(p: NpProps, UT, UR, Vn, omega_r, z_over_r, rotor_onehot, opts):
+def element_forces(p: NpProps, UT, UR, Vn, omega_r, z_over_r, rotor_onehot,
+                   opts) -> tuple[np.ndarray, np.ndarray]:
     """BEMT forces (Fx, Fz) (..., ne) N in element frames: `hphjax.model.aero.bemt.element_forces`.
 
     Args: UT, UR, Vn, omega_r, z_over_r (..., ne); rotor_onehot (ne, nr) float (the segment
@@ -260,7 +261,7 @@ class NumpyLoads:
         tau = np.cross(pt - kin["xipos"][..., self.g_body, :], f)
         return np.concatenate([self.scatter_g @ f, self.scatter_g @ tau], axis=-1)
 
-    def pid(self, qvel: np.ndarray, state):
+    def pid(self, qvel: np.ndarray, state) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
         """Drive torque (..., nr) and new (integral, prev_error): `powerplant.pid_torque`."""
         g = self.gains
         integral0, prev = state
@@ -275,7 +276,8 @@ class NumpyLoads:
         q = np.where(self.driven, q, 0.0)
         return q, (integral, e)
 
-    def __call__(self, kin: dict, state):
+    def __call__(self, kin: dict,
+                 state) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
         xfrc = self.aero(kin)
         if self.gc.enabled:
             xfrc = xfrc + self.ground(kin)

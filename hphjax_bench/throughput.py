@@ -14,6 +14,7 @@ from hphjax.model import rollout
 from hphjax.model._mjx import mjx
 from hphjax.model.api import shard_batch
 from hphjax.vehicle import config
+from hphjax.vehicle.schema import Vehicle
 from hphjax_bench.timing import _round_steps, _timed, batch_designs
 
 
@@ -148,7 +149,7 @@ def scaling(vehicle, batches: Sequence[int] = (1, 4, 16, 64), steps: int = 1000,
     return out
 
 
-def with_elements(vehicle, n: int):
+def with_elements(vehicle, n: int) -> Vehicle:
     """The vehicle with ``--set rotors.all.n_elements=n`` applied (validated, rebuilt)."""
     d = config.apply_overrides(config.to_dict(vehicle), [f"rotors.all.n_elements={int(n)}"])
     return config.vehicle_from_dict(d)

@@ -12,6 +12,8 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 
+from hphjax.model.design import Design
+
 
 def device_info(devices=None) -> dict:
     """Platform, ``device_kind`` and count of the devices a benchmark runs on."""
@@ -43,7 +45,7 @@ def _timed(fn: Callable, *args, repeat: int = 2) -> tuple[float, float, object]:
     return t1 - t0, best, out
 
 
-def batch_designs(sim, batch: int, spread_rad: float = 0.05):
+def batch_designs(sim, batch: int, spread_rad: float = 0.05) -> Design:
     """A `Design` batch (B on every leaf): the vehicle's design with initial roll spread
     over +-``spread_rad`` (every lane its own trajectory; the cost does not depend on it)."""
     base = sim.default_design()

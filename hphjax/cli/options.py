@@ -22,6 +22,7 @@ from hphjax.cli.interrupt import EXIT_INTERRUPTED as _EXIT_INTERRUPTED
 from hphjax.vehicle import config
 from hphjax.vehicle.assignments import split_assignment
 from hphjax.vehicle.errors import ConfigError
+from hphjax.vehicle.schema import Vehicle
 
 log = logging.getLogger("hphjax.cli")
 """The CLI's messages (`hphjax.cli.log`): progress (INFO, ``[hphjax] ...``), errors (ERROR,
@@ -48,7 +49,7 @@ class Outcome(Exception):
     prints ``result`` as it prints a success, then ``message`` on one line, and exits
     with ``code``."""
 
-    def __init__(self, code: int, message: str, result: dict):
+    def __init__(self, code: int, message: str, result: dict) -> None:
         super().__init__(message)
         self.code, self.result = code, result
 
@@ -156,7 +157,7 @@ def free_folder(base: Path) -> Path:
     return base.parent / f"{base.name}_{k}"
 
 
-def load_vehicle(args):
+def load_vehicle(args) -> Vehicle:
     """The vehicle of ``--preset`` / ``--config`` (default preset ``gamera``) and ``--set``."""
     if not args.preset and not args.config:
         args.preset = "gamera"

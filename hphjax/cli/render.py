@@ -23,6 +23,7 @@ import sys
 import warnings
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -42,7 +43,7 @@ class RenderUnavailable(RuntimeError):
     """No OpenGL backend could create an offscreen context."""
 
 
-def gl_context(width: int, height: int):
+def gl_context(width: int, height: int) -> tuple[Any, str]:
     """An offscreen OpenGL context (made current) and the backend's name.
 
     Uses ``MUJOCO_GL`` first if set to egl/osmesa/glfw, then EGL and OSMesa. (PyOpenGL fixes
@@ -96,7 +97,7 @@ def keep_caches_in(out: Path) -> None:
         os.environ.setdefault(var, cache)
 
 
-def render_model(v):
+def render_model(v) -> mujoco.MjModel:
     """A render-only MjModel of vehicle ``v``: the simulator's MJCF + a large checkered floor."""
     spec, _ = model.build_spec(v)
     tex = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
@@ -128,7 +129,7 @@ class Camera:
     """An offscreen renderer of one MjModel: ``frame(qpos, time=None) -> (H, W, 3) uint8``."""
 
     def __init__(self, m, extent: float, width: int = 960, height: int = 720,
-                 azimuth: float = 135.0, elevation: float = -30.0):
+                 azimuth: float = 135.0, elevation: float = -30.0) -> None:
         self.mujoco = mujoco
         self.m = m
         self.d = mujoco.MjData(m)

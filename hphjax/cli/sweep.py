@@ -53,7 +53,7 @@ def _distributed(args) -> None:
                                    num_processes=args.num_processes, process_id=args.process_id)
 
 
-def analysis_from_args(args):
+def analysis_from_args(args) -> sweep.Analysis:
     return sweep.Analysis(order=args.order, t_start=args.t_start, t_stop=args.t_stop,
                           thumb_samples=args.thumbs, floquet=args.floquet,
                           floquet_settle=args.floquet_settle,
@@ -97,7 +97,7 @@ def check_sweep_args(args) -> None:
         need(i is not None and 0 <= i < n, "--process-id", i, f"0..{n - 1}")
 
 
-def make_grid(specs: list[str], **kw):
+def make_grid(specs: list[str], **kw) -> sweep.Grid:
     """`hphjax.sweep.make_grid` with numpy's warnings about the text's numbers (inf, nan)
     silenced: its one-line `ConfigError` says what is wrong."""
     with warnings.catch_warnings(), np_errstate():
@@ -105,7 +105,7 @@ def make_grid(specs: list[str], **kw):
         return sweep.make_grid(specs, **kw)
 
 
-def np_errstate():
+def np_errstate() -> np.errstate:
     return np.errstate(all="ignore")
 
 

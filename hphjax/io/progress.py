@@ -31,7 +31,7 @@ class ProgressBar:
     wants_detail = True
 
     def __init__(self, stream: TextIO | None = None, width: int = 28,
-                 check: Callable[[], None] | None = None):
+                 check: Callable[[], None] | None = None) -> None:
         self.stream, self.width = sys.stderr if stream is None else stream, width
         stream = self.stream
         self.tty = hasattr(stream, "isatty") and stream.isatty()

@@ -232,7 +232,7 @@ def element_pitch(index: Index, design: Design) -> jax.Array:
     return jnp.asarray(index.pitch) * design.pitch_scale[index.el_rotor]
 
 
-def initial_qpos_qvel(mx: mjx.Model, index: Index, design: Design):
+def initial_qpos_qvel(mx: mjx.Model, index: Index, design: Design) -> tuple[jax.Array, jax.Array]:
     """Initial generalized state (nq,), (nv,): carrier at the design height and attitude (a
     free carrier; a fixed one is posed by `apply`), every blade joint at its spring
     reference, hubs at rest or at ``design.omega0``."""

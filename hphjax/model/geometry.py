@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -43,7 +44,9 @@ def element_box_inertia(mass: np.ndarray, chord: np.ndarray, span: np.ndarray) -
                      mass * (chord**2 + span**2) / 12.0], axis=-1)
 
 
-def rotor_mass_properties(hub_mass, el_mass, el_pos, el_mat, el_inertia):
+def rotor_mass_properties(hub_mass, el_mass, el_pos, el_mat, el_inertia
+                          ) -> tuple[jax.Array | np.ndarray, jax.Array | np.ndarray,
+                                     jax.Array | np.ndarray]:
     """Body mass, COM and inertia about the COM in the body frame (numpy or jax.numpy).
 
     Used for every body that carries elements or a hub: a rigid rotor (hub + all elements),

@@ -77,6 +77,7 @@ import numpy as np
 # (a, b0, b1, b2) of (R1), AeroSandbox aerosandbox/library/power_human.py
 from hphjax.vehicle.derived import rotor_rpm
 from hphjax.vehicle.errors import ConfigError
+from hphjax.vehicle.schema import Vehicle
 from hphjax.vehicle.units import rpm_to_rad_s
 from hphjax.vehicle.validation import validate
 
@@ -91,7 +92,7 @@ RESERVE_FRACTION = 0.02  # w_r of (R4) as a fraction of W'
 OMEGA_EPS = 0.05  # rad/s, w_eps of (R6)
 
 
-def power_human(duration_s, dataset: str = "first_class"):
+def power_human(duration_s, dataset: str = "first_class") -> jax.Array:
     """Sustainable power (W) for an effort of ``duration_s`` seconds, eq. (R1).
 
     Args: duration_s: scalar or array, s (fit valid 6..60000 s). Returns: same shape, W.
@@ -288,7 +289,7 @@ def _carrier_inertia(v) -> tuple[float, float, float]:
     return (c.mass * L ** 2 / 6.0, c.mass * L ** 2 / 6.0, c.mass * L ** 2 / 3.0)
 
 
-def on_board(v):
+def on_board(v) -> tuple[Vehicle, dict[str, float | list[float]]]:
     """The vehicle with its rider's body joined to the carrier, eqs. (R9)-(R10).
 
     Returns (vehicle, summary): the vehicle whose carrier is frame + rider (mass, COM height,

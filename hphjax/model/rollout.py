@@ -33,7 +33,7 @@ from hphjax.model.aero import inflow_dynamic
 from hphjax.model.aero.bemt import AeroOptions, ElementProps
 from hphjax.model.design import Design
 from hphjax.model.integrate import integrate_qpos
-from hphjax.model.model import Built, build
+from hphjax.model.model import Built, Index, build
 from hphjax.model.rotations import quat_to_euler
 from hphjax.vehicle.schema import Vehicle
 
@@ -104,7 +104,7 @@ class Simulator:
     ground: ground_contact.GroundContact | None = None  # None: from the vehicle's [ground]
     pilot: pilot.PilotStatic | None = None  # powerplant.mode = "rider"; None: the PID drive
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.ground is None:
             object.__setattr__(self, "ground", ground_contact.make(self.vehicle, self.index))
 
@@ -113,7 +113,7 @@ class Simulator:
         return self.built.vehicle
 
     @property
-    def index(self):
+    def index(self) -> Index:
         return self.built.index
 
     @property
@@ -148,7 +148,9 @@ class Simulator:
         return st
 
     def loads(self, mx: mjx.Model, props: ElementProps, design: Design, st: SimState,
-              d: mjx.Data):
+              d: mjx.Data
+              ) -> tuple[jax.Array, jax.Array, powerplant.PIDState, dict[str, jax.Array],
+                         jax.Array]:
         """Applied loads at a state whose position/velocity stages are computed.
 
         Returns (xfrc_applied (nbody, 6), ctrl (nu,), new PID state, outputs, drive (nr,)).
@@ -303,7 +305,7 @@ def pack(st) -> jax.Array:
     return jnp.concatenate([d.qpos, d.qvel, st.pid.integral, st.pid.prev_error])
 
 
-def unpack(sim, x: jax.Array, template):
+def unpack(sim, x: jax.Array, template) -> SimState:
     """Packed state -> SimState (the other fields from ``template``)."""
     nq, nv, nr, _ = _layout(sim)
     d = template.data.replace(qpos=x[:nq], qvel=x[nq:nq + nv])

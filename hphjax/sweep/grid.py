@@ -111,7 +111,7 @@ class Grid:
     n_samples: int | None = None
     seed: int = 0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not self.axes:
             raise ConfigError("grid is empty: give at least one --grid NAME=...")
         names = [a.name for a in self.axes]

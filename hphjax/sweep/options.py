@@ -91,7 +91,7 @@ class Analysis:
         d["exc_channels"] = list(self.exc_channels)
         return d
 
-    def excitation(self):
+    def excitation(self) -> Excitation:
         """The designed experiment (`hphjax.analysis.excitation.Excitation`) of these options."""
         return Excitation(channels=tuple(self.exc_channels), signal=self.exc_signal,
                           amplitude=float(self.exc_amplitude), periods=int(self.exc_periods),
@@ -101,7 +101,7 @@ class Analysis:
                           seed=int(self.exc_seed), paired=bool(self.exc_paired),
                           start=str(self.exc_start))
 
-    def identify_options(self):
+    def identify_options(self) -> IdentifyOptions:
         """`hphjax.analysis.identification.IdentifyOptions` of these options."""
         return IdentifyOptions(max_order=int(self.xid_max_order), cv_tol=float(self.xid_cv_tol),
                                noise=float(self.xid_noise),

@@ -25,6 +25,7 @@ import dataclasses
 import re
 from collections.abc import Sequence
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -205,7 +206,7 @@ def check_values(params: Sequence[Param], values, what: str = "") -> None:
                               f"[{lo:g}, {hi:g}]{unit}")
 
 
-def get_values(design, params: Sequence[Param]):
+def get_values(design, params: Sequence[Param]) -> jax.Array:
     """theta (P,) in user units from a design; an every-rotor form reads the mean over its
     target rotors (the spacing: their mean horizontal distance)."""
     vals = []

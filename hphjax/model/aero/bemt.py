@@ -101,13 +101,13 @@ def _lambda_closed_form(sigma, cla, theta, r, F):
     return a / (16.0 * F) * (jnp.sqrt(arg) - 1.0)
 
 
-def prandtl_f(n_blades, r, lam):
+def prandtl_f(n_blades, r, lam) -> jax.Array:
     """Prandtl tip-loss factor F = (2/pi) arccos(exp(-f)), f = Nb/2 (1 - r)/lambda (2.51-2.52)."""
     f = 0.5 * n_blades * (1.0 - r) / jnp.maximum(jnp.abs(lam), 1e-6)
     return (2.0 / jnp.pi) * jnp.arccos(jnp.clip(jnp.exp(-f), 0.0, 1.0 - 1e-12))
 
 
-def local_inflow(props: ElementProps, theta, kg, opts: AeroOptions):
+def local_inflow(props: ElementProps, theta, kg, opts: AeroOptions) -> jax.Array:
     """Inflow ratio lambda(r) of the local (2.50) or tip-loss (2.51-2.53) model, with kG.
 
     The tip-loss model is a fixed-point iteration on lambda, started from eq. 2.50. Both are
@@ -140,7 +140,8 @@ def _interp_table(table, alpha_deg, re):
     return ((1 - w) * cl[j, idx] + w * cl[j + 1, idx], (1 - w) * cd[j, idx] + w * cd[j + 1, idx])
 
 
-def section_forces(props: ElementProps, theta, UT, UR, UP, opts: AeroOptions):
+def section_forces(props: ElementProps, theta, UT, UR, UP, opts: AeroOptions
+                   ) -> tuple[jax.Array, jax.Array, dict[str, jax.Array]]:
     """Element forces (Fx, Fz) in the element frame and diagnostics, given UT, UR, UP (ne,)."""
     U2 = UT**2 + UR**2 + UP**2  # (2.38)
     # (2.39); at UT = UP = 0 (rotor and air at rest) atan2's gradient is 0/0: evaluate it at
@@ -180,7 +181,7 @@ def section_forces(props: ElementProps, theta, UT, UR, UP, opts: AeroOptions):
 
 
 def element_forces(props: ElementProps, theta, UT, UR, Vn, omega_r, z_over_r, rotor, n_rotors,
-                   opts: AeroOptions):
+                   opts: AeroOptions) -> tuple[jax.Array, jax.Array, dict[str, jax.Array]]:
     """BEMT forces on every element, in element frames.
 
     Args:
@@ -264,7 +265,7 @@ def _root_momentum(B, C):
     return jnp.where(pos, up_pos, up_neg)
 
 
-def momentum_inflow(props: ElementProps, theta, Vn, omega_r, kg, opts: AeroOptions):
+def momentum_inflow(props: ElementProps, theta, Vn, omega_r, kg, opts: AeroOptions) -> jax.Array:
     """Climb-consistent annulus inflow: UP (ne,) m/s, the total normal flow lambda Omega R.
 
     Blade element dCT = (sigma a / 2)(theta r - lambda) r dr against annulus momentum with the

@@ -148,7 +148,7 @@ def element_kinematics(mx: mjx.Model, index: Index, d: mjx.Data,
 
 
 def aero_loads(mx: mjx.Model, index: Index, props: ElementProps, opts: AeroOptions,
-               d: mjx.Data, ground_z: float = 0.0):
+               d: mjx.Data, ground_z: float = 0.0) -> tuple[jax.Array, dict[str, jax.Array]]:
     """BEMT loads for the current state (after ``fwd_position`` and ``fwd_velocity``).
 
     Returns:
@@ -180,7 +180,7 @@ def aero_loads(mx: mjx.Model, index: Index, props: ElementProps, opts: AeroOptio
 
 
 def hover_loads(props: ElementProps, opts: AeroOptions, index: Index, omega, height_ratio,
-                climb=0.0):
+                climb=0.0) -> tuple[jax.Array, jax.Array, jax.Array, dict[str, jax.Array]]:
     """Loads of isolated rotors in axial flight from the force function alone (no MJX).
 
     Args:
