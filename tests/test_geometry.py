@@ -1,6 +1,6 @@
 """Blade geometry by radial stations and laws: `hphjax.vehicle.schema.Geometry`.
 
-References, each independent of `hphjax.vehicle.validation.resolve_geometry`:
+References, each independent of `hphjax.vehicle.blade_geometry.resolve_geometry`:
 - the per-element form of the same blade, computed here from the laws at the element centres
   (a tapered, twisted rotor by stations, by laws and per element gives the same loads);
 - SciPy's PchipInterpolator and CubicSpline(bc_type="natural") for the interpolants;

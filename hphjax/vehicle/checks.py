@@ -4,6 +4,7 @@ allowed <range>``), and the physical limits of the numeric fields."""
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import Any
 
@@ -11,6 +12,16 @@ import numpy as np
 
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.schema import Scalars
+
+_WARNED: set[str] = set()
+
+
+def warn_once(log: logging.Logger, msg: str) -> None:
+    """One warning about a vehicle on ``log`` (the calling module's logger), once per
+    process (validation runs at load and again at build)."""
+    if msg not in _WARNED:
+        _WARNED.add(msg)
+        log.warning("%s", msg)
 
 
 def ensure(cond: bool, path: str, value: Any, allowed: str) -> None:
