@@ -274,15 +274,17 @@ def test_render_keeps_mesa_caches_under_out(tmp_path, monkeypatch):
 
 
 def test_the_parsers_import_neither_jax_nor_mujoco():
-    """Building the commands' parsers (`hphjax.cli.parsers`: what ``hphjax --help`` builds)
-    imports neither JAX nor MuJoCo: a command imports its implementation when it runs."""
+    """Building every command's parser (all in `hphjax.cli.parsers`: what ``hphjax --help``
+    builds) imports neither JAX nor MuJoCo: a command imports its implementation when it
+    runs."""
     code = ("import argparse, importlib, sys\n"
             "import hphjax.cli as cli\n"
             "sub = argparse.ArgumentParser().add_subparsers()\n"
-            "mods = [m for m in cli.PARSERS if m.startswith('hphjax.cli.parsers.')]\n"
+            "mods = list(cli.PARSERS)\n"
+            "assert all(m.startswith('hphjax.cli.parsers.') for m in mods), mods\n"
             "for m in mods:\n"
             "    importlib.import_module(m).register(sub)\n"
-            "assert len(mods) >= 8 and len(sub.choices) >= 13, (mods, list(sub.choices))\n"
+            "assert len(mods) >= 9 and len(sub.choices) >= 14, (mods, list(sub.choices))\n"
             "bad = [m for m in ('jax', 'mujoco') if m in sys.modules]\n"
             "assert not bad, bad\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
