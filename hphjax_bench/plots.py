@@ -9,6 +9,8 @@ import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 
+from hphjax.io.plots import save
+
 
 def plot_suite(res: dict, out_dir: str | Path, prefix: str = "bench") -> list[Path]:
     """PNG figures of a suite result: ``{prefix}_scaling.png`` (log-log cost curves),
@@ -44,11 +46,7 @@ def plot_suite(res: dict, out_dir: str | Path, prefix: str = "bench") -> list[Pa
             ax.grid(True, which="both", alpha=0.3)
             ax.legend(fontsize=7)
         fig.suptitle(f"hphjax rollout cost, {dev}")
-        fig.tight_layout()
-        p = out_dir / f"{prefix}_scaling.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        files.append(p)
+        files.append(save(fig, out_dir / f"{prefix}_scaling.png"))
     pe = res.get("peers")
     if pe and pe.get("rows"):
         fig, ax = plt.subplots(figsize=(6.4, 3.4))
@@ -57,11 +55,7 @@ def plot_suite(res: dict, out_dir: str | Path, prefix: str = "bench") -> list[Pa
         ax.set_xscale("log")
         ax.set_xlabel("simulated vehicle-seconds per wall second")
         ax.set_title(f"batch {pe['batch']}, {pe['steps']} steps, {dev}")
-        fig.tight_layout()
-        p = out_dir / f"{prefix}_peers.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        files.append(p)
+        files.append(save(fig, out_dir / f"{prefix}_peers.png"))
     pr = res.get("profile")
     if pr and pr.get("ops"):
         ops = pr["ops"][::-1]
@@ -79,11 +73,7 @@ def plot_suite(res: dict, out_dir: str | Path, prefix: str = "bench") -> list[Pa
         ax.tick_params(axis="y", labelsize=7)
         ax.set_title(f"where a step's time goes, op by op (XLA fusions)\nbatch {pr['batch']}, "
                      f"{pr['us_per_vehicle_step']:.1f} us per vehicle-step, {dev}", fontsize=9)
-        fig.tight_layout()
-        p = out_dir / f"{prefix}_profile.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        files.append(p)
+        files.append(save(fig, out_dir / f"{prefix}_profile.png"))
     mp = res.get("map")
     if mp and mp.get("stages"):
         st = {k: v for k, v in mp["stages"].items() if "[" not in k}
@@ -94,9 +84,5 @@ def plot_suite(res: dict, out_dir: str | Path, prefix: str = "bench") -> list[Pa
         ax.set_xlabel("s")
         ax.set_title(f"map {mp['cells']} cells: time by stage, {dev}")
         ax.legend(fontsize=7)
-        fig.tight_layout()
-        p = out_dir / f"{prefix}_map_stages.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        files.append(p)
+        files.append(save(fig, out_dir / f"{prefix}_map_stages.png"))
     return files
