@@ -98,9 +98,8 @@ def implementation(ref: str) -> Callable:
 
 
 def command(args: argparse.Namespace) -> Callable:
-    """The function that runs the parsed command (``run``, or a parser's own ``func``)."""
-    func = getattr(args, "func", None)
-    return func if callable(func) else implementation(args.run)
+    """The function that runs the parsed command (its parser's ``run``)."""
+    return implementation(args.run)
 
 
 def setup_jax(float64: bool = True, start_backend: bool = True) -> None:
