@@ -25,14 +25,38 @@ from __future__ import annotations
 import dataclasses
 import re
 from collections.abc import Sequence
+from typing import Any, Protocol, Self, TypeVar
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import numpy.typing as npt
 
 from hphjax.vehicle.derived import rotor_parent
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.param_table import PARAMETERS, Parameter
+from hphjax.vehicle.schema import Vehicle
+
+
+class HasVehicle(Protocol):
+    # a `hphjax.model.rollout.Simulator` (model layer, not importable here)
+    @property
+    def vehicle(self) -> Vehicle: ...
+
+
+class DesignLike(Protocol):
+    # the part of a `hphjax.model.design.Design` (model layer) read and written here; the
+    # other leaves are reached by name with getattr
+    @property
+    def omega_cmd(self) -> jax.Array: ...
+
+    @property
+    def omega0(self) -> jax.Array | None: ...
+
+    def replace(self, **kw: Any) -> Self: ...
+
+
+_DesignT = TypeVar("_DesignT", bound=DesignLike)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,7 +111,8 @@ class Param:
         return {(s.leaf, i) for i in self.targets}
 
 
-def _rotor_masks(vehicle_or_n) -> tuple[int, np.ndarray, np.ndarray]:
+def _rotor_masks(vehicle_or_n: Vehicle | HasVehicle | int | np.integer,
+                 ) -> tuple[int, np.ndarray, np.ndarray]:
     """(n_rotors, carrier-mounted (nr,), driven (nr,)) from a Vehicle, Simulator or count."""
     if isinstance(vehicle_or_n, int | np.integer):
         n = int(vehicle_or_n)
@@ -109,7 +134,8 @@ def describe(width: int = 100) -> str:
     return "\n".join(line[:width] for line in lines)
 
 
-def parse_params(spec: str | Sequence[str], vehicle_or_n) -> tuple[Param, ...]:
+def parse_params(spec: str | Sequence[str],
+                 vehicle_or_n: Vehicle | HasVehicle | int | np.integer) -> tuple[Param, ...]:
     """``"dihedral_deg,carrier_z_m,pitch_scale.0"`` (or a list) -> selected `Param` s.
 
     ``vehicle_or_n``: the `Vehicle` (or `Simulator`; resolves which rotors each every-rotor
@@ -190,7 +216,7 @@ def _check_disjoint(out: Sequence[Param]) -> None:
         seen.extend((leaf, entry, p.name) for leaf, entry in p.entries())
 
 
-def check_values(params: Sequence[Param], values, what: str = "") -> None:
+def check_values(params: Sequence[Param], values: npt.ArrayLike, what: str = "") -> None:
     """Every value inside its parameter's bounds and finite; else one-line `ConfigError`.
 
     ``values``: (P,) or (n, P) in user units.
@@ -207,7 +233,7 @@ def check_values(params: Sequence[Param], values, what: str = "") -> None:
                               f"[{lo:g}, {hi:g}]{unit}")
 
 
-def get_values(design, params: Sequence[Param]) -> jax.Array:
+def get_values(design: DesignLike, params: Sequence[Param]) -> jax.Array:
     """theta (P,) in user units from a design; an every-rotor form reads the mean over its
     target rotors (the spacing: their mean horizontal distance)."""
     vals = []
@@ -227,7 +253,8 @@ def get_values(design, params: Sequence[Param]) -> jax.Array:
     return jnp.stack(vals)
 
 
-def set_values(design, params: Sequence[Param], theta):
+def set_values(design: _DesignT, params: Sequence[Param],
+               theta: jax.Array | np.ndarray) -> _DesignT:
     """Write theta (P,) (user units, traced) into ``design``; returns a new Design.
 
     ``rpm`` also scales ``omega0`` (the initial rotor speeds) by the same ratio; the spacing
@@ -257,7 +284,7 @@ def set_values(design, params: Sequence[Param], theta):
     return design.replace(**new)
 
 
-def config_overrides(params: Sequence[Param], theta) -> list[str]:
+def config_overrides(params: Sequence[Param], theta: npt.ArrayLike) -> list[str]:
     """``--set`` lines (vehicle TOML ``overrides``) for theta, in order."""
     return [f"{p.config_key()}={float(v):.10g}" for p, v in zip(params, np.asarray(theta))]
 

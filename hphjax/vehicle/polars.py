@@ -33,6 +33,8 @@ import datetime
 import hashlib
 import json
 import math
+import types
+from collections.abc import Iterable
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -75,7 +77,7 @@ def names() -> list[str]:
     return sorted(p.stem for p in data_dir().glob("*.json"))
 
 
-def _neuralfoil():
+def _neuralfoil() -> tuple[types.ModuleType, types.ModuleType]:
     """``(aerosandbox, neuralfoil)``, the table builder's own dependencies (the ``polars``
     extra): imported here, when a table is built, so that reading a stored one needs neither."""
     import aerosandbox  # noqa: PLC0415 - optional dependency of the builder (polars extra)
@@ -262,7 +264,7 @@ def toml_table(name: str, reynolds: float | None = None, prefix: str = "rotor_te
     """TOML text of ``[<prefix>.airfoil]`` with the stored table inline (for a config file)."""
     t = load(name)
     af = airfoil_config(name, reynolds)
-    def arr(x):
+    def arr(x: Iterable[float]) -> str:
         return "[" + ", ".join(repr(float(v)) for v in x) + "]"
     lines = [f"[{prefix}.airfoil]", f"cl_alpha = {af['cl_alpha']!r}  # 1/rad, the table's "
              "slope (for the eq. 2.50 inflow)", f"alpha0_deg = {af['alpha0_deg']!r}  # deg, "
