@@ -23,6 +23,8 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+import numpy.typing as npt
+from jax.typing import DTypeLike
 
 from hphjax.model import rider as rider_lib
 from hphjax.model._mjx import mjx
@@ -78,13 +80,13 @@ class Design:
     pid_integral0: jax.Array | None = None
     rider: typing.Any = None  # hphjax.model.rider.RiderParams | None
 
-    def replace(self, **kw) -> Design:
+    def replace(self, **kw: typing.Any) -> Design:
         return dataclasses.replace(self, **kw)
 
 
-def default(v: Vehicle, dtype=None) -> Design:
+def default(v: Vehicle, dtype: DTypeLike | None = None) -> Design:
     """The design values written in the vehicle description."""
-    def f(x):
+    def f(x: npt.ArrayLike) -> jax.Array:
         return (jnp.asarray(np.asarray(x, dtype=float), dtype=dtype))
     ini = v.initial
     omega = [rpm_to_rad_s(rotor_rpm(v, i)) for i in range(v.n_rotors)]
@@ -107,7 +109,7 @@ def default(v: Vehicle, dtype=None) -> Design:
     )
 
 
-def _rider_default(v: Vehicle, dtype):
+def _rider_default(v: Vehicle, dtype: DTypeLike | None) -> rider_lib.RiderParams | None:
     if v.powerplant.mode != "rider":
         return None
     return rider_lib.default_params(v, dtype)

@@ -15,10 +15,10 @@ import numpy as np
 
 from hphjax.model.rotations import axis_angle_quat, quat_from_matrix
 from hphjax.vehicle.derived import rotor_parent
-from hphjax.vehicle.schema import Rotor, Vehicle
+from hphjax.vehicle.schema import Rotor, Scalars, Vehicle
 
 
-def _per_el(value, n: int) -> np.ndarray:
+def _per_el(value: Scalars, n: int) -> np.ndarray:
     arr = np.atleast_1d(np.asarray(value, dtype=float))
     return np.broadcast_to(arr, (n,)).copy() if arr.size == 1 else arr.copy()
 
@@ -44,7 +44,9 @@ def element_box_inertia(mass: np.ndarray, chord: np.ndarray, span: np.ndarray) -
                      mass * (chord**2 + span**2) / 12.0], axis=-1)
 
 
-def rotor_mass_properties(hub_mass, el_mass, el_pos, el_mat, el_inertia
+def rotor_mass_properties(hub_mass: float | jax.Array, el_mass: jax.Array | np.ndarray,
+                          el_pos: jax.Array | np.ndarray, el_mat: jax.Array | np.ndarray,
+                          el_inertia: jax.Array | np.ndarray,
                           ) -> tuple[jax.Array | np.ndarray, jax.Array | np.ndarray,
                                      jax.Array | np.ndarray]:
     """Body mass, COM and inertia about the COM in the body frame (numpy or jax.numpy).
@@ -69,7 +71,8 @@ def rotor_mass_properties(hub_mass, el_mass, el_pos, el_mat, el_inertia
     return mass, com, own + pa + hub
 
 
-def _rotor_elements(r, spin: int):
+def _rotor_elements(r: Rotor, spin: int,
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Element centres (hub frame), frames, r/R, span, for all blades of rotor ``r``."""
     n, nb, radius = r.n_elements, r.n_blades, r.radius
     x0 = r.root_cutout

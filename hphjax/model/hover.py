@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -49,6 +50,9 @@ from hphjax.model.aero.ground import ground_factor
 from hphjax.model.design import Design
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.units import rad_s_to_rpm
+
+if TYPE_CHECKING:
+    from hphjax.model.powerplant import SimulatorLike
 
 FREE = ("height", "collective", "rpm", "none")
 
@@ -138,7 +142,8 @@ class TrimResult:
                          "thrust_to_weight": np.asarray(self.scan_thrust_to_weight).tolist()}}
 
 
-def _free_value_design(sim, design: Design, free: str, value) -> Design:
+def _free_value_design(sim: SimulatorLike, design: Design, free: str,
+                       value: jax.Array) -> Design:
     """The design with the free variable at ``value`` (traced)."""
     if free == "height":
         return design.replace(height=sim.vehicle.env.ground_z + value)
@@ -151,7 +156,7 @@ def _free_value_design(sim, design: Design, free: str, value) -> Design:
     return design
 
 
-def _range(sim, design: Design, free: str) -> tuple[float, float]:
+def _range(sim: SimulatorLike, design: Design, free: str) -> tuple[float, float]:
     """Scanned range of the free variable (static floats)."""
     if free == "height":
         R = float(np.max(sim.index.radius))
@@ -163,7 +168,8 @@ def _range(sim, design: Design, free: str) -> tuple[float, float]:
     return 0.0, 0.0
 
 
-def _generalized_forces(sim, design: Design, omega: jax.Array, phase: jax.Array) -> dict:
+def _generalized_forces(sim: SimulatorLike, design: Design, omega: jax.Array,
+                        phase: jax.Array) -> dict:
     """qfrc_smooth with zero drive at the hover state: carrier at rest and level (yaw kept),
     hubs at speeds ``omega`` (nr,) rad/s and azimuth ``phase`` x (2 pi / Nb). Returns the
     vertical generalized force (free carrier), the hub generalized forces (nr,) (spin sense)
@@ -185,7 +191,7 @@ def _generalized_forces(sim, design: Design, omega: jax.Array, phase: jax.Array)
         # (relaxed by the state's own update with a long step, i.e. d nu/dt -> 0)
         radius = jnp.asarray(idx.radius, d.qvel.dtype)
 
-        def fp(nu, _):
+        def fp(nu: jax.Array, _: None) -> tuple[jax.Array, None]:
             pr = dataclasses.replace(props, inflow_state=nu[idx.el_rotor])
             _, o = aero.aero_loads(mx, idx, pr, sim.opts, d, sim.vehicle.env.ground_z)
             return inflow_dynamic.update(nu, o["inflow_thrust"], o["rotor_vc"], sim.opts.rho,
@@ -208,13 +214,14 @@ def _generalized_forces(sim, design: Design, omega: jax.Array, phase: jax.Array)
                 weight=weight, hub_z=d.xpos[np.asarray(idx.rotor_body), 2])
 
 
-def _phase_mean(sim, design, omega, n_phase):
+def _phase_mean(sim: SimulatorLike, design: Design, omega: jax.Array,
+                n_phase: int) -> dict[str, jax.Array]:
     phases = jnp.arange(n_phase, dtype=design.height.dtype) / n_phase
     outs = jax.vmap(lambda ph: _generalized_forces(sim, design, omega, ph))(phases)
     return jax.tree.map(lambda a: jnp.mean(a, axis=0), outs)
 
 
-def _balanced(sim, design: Design, n_phase: int, newton: int) -> dict:
+def _balanced(sim: SimulatorLike, design: Design, n_phase: int, newton: int) -> dict:
     """Loads at hover with the undriven rotors' speeds solved for zero hub torque."""
     idx = sim.index
     undriven = ~idx.driven_mask()
@@ -222,10 +229,10 @@ def _balanced(sim, design: Design, n_phase: int, newton: int) -> dict:
     if np.any(undriven):
         sel = np.nonzero(undriven)[0]
 
-        def resid(w):
+        def resid(w: jax.Array) -> jax.Array:
             return _phase_mean(sim, design, omega.at[sel].set(w), n_phase)["hub"][sel]
 
-        def newton_step(w, _):
+        def newton_step(w: jax.Array, _: None) -> tuple[jax.Array, None]:
             r, J = resid(w), jax.jacfwd(resid)(w)
             step = jnp.linalg.solve(J, -r)
             return jnp.clip(w + step, 0.2 * w, 5.0 * w), None
@@ -237,8 +244,8 @@ def _balanced(sim, design: Design, n_phase: int, newton: int) -> dict:
     return out
 
 
-def trim(sim, design: Design, free: str = "height", *, n_grid: int = 48, n_bisect: int = 52,
-         n_phase: int = 4, newton: int = 6) -> TrimResult:
+def trim(sim: SimulatorLike, design: Design, free: str = "height", *, n_grid: int = 48,
+         n_bisect: int = 52, n_phase: int = 4, newton: int = 6) -> TrimResult:
     """Hover equilibrium of one design with ``free`` the unknown (pure; jit / vmap).
 
     Args:
@@ -260,7 +267,7 @@ def trim(sim, design: Design, free: str = "height", *, n_grid: int = 48, n_bisec
     lo, hi = _range(sim, design, free)
     dtype = design.height.dtype
 
-    def at(value):
+    def at(value: jax.Array) -> tuple[Design, dict[str, jax.Array]]:
         d = _free_value_design(sim, design, free, value)
         return d, _balanced(sim, d, n_phase, newton)
 
@@ -279,7 +286,7 @@ def trim(sim, design: Design, free: str = "height", *, n_grid: int = 48, n_bisec
             grid = jnp.linspace(lo, hi, n_grid, dtype=dtype)
         sign_a = 1.0 if free == "height" else -1.0  # sign of fz at the bracket's lower end
 
-        def bracket(fz):
+        def bracket(fz: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
             above = fz > 0.0  # net upward force
             if free == "height":
                 # the highest crossing from "lifts" (below) to "sinks" (above): hover height
@@ -292,7 +299,10 @@ def trim(sim, design: Design, free: str = "height", *, n_grid: int = 48, n_bisec
 
         # One scan, one copy of the force evaluation in the compiled program (the compile
         # is the cost): steps 0..n_grid-1 scan the grid, then bisection, then the midpoint.
-        def body(c, k):
+        def body(c: tuple[jax.Array, jax.Array, jax.Array, jax.Array, dict[str, jax.Array],
+                          jax.Array], k: jax.Array,
+                 ) -> tuple[tuple[jax.Array, jax.Array, jax.Array, jax.Array,
+                                  dict[str, jax.Array], jax.Array], None]:
             fzg, a, b, ok, _, _ = c
             x = jnp.where(k < n_grid, grid[jnp.minimum(k, n_grid - 1)], 0.5 * (a + b))
             o = at(x)[1]
@@ -319,7 +329,9 @@ def trim(sim, design: Design, free: str = "height", *, n_grid: int = 48, n_bisec
     return _result(sim, d, out, free, value, ok, best_tw, best_at, lo, hi, grid, tw)
 
 
-def _result(sim, d, out, free, value, ok, best_tw, best_at, lo, hi, grid, tw) -> TrimResult:
+def _result(sim: SimulatorLike, d: Design, out: dict[str, jax.Array], free: str,
+            value: jax.Array, ok: jax.Array, best_tw: jax.Array, best_at: jax.Array, lo: float,
+            hi: float, grid: jax.Array, tw: jax.Array) -> TrimResult:
     idx = sim.index
     driven = jnp.asarray(idx.driven_mask())
     omega = out["omega"]
@@ -353,7 +365,7 @@ def _result(sim, d, out, free, value, ok, best_tw, best_at, lo, hi, grid, tw) ->
                       scan_values=grid, scan_thrust_to_weight=tw, free=free)
 
 
-def trimmed_design(sim, design: Design, tr: TrimResult) -> Design:
+def trimmed_design(sim: SimulatorLike, design: Design, tr: TrimResult) -> Design:
     """The design started on its trim: free variable set, rotors at their trimmed speeds,
     PID integrals at the steady torque. The design's initial attitude, velocity and rates
     are kept (a perturbation on top of the trim)."""

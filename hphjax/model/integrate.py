@@ -18,7 +18,8 @@ import mujoco
 from hphjax.model.rotations import quat_exp, quat_mul
 
 
-def integrate_qpos(m: mujoco.MjModel, qpos: jax.Array, qvel: jax.Array, dt) -> jax.Array:
+def integrate_qpos(m: mujoco.MjModel, qpos: jax.Array, qvel: jax.Array,
+                   dt: float | jax.Array) -> jax.Array:
     """qpos (nq,) advanced by qvel (nv,) over dt, joint by joint (free, ball, hinge, slide)."""
     out = []
     for j in range(m.njnt):

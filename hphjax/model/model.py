@@ -223,7 +223,8 @@ def _check_diagonal(itensor: np.ndarray, where: str) -> None:
                           "symmetric about the hub)")
 
 
-def _set_inertial(body, mass, com, itensor, where: str) -> None:
+def _set_inertial(body: mujoco.MjsBody, mass: float | np.ndarray, com: np.ndarray,
+                  itensor: np.ndarray, where: str) -> None:
     _check_diagonal(itensor, where)
     body.explicitinertial = True
     body.mass = float(mass)
@@ -231,7 +232,8 @@ def _set_inertial(body, mass, com, itensor, where: str) -> None:
     body.inertia = np.diag(itensor).tolist()
 
 
-def _add_rotor(parent, bodies: dict, i: int, r: Rotor, pos, quat, info: dict) -> dict:
+def _add_rotor(parent: mujoco.MjsBody, bodies: dict, i: int, r: Rotor, pos: np.ndarray,
+               quat: np.ndarray, info: dict) -> dict:
     """Add rotor ``i`` (hub, blades, element sites, blade joints) under ``parent``.
 
     Returns its per-element lists (element order: blade-major, root to tip).
@@ -342,7 +344,7 @@ def _add_rotor(parent, bodies: dict, i: int, r: Rotor, pos, quat, info: dict) ->
     }
 
 
-def _add_blade_joints(body, r: Rotor, i: int, b: int, k: int, info: dict) -> None:
+def _add_blade_joints(body: mujoco.MjsBody, r: Rotor, i: int, b: int, k: int, info: dict) -> None:
     """Spring-damper joints at the origin of blade body ``k`` of blade ``b`` of rotor ``i``."""
     hinge = mujoco.mjtJoint.mjJNT_HINGE
     if r.blade == "hinge":
@@ -408,7 +410,7 @@ def build(v: Vehicle) -> Built:
     m = compile_spec(spec)
     ne = len(els["r"])
 
-    def oid(kind, name):
+    def oid(kind: mujoco.mjtObj, name: str) -> int:
         k = mujoco.mj_name2id(m, kind, name)
         if k < 0:
             raise KeyError(f"{name} not in the compiled model")
@@ -416,7 +418,7 @@ def build(v: Vehicle) -> Built:
 
     body_id = {}
 
-    def bid(name):
+    def bid(name: str) -> int:
         if name not in body_id:
             body_id[name] = oid(mujoco.mjtObj.mjOBJ_BODY, name)
         return body_id[name]

@@ -21,12 +21,13 @@ presets have none).
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol, Self, TypeVar
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+import numpy.typing as npt
 
 from hphjax.model import aero, ground_contact, pilot, rider
 from hphjax.model._mjx import mjx
@@ -35,6 +36,66 @@ from hphjax.model.aero import inflow_dynamic
 from hphjax.model.integrate import integrate_qpos
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.schema import Vehicle
+
+if TYPE_CHECKING:
+    from hphjax.model.aero.bemt import AeroOptions, ElementProps
+    from hphjax.model.design import Design
+    from hphjax.model.ground_contact import GroundContact
+    from hphjax.model.model import Built, Index
+    from hphjax.model.pilot import PilotStatic
+    from hphjax.model.rider import RiderState
+
+
+class SimStateLike(Protocol):
+    # `hphjax.model.rollout.SimState` (rollout imports this module: not importable here)
+    @property
+    def data(self) -> mjx.Data: ...
+
+    @property
+    def drive_peak(self) -> jax.Array: ...
+
+    @property
+    def inflow(self) -> jax.Array | None: ...
+
+    @property
+    def rider(self) -> RiderState | None: ...
+
+    def _replace(self, **kw: Any) -> Self: ...
+
+
+class SimulatorLike(Protocol):
+    # the members of `hphjax.model.rollout.Simulator` read here and by `hphjax.model.hover`
+    # (rollout imports both modules: not importable in either)
+    @property
+    def built(self) -> Built: ...
+
+    @property
+    def opts(self) -> AeroOptions: ...
+
+    @property
+    def gains(self) -> PIDGains: ...
+
+    @property
+    def ground(self) -> GroundContact | None: ...
+
+    @property
+    def pilot(self) -> PilotStatic | None: ...
+
+    @property
+    def vehicle(self) -> Vehicle: ...
+
+    @property
+    def index(self) -> Index: ...
+
+    @property
+    def dt(self) -> float: ...
+
+    def model(self, design: Design) -> tuple[mjx.Model, ElementProps]: ...
+
+    def init_state(self, mx: mjx.Model, design: Design) -> SimStateLike: ...
+
+
+_StateT = TypeVar("_StateT", bound=SimStateLike)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,7 +145,7 @@ def pilot_static(v: Vehicle) -> pilot.PilotStatic | None:
                              delay_steps=int(round(v.pilot.reaction_delay / v.sim.dt)))
 
 
-def _b_matrix(sim, dtype) -> tuple[np.ndarray, np.ndarray]:
+def _b_matrix(sim: SimulatorLike, dtype: npt.DTypeLike) -> tuple[np.ndarray, np.ndarray]:
     """(driven rotor ids (nd,), B (nv, nd)): column i the spin sign on driven hub i's dof."""
     idx = sim.index
     drv = np.nonzero(idx.driven_mask())[0]
@@ -93,13 +154,13 @@ def _b_matrix(sim, dtype) -> tuple[np.ndarray, np.ndarray]:
     return drv, b.astype(dtype)
 
 
-def _height(sim, mx, d) -> jax.Array:
+def _height(sim: SimulatorLike, mx: mjx.Model, d: mjx.Data) -> jax.Array:
     if sim.index.carrier_free:
         return d.qpos[2]
     return mx.body_pos[sim.index.carrier_body, 2].astype(d.qpos.dtype)
 
 
-def rider_init(sim, st, design):
+def rider_init(sim: SimulatorLike, st: _StateT, design: Design) -> _StateT:
     """Rider state at t = 0: crank speed from the driven rotors' initial speeds (their mean
     over G_i; the hubs are then set to exactly G_i w_c), a full W', a zero power command."""
     mj = sim.built.mj_model
@@ -128,7 +189,8 @@ def rider_init(sim, st, design):
     return st._replace(data=d, rider=rs)
 
 
-def rider_step(sim, mx, props, design, st):
+def rider_step(sim: SimulatorLike, mx: mjx.Model, props: ElementProps, design: Design,
+               st: _StateT) -> _StateT:
     """One time step with the human powerplant (see the module docstring). Returns SimState."""
     idx = sim.index
     p = design.rider
@@ -198,7 +260,7 @@ def rider_step(sim, mx, props, design, st):
                        rider=rs)
 
 
-def rider_observe(st) -> dict[str, jax.Array]:
+def rider_observe(st: SimStateLike) -> dict[str, jax.Array]:
     """Sampled rider outputs (scalars per sample): crank speed rad/s, rider power / command /
     envelope W, W' balance J, crank torque N m, energy accounts J (`rider.RiderState`)."""
     rs = st.rider

@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import jax
 import numpy as np
+import numpy.typing as npt
 
 from hphjax.vehicle.errors import ConfigError
 
 
-def require_float64(what: str, why: str = "", dtype=None) -> None:
+def require_float64(what: str, why: str = "", dtype: npt.DTypeLike | None = None) -> None:
     """A one-line `ConfigError` naming ``what`` (and ``why``) unless JAX runs in float64 and,
     where given, ``dtype`` (of the design's arrays, maybe built before float64 was turned on)
     is float64."""

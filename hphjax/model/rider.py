@@ -68,11 +68,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import numpy.typing as npt
+from jax.typing import ArrayLike, DTypeLike
 
 # (a, b0, b1, b2) of (R1), AeroSandbox aerosandbox/library/power_human.py
 from hphjax.vehicle.derived import rotor_rpm
@@ -92,7 +94,7 @@ RESERVE_FRACTION = 0.02  # w_r of (R4) as a fraction of W'
 OMEGA_EPS = 0.05  # rad/s, w_eps of (R6)
 
 
-def power_human(duration_s, dataset: str = "first_class") -> jax.Array:
+def power_human(duration_s: ArrayLike, dataset: str = "first_class") -> jax.Array:
     """Sustainable power (W) for an effort of ``duration_s`` seconds, eq. (R1).
 
     Args: duration_s: scalar or array, s (fit valid 6..60000 s). Returns: same shape, W.
@@ -160,7 +162,7 @@ class RiderParams:
     feedforward: jax.Array
     rate_limit: jax.Array
 
-    def replace(self, **kw) -> RiderParams:
+    def replace(self, **kw: Any) -> RiderParams:
         return dataclasses.replace(self, **kw)
 
     @property
@@ -174,7 +176,7 @@ class RiderParams:
         return self.cp + self.wprime / 60.0
 
 
-def scale_level(p: RiderParams, p60) -> RiderParams:
+def scale_level(p: RiderParams, p60: float | jax.Array) -> RiderParams:
     """The same rider scaled to a 60 s power ``p60`` (W; traced): CP, W' and tau0 scale by
     p60 / P60 (the curve's shape, the cadence range and the drivetrain are kept)."""
     s = p60 / p.power_60s
@@ -244,7 +246,7 @@ def constraint_torques(minv_b: jax.Array, b: jax.Array, qacc0: jax.Array, gear: 
     return q, acc
 
 
-def default_params(v, dtype=None) -> RiderParams:
+def default_params(v: Vehicle, dtype: DTypeLike | None = None) -> RiderParams:
     """`RiderParams` from the vehicle's ``[rider]`` and ``[pilot]`` sections."""
     r, pl = v.rider, v.pilot
     cp, wp = fit_cp_model(r.dataset, r.power_60s)
@@ -257,7 +259,7 @@ def default_params(v, dtype=None) -> RiderParams:
     else:
         gear = [rotor_rpm(v, i) / r.cadence_rpm for i in range(v.n_rotors)]
 
-    def f(x):
+    def f(x: npt.ArrayLike) -> jax.Array:
         return jnp.asarray(np.asarray(x, dtype=float), dtype=dtype)
     return RiderParams(
         cp=f(cp), wprime=f(wp), torque0=f(4.0 * p_peak / w_max), cadence_max=f(w_max),
@@ -277,7 +279,7 @@ def rider_inertia(mass: float) -> tuple[float, float, float]:
     return (mass * (w * w + h * h) / 12, mass * (d * d + h * h) / 12, mass * (d * d + w * w) / 12)
 
 
-def _carrier_inertia(v) -> tuple[float, float, float]:
+def _carrier_inertia(v: Vehicle) -> tuple[float, float, float]:
     """The carrier's principal inertia as `hphjax.model.model.build` sets it (None: uniform
     arms)."""
     c = v.carrier
@@ -289,7 +291,7 @@ def _carrier_inertia(v) -> tuple[float, float, float]:
     return (c.mass * L ** 2 / 6.0, c.mass * L ** 2 / 6.0, c.mass * L ** 2 / 3.0)
 
 
-def on_board(v) -> tuple[Vehicle, dict[str, float | list[float]]]:
+def on_board(v: Vehicle) -> tuple[Vehicle, dict[str, float | list[float]]]:
     """The vehicle with its rider's body joined to the carrier, eqs. (R9)-(R10).
 
     Returns (vehicle, summary): the vehicle whose carrier is frame + rider (mass, COM height,
@@ -313,7 +315,8 @@ def on_board(v) -> tuple[Vehicle, dict[str, float | list[float]]]:
     pc = np.array([0.0, 0.0, zc])
     g = (mc * pc + mp * pos) / m  # (R9)
 
-    def perp(d):  # squared distances from the x, y, z axes of a displacement d
+    def perp(d: np.ndarray,
+             ) -> np.ndarray:  # squared distances from the x, y, z axes of a displacement d
         return np.array([d[1] ** 2 + d[2] ** 2, d[0] ** 2 + d[2] ** 2, d[0] ** 2 + d[1] ** 2])
     inertia = ic + mc * perp(pc - g) + ip + mp * perp(pos - g)  # (R10)
     summary = {"pilot_mass_kg": mp, "carrier_mass_kg": mc, "gross_mass_kg": m + _rotor_mass(v),
@@ -330,7 +333,7 @@ def on_board(v) -> tuple[Vehicle, dict[str, float | list[float]]]:
     return validate(dataclasses.replace(v, carrier=carrier, rotors=rotors)), summary
 
 
-def _rotor_mass(v) -> float:
+def _rotor_mass(v: Vehicle) -> float:
     """Mass of every rotor (hubs and blade elements), kg."""
     total = 0.0
     for x in v.rotors:

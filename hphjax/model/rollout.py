@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+from jax.typing import DTypeLike
 
 from hphjax.model import aero, ground_contact, pilot, powerplant, rider
 from hphjax.model import design as design_lib
@@ -120,7 +121,7 @@ class Simulator:
     def dt(self) -> float:
         return self.vehicle.sim.dt
 
-    def default_design(self, dtype=None) -> Design:
+    def default_design(self, dtype: DTypeLike | None = None) -> Design:
         return design_lib.default(self.vehicle, dtype)
 
     def model(self, design: Design) -> tuple[mjx.Model, ElementProps]:
@@ -267,7 +268,7 @@ class Simulator:
         if state0 is not None:
             st0 = unpack(self, state0, st0)
 
-        def block(st, e):
+        def block(st: SimState, e: jax.Array | None) -> tuple[SimState, dict[str, jax.Array]]:
             st = st._replace(drive_peak=jnp.zeros_like(st.drive_peak))
             if e is None:
                 dz, wrench = design, None
@@ -293,19 +294,19 @@ class Simulator:
         return Trajectory(time=time.astype(obs["pos"].dtype), **obs)
 
 
-def _layout(sim) -> tuple[int, int, int, bool]:
+def _layout(sim: Simulator) -> tuple[int, int, int, bool]:
     """(nq, nv, rotors, carrier free) of a simulator's packed state."""
     m = sim.built.mj_model
     return m.nq, m.nv, sim.index.n_rotors, bool(sim.index.carrier_free)
 
 
-def pack(st) -> jax.Array:
+def pack(st: SimState) -> jax.Array:
     """SimState -> packed state x (nq + nv + 2 nr,)."""
     d = st.data
     return jnp.concatenate([d.qpos, d.qvel, st.pid.integral, st.pid.prev_error])
 
 
-def unpack(sim, x: jax.Array, template) -> SimState:
+def unpack(sim: Simulator, x: jax.Array, template: SimState) -> SimState:
     """Packed state -> SimState (the other fields from ``template``)."""
     nq, nv, nr, _ = _layout(sim)
     d = template.data.replace(qpos=x[:nq], qvel=x[nq:nq + nv])

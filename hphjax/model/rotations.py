@@ -10,18 +10,21 @@ the orbit's tangent coordinates); `quat_from_matrix` is MuJoCo's conversion, num
 
 from __future__ import annotations
 
+import types
+
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+import numpy.typing as npt
 
 
-def _xp(*xs):
+def _xp(*xs: object) -> types.ModuleType:
     """``jax.numpy`` if any argument is a jax array (also a tracer), else ``numpy``."""
     return jnp if any(isinstance(x, jax.Array) for x in xs) else np
 
 
-def axis_angle_quat(axis, angle) -> jax.Array | np.ndarray:
+def axis_angle_quat(axis: npt.ArrayLike, angle: npt.ArrayLike) -> jax.Array | np.ndarray:
     """Unit axis (..., 3) and angle (...) rad -> quaternion (..., 4) (w, x, y, z)."""
     xp = _xp(axis, angle)
     h = 0.5 * xp.asarray(angle)
@@ -29,7 +32,7 @@ def axis_angle_quat(axis, angle) -> jax.Array | np.ndarray:
                           axis=-1)
 
 
-def euler_to_quat(att) -> jax.Array | np.ndarray:
+def euler_to_quat(att: jax.Array | np.ndarray) -> jax.Array | np.ndarray:
     """z-y-x Euler angles (3,) (roll, pitch, yaw) rad -> quaternion (4,) (w, x, y, z)."""
     xp = _xp(att)
     r, p, y = att[0] / 2, att[1] / 2, att[2] / 2
@@ -38,7 +41,7 @@ def euler_to_quat(att) -> jax.Array | np.ndarray:
                      cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
 
 
-def quat_to_euler(q) -> jax.Array | np.ndarray:
+def quat_to_euler(q: jax.Array | np.ndarray) -> jax.Array | np.ndarray:
     """Quaternion (..., 4) (w, x, y, z) -> z-y-x Euler angles (..., 3) (roll, pitch, yaw) rad;
     pitch in [-pi/2, pi/2]."""
     xp = _xp(q)
@@ -49,7 +52,7 @@ def quat_to_euler(q) -> jax.Array | np.ndarray:
     return xp.stack([roll, pitch, yaw], axis=-1)
 
 
-def euler_to_matrix(euler) -> jax.Array | np.ndarray:
+def euler_to_matrix(euler: jax.Array | np.ndarray) -> jax.Array | np.ndarray:
     """z-y-x Euler angles (..., 3) rad -> rotation matrices (..., 3, 3), body -> world."""
     xp = _xp(euler)
     r, p, y = euler[..., 0], euler[..., 1], euler[..., 2]

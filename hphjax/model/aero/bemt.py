@@ -37,6 +37,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from hphjax.model.aero.ground import ground_factor
 
@@ -94,20 +95,22 @@ def solidity(props: ElementProps) -> jax.Array:
     return props.n_blades * props.chord / (jnp.pi * props.radius)
 
 
-def _lambda_closed_form(sigma, cla, theta, r, F):
+def _lambda_closed_form(sigma: jax.Array, cla: jax.Array, theta: jax.Array, r: jax.Array,
+                        F: jax.Array) -> jax.Array:
     """lambda(r) = sigma Cla / (16 F) [sqrt(1 + 32 F theta r / (sigma Cla)) - 1]  (2.50, 2.53)."""
     a = sigma * cla
     arg = jnp.maximum(1.0 + 32.0 * F * theta * r / a, 0.0)
     return a / (16.0 * F) * (jnp.sqrt(arg) - 1.0)
 
 
-def prandtl_f(n_blades, r, lam) -> jax.Array:
+def prandtl_f(n_blades: jax.Array, r: jax.Array, lam: jax.Array) -> jax.Array:
     """Prandtl tip-loss factor F = (2/pi) arccos(exp(-f)), f = Nb/2 (1 - r)/lambda (2.51-2.52)."""
     f = 0.5 * n_blades * (1.0 - r) / jnp.maximum(jnp.abs(lam), 1e-6)
     return (2.0 / jnp.pi) * jnp.arccos(jnp.clip(jnp.exp(-f), 0.0, 1.0 - 1e-12))
 
 
-def local_inflow(props: ElementProps, theta, kg, opts: AeroOptions) -> jax.Array:
+def local_inflow(props: ElementProps, theta: jax.Array, kg: jax.Array,
+                 opts: AeroOptions) -> jax.Array:
     """Inflow ratio lambda(r) of the local (2.50) or tip-loss (2.51-2.53) model, with kG.
 
     The tip-loss model is a fixed-point iteration on lambda, started from eq. 2.50. Both are
@@ -119,17 +122,18 @@ def local_inflow(props: ElementProps, theta, kg, opts: AeroOptions) -> jax.Array
     ge = 1.0 / kg**2 if momentum else jnp.ones_like(kg)
     lam = _lambda_closed_form(sigma, props.cl_alpha, theta, props.r, ge)
     if opts.inflow == "tiploss":
-        def body(lam, _):
+        def body(lam: jax.Array, _: None) -> tuple[jax.Array, None]:
             F = prandtl_f(props.n_blades, props.r, lam)
             return _lambda_closed_form(sigma, props.cl_alpha, theta, props.r, F * ge), None
         lam, _ = jax.lax.scan(body, lam, None, length=opts.iterations)
     return lam if momentum else kg * lam
 
 
-def _interp_table(table, alpha_deg, re):
+def _interp_table(table: tuple[jax.Array, jax.Array, jax.Array, jax.Array],
+                  alpha_deg: jax.Array, re: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Bilinear interpolation of (Cl, Cd) in (alpha, Re); clamped at the table's edges."""
     a_tab, re_tab, cl_tab, cd_tab = table
-    def rows(tab):
+    def rows(tab: jax.Array) -> jax.Array:
         return jax.vmap(lambda row: jnp.interp(alpha_deg, a_tab, row))(tab)  # (nRe, ne)
     if re_tab.shape[0] == 1:
         return rows(cl_tab)[0], rows(cd_tab)[0]
@@ -140,7 +144,8 @@ def _interp_table(table, alpha_deg, re):
     return ((1 - w) * cl[j, idx] + w * cl[j + 1, idx], (1 - w) * cd[j, idx] + w * cd[j + 1, idx])
 
 
-def section_forces(props: ElementProps, theta, UT, UR, UP, opts: AeroOptions
+def section_forces(props: ElementProps, theta: jax.Array, UT: jax.Array, UR: jax.Array,
+                   UP: jax.Array, opts: AeroOptions
                    ) -> tuple[jax.Array, jax.Array, dict[str, jax.Array]]:
     """Element forces (Fx, Fz) in the element frame and diagnostics, given UT, UR, UP (ne,)."""
     U2 = UT**2 + UR**2 + UP**2  # (2.38)
@@ -180,8 +185,10 @@ def section_forces(props: ElementProps, theta, UT, UR, UP, opts: AeroOptions
     return Fx, Fz, dict(alpha=alpha, phi=phi, cl=cl, cd=cd, stalled=~attached)
 
 
-def element_forces(props: ElementProps, theta, UT, UR, Vn, omega_r, z_over_r, rotor, n_rotors,
-                   opts: AeroOptions) -> tuple[jax.Array, jax.Array, dict[str, jax.Array]]:
+def element_forces(props: ElementProps, theta: jax.Array, UT: jax.Array, UR: jax.Array,
+                   Vn: jax.Array, omega_r: jax.Array, z_over_r: jax.Array, rotor: np.ndarray,
+                   n_rotors: int, opts: AeroOptions,
+                   ) -> tuple[jax.Array, jax.Array, dict[str, jax.Array]]:
     """BEMT forces on every element, in element frames.
 
     Args:
@@ -219,7 +226,9 @@ def element_forces(props: ElementProps, theta, UT, UR, Vn, omega_r, z_over_r, ro
     return Fx, Fz, diag
 
 
-def _uniform_inflow(props, theta, UT, UR, Vn, kg, rotor, n_rotors, opts):
+def _uniform_inflow(props: ElementProps, theta: jax.Array, UT: jax.Array, UR: jax.Array,
+                    Vn: jax.Array, kg: jax.Array, rotor: np.ndarray, n_rotors: int,
+                    opts: AeroOptions) -> jax.Array:
     """Uniform inflow of each rotor from momentum theory, lambda = sqrt(CT/2) (2.49).
 
     Dimensional form v = sqrt(T / (2 rho A)), with T the rotor's thrust from its elements;
@@ -230,17 +239,17 @@ def _uniform_inflow(props, theta, UT, UR, Vn, kg, rotor, n_rotors, opts):
     """
     area = jnp.pi * props.radius**2
     kg_in = kg if opts.ground_effect_mode == "momentum" else jnp.ones_like(kg)
-    def thrust(vi_rotor):
+    def thrust(vi_rotor: jax.Array) -> jax.Array:
         vi = kg_in * vi_rotor[rotor]
         _, Fz, _ = section_forces(props, theta, UT, UR, vi + Vn, opts)
         return jax.ops.segment_sum(Fz, rotor, num_segments=n_rotors)
     a_rotor = jax.ops.segment_max(area, rotor, num_segments=n_rotors)
-    def v_of(T):
+    def v_of(T: jax.Array) -> jax.Array:
         # floor > 0: sqrt'(0) = inf would turn a clipped (negative-thrust) iterate into NaN
         # gradients even though the forward iteration recovers from it
         return jnp.sqrt(jnp.maximum(T, 1e-12) / (2.0 * opts.rho * a_rotor))
     v0 = v_of(thrust(jnp.zeros(n_rotors, UT.dtype)))
-    def body(v, _):
+    def body(v: jax.Array, _: None) -> tuple[jax.Array, None]:
         return 0.5 * v + 0.5 * v_of(thrust(v)), None
     v, _ = jax.lax.scan(body, v0, None, length=opts.iterations * 2)
     return kg * v[rotor]
@@ -249,7 +258,7 @@ def _uniform_inflow(props, theta, UT, UR, Vn, kg, rotor, n_rotors, opts):
 # --------------------------------------------------------------------------- beyond the thesis
 
 
-def _root_momentum(B, C):
+def _root_momentum(B: jax.Array, C: jax.Array) -> jax.Array:
     """Positive root UP = sqrt(B^2 + C) - B of UP^2 + 2 B UP - C = 0, cancellation-free.
 
     For B > 0 the rationalised form C / (sqrt(B^2 + C) + B) is used; both branches are
@@ -265,7 +274,8 @@ def _root_momentum(B, C):
     return jnp.where(pos, up_pos, up_neg)
 
 
-def momentum_inflow(props: ElementProps, theta, Vn, omega_r, kg, opts: AeroOptions) -> jax.Array:
+def momentum_inflow(props: ElementProps, theta: jax.Array, Vn: jax.Array, omega_r: jax.Array,
+                    kg: jax.Array, opts: AeroOptions) -> jax.Array:
     """Climb-consistent annulus inflow: UP (ne,) m/s, the total normal flow lambda Omega R.
 
     Blade element dCT = (sigma a / 2)(theta r - lambda) r dr against annulus momentum with the
@@ -296,27 +306,29 @@ def momentum_inflow(props: ElementProps, theta, Vn, omega_r, kg, opts: AeroOptio
     momentum = opts.ground_effect_mode == "momentum"
     ge = 1.0 / kg**2 if momentum else jnp.ones_like(kg)
 
-    def up_of(F):
+    def up_of(F: jax.Array) -> jax.Array:
         b = a * om / (16.0 * F * ge)
         return _root_momentum(b - 0.5 * Vn, 2.0 * b * theta * props.r * om)
 
     up = up_of(jnp.ones_like(Vn))
     if opts.momentum_tip_loss:
-        def body(up, _):
+        def body(up: jax.Array, _: None) -> tuple[jax.Array, None]:
             F = prandtl_f(props.n_blades, props.r, up / jnp.maximum(om, 1e-6))
             return up_of(jnp.maximum(F, 1e-6)), None
         up, _ = jax.lax.scan(body, up, None, length=opts.iterations)
     return up if momentum else Vn + kg * (up - Vn)
 
 
-def _rotor_mean(x, rotor, n_rotors):
+def _rotor_mean(x: jax.Array, rotor: np.ndarray, n_rotors: int) -> jax.Array:
     """Mean of an (ne,) array over each rotor's elements -> (nr,)."""
     s = jax.ops.segment_sum(x, rotor, num_segments=n_rotors)
     n = jax.ops.segment_sum(jnp.ones_like(x), rotor, num_segments=n_rotors)
     return s / n
 
 
-def _pitt_peters_inflow(props, theta, UT, UR, Vn, kg, rotor, n_rotors, opts):
+def _pitt_peters_inflow(props: ElementProps, theta: jax.Array, UT: jax.Array, UR: jax.Array,
+                        Vn: jax.Array, kg: jax.Array, rotor: np.ndarray, n_rotors: int,
+                        opts: AeroOptions) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Element induced velocity (ne,) of the 1-state Pitt-Peters model and per-rotor drivers.
 
     The rotor's state nu (OGE-equivalent uniform inflow, `hphjax.model.aero.inflow_dynamic`) gives
@@ -332,7 +344,7 @@ def _pitt_peters_inflow(props, theta, UT, UR, Vn, kg, rotor, n_rotors, opts):
     vc = _rotor_mean(Vn, rotor, n_rotors)  # (nr,) axial velocity of each rotor
     scale = opts.ground_effect_mode != "momentum"
 
-    def drive_thrust(nu_el):
+    def drive_thrust(nu_el: jax.Array) -> jax.Array:
         up = (nu_el if scale else kg * nu_el) + Vn
         _, Fz, _ = section_forces(props, theta, UT, UR, up, opts)
         return jax.ops.segment_sum(Fz, rotor, num_segments=n_rotors)
@@ -340,12 +352,12 @@ def _pitt_peters_inflow(props, theta, UT, UR, Vn, kg, rotor, n_rotors, opts):
     if props.inflow_state is None:
         area = jax.ops.segment_max(jnp.pi * props.radius**2, rotor, num_segments=n_rotors)
 
-        def nu_of(T):
+        def nu_of(T: jax.Array) -> jax.Array:
             return -0.5 * vc + jnp.sqrt(0.25 * vc**2 + jnp.maximum(T, 0.0) / (2 * opts.rho
                                                                                * area))
         nu = nu_of(drive_thrust(jnp.zeros_like(Vn)))
 
-        def body(nu, _):
+        def body(nu: jax.Array, _: None) -> tuple[jax.Array, None]:
             return 0.5 * nu + 0.5 * nu_of(drive_thrust(nu[rotor])), None
         nu, _ = jax.lax.scan(body, nu, None, length=opts.iterations * 2)
         nu_el = nu[rotor]

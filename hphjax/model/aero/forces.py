@@ -25,6 +25,8 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 import numpy as np
+import numpy.typing as npt
+from jax.typing import ArrayLike, DTypeLike
 
 from hphjax.model import vec3
 from hphjax.model._mjx import mjx
@@ -44,9 +46,10 @@ def options(v: Vehicle) -> AeroOptions:
                        rho=v.env.rho, nu=v.env.nu)
 
 
-def element_props(v: Vehicle, index: Index, pitch=None, dtype=None) -> ElementProps:
+def element_props(v: Vehicle, index: Index, pitch: jax.Array | None = None,
+                  dtype: DTypeLike | None = None) -> ElementProps:
     """Per-element property arrays; ``pitch`` (ne,) overrides the described pitch (traced)."""
-    def f(x):
+    def f(x: npt.ArrayLike) -> jax.Array:
         return (jnp.asarray(np.asarray(x, dtype=float), dtype=dtype))
     tables = {r.airfoil.table for r in v.rotors}
     if len(tables) > 1:
@@ -179,8 +182,9 @@ def aero_loads(mx: mjx.Model, index: Index, props: ElementProps, opts: AeroOptio
     return xfrc, dict(thrust=thrust, aero_torque=aero_torque, **diag)
 
 
-def hover_loads(props: ElementProps, opts: AeroOptions, index: Index, omega, height_ratio,
-                climb=0.0) -> tuple[jax.Array, jax.Array, jax.Array, dict[str, jax.Array]]:
+def hover_loads(props: ElementProps, opts: AeroOptions, index: Index, omega: ArrayLike,
+                height_ratio: ArrayLike, climb: float | jax.Array = 0.0,
+                ) -> tuple[jax.Array, jax.Array, jax.Array, dict[str, jax.Array]]:
     """Loads of isolated rotors in axial flight from the force function alone (no MJX).
 
     Args:

@@ -44,34 +44,39 @@ How kG enters (`hphjax.vehicle.schema.Aero.ground_effect_mode`):
 
 from __future__ import annotations
 
-from typing import Any
+import types
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import numpy.typing as npt
 
 MODELS = ("atlas", "cheeseman_bennett", "hayden", "none", "table")
 CB_FLOOR = 0.1  # default floor of the Cheeseman-Bennett kG (config: aero.ge_cb_floor)
 
 
-def kg_atlas(z_over_r, xp: Any = jnp) -> jax.Array | np.ndarray:
+def kg_atlas(z_over_r: float | jax.Array | np.ndarray,
+             xp: types.ModuleType = jnp) -> jax.Array | np.ndarray:
     """kG = 1 / (1 + (1 / (4 z/R))^2) (G-A). Any shape."""
     return 1.0 / (1.0 + (0.25 / z_over_r) ** 2)
 
 
-def kg_cheeseman_bennett(z_over_r, floor: float = CB_FLOOR,
-                         xp: Any = jnp) -> jax.Array | np.ndarray:
+def kg_cheeseman_bennett(z_over_r: float | jax.Array | np.ndarray, floor: float = CB_FLOOR,
+                         xp: types.ModuleType = jnp) -> jax.Array | np.ndarray:
     """kG = max(1 - (1 / (4 z/R))^2, floor) (G-CB). Any shape."""
     return xp.maximum(1.0 - (0.25 / z_over_r) ** 2, floor)
 
 
-def kg_hayden(z_over_r, xp: Any = jnp) -> jax.Array | np.ndarray:
+def kg_hayden(z_over_r: float | jax.Array | np.ndarray,
+              xp: types.ModuleType = jnp) -> jax.Array | np.ndarray:
     """kG = min(1, 1 / (0.9926 + 0.0379 (2 / (z/R))^2)) (G-H). Any shape."""
     return xp.minimum(1.0 / (0.9926 + 0.0379 * (2.0 / z_over_r) ** 2), 1.0)
 
 
-def ground_factor(z_over_r, model: str, table_z=None, table_kg=None, min_ratio: float = 0.02,
-                  cb_floor: float = CB_FLOOR, xp: Any = jnp) -> jax.Array | np.ndarray:
+def ground_factor(z_over_r: float | jax.Array | np.ndarray, model: str,
+                  table_z: npt.ArrayLike | None = None, table_kg: npt.ArrayLike | None = None,
+                  min_ratio: float = 0.02, cb_floor: float = CB_FLOOR,
+                  xp: types.ModuleType = jnp) -> jax.Array | np.ndarray:
     """kG at height ratio z/R (any shape), its argument clamped below at ``min_ratio``.
 
     Args:
