@@ -58,10 +58,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import DTypeLike
 
 from hphjax.analysis import orbit
 from hphjax.model import hover as trim_lib
@@ -70,6 +72,9 @@ from hphjax.vehicle.checks import ensure
 from hphjax.vehicle.derived import rotor_rpm
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.units import rpm_to_rad_s
+
+if TYPE_CHECKING:
+    from hphjax.model.rollout import Simulator, Trajectory
 
 __all__ = ["CHANNELS", "OUTPUTS", "Excitation", "channel_scale", "excite",
            "input_matrix", "linearity", "signals"]
@@ -123,9 +128,9 @@ class Excitation:
     def hold_samples(self) -> int:
         return self.samples_per_period if self.hold is None else int(self.hold)
 
-    def check(self, sim=None) -> None:
+    def check(self, sim: Simulator | None = None) -> None:
         """One-line `ConfigError` for an option outside its range (no compute)."""
-        def need(ok, field, allowed):
+        def need(ok: bool, field: str, allowed: str) -> None:
             ensure(ok, f"excitation {field}", getattr(self, field), allowed)
 
         nr = None if sim is None else sim.index.n_rotors
@@ -149,7 +154,7 @@ class Excitation:
              ", ".join(OUTPUTS))
         need(self.start in ("trim", "orbit"), "start", "trim, orbit")
 
-    def output_names(self, sim) -> list[str]:
+    def output_names(self, sim: Simulator | None) -> list[str]:
         names = []
         for o in self.outputs:
             names += list(OUTPUTS[o]) if OUTPUTS[o] else \
@@ -160,7 +165,7 @@ class Excitation:
         return dataclasses.asdict(self)
 
 
-def channel_scale(sim) -> dict[str, float]:
+def channel_scale(sim: Simulator) -> dict[str, float | np.ndarray]:
     """Physical size of amplitude 1 per channel kind: W (N), W L (N m), Omega (rad/s each)."""
     v = sim.vehicle
     weight = float(np.sum(sim.built.mj_model.body_mass) * v.env.g)
@@ -170,7 +175,7 @@ def channel_scale(sim) -> dict[str, float]:
     return {"force": weight, "moment": weight * arm, "omega": om}
 
 
-def input_matrix(sim, exc: Excitation) -> np.ndarray:
+def input_matrix(sim: Simulator, exc: Excitation) -> np.ndarray:
     """(m, 6 + nr) map from unit channel signals to the rollout's excitation columns."""
     nr = sim.index.n_rotors
     sc = channel_scale(sim)
@@ -188,7 +193,7 @@ def input_matrix(sim, exc: Excitation) -> np.ndarray:
     return G
 
 
-def signals(exc: Excitation, n_samples: int, dtype=jnp.float64) -> jax.Array:
+def signals(exc: Excitation, n_samples: int, dtype: DTypeLike = jnp.float64) -> jax.Array:
     """Unit input signals (records, n_samples, m): held over ``hold`` samples.
 
     prbs: i.i.d. +-1 per hold interval (Ljung sec. 13.3: a random binary signal, persistently
@@ -221,7 +226,7 @@ def signals(exc: Excitation, n_samples: int, dtype=jnp.float64) -> jax.Array:
     return s.astype(dtype)
 
 
-def start_design(sim, design: Design) -> Design:
+def start_design(sim: Simulator, design: Design) -> Design:
     """The design at its level hover trim (attitude, velocity, rates zeroed; heading kept):
     the start of every record (`hphjax.analysis.orbit.start_state` starts there too)."""
     level = design.replace(attitude=design.attitude * jnp.array([0.0, 0.0, 1.0]),
@@ -233,7 +238,7 @@ def start_design(sim, design: Design) -> Design:
     return trim_lib.trimmed_design(sim, level, trim_lib.trim(sim, level, free))
 
 
-def _orbit_start(sim, d0: Design, exc: Excitation, steps: int) -> jax.Array | None:
+def _orbit_start(sim: Simulator, d0: Design, exc: Excitation, steps: int) -> jax.Array | None:
     """The packed start of every record: the periodic orbit x* of the level-trim design
     ``d0`` with ``exc.start == "orbit"`` (`hphjax.analysis.orbit.solve`), else None (the trim)."""
     if exc.start != "orbit":
@@ -241,12 +246,12 @@ def _orbit_start(sim, d0: Design, exc: Excitation, steps: int) -> jax.Array | No
     return orbit.solve(sim, d0, steps)[0]
 
 
-def _outputs(tr, exc: Excitation) -> jax.Array:
+def _outputs(tr: Trajectory, exc: Excitation) -> jax.Array:
     parts = {"vel": tr.vel, "rates": tr.rates, "omega": tr.omega}
     return jnp.concatenate([parts[o] for o in exc.outputs], axis=-1)
 
 
-def excite(sim, design: Design, exc: Excitation, steps: int,
+def excite(sim: Simulator, design: Design, exc: Excitation, steps: int,
            scale: float | jax.Array = 1.0,
            start: Design | None = None,
            state0: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
@@ -310,7 +315,7 @@ def excite(sim, design: Design, exc: Excitation, steps: int,
     return u, y
 
 
-def linearity(sim, design: Design, exc: Excitation, steps: int) -> dict[str, jax.Array]:
+def linearity(sim: Simulator, design: Design, exc: Excitation, steps: int) -> dict[str, jax.Array]:
     """Response at half and double amplitude vs the nominal one (pure).
 
     Returns ``half`` and ``double``: () max over records and samples of

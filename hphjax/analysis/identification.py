@@ -10,14 +10,21 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import numpy.typing as npt
 
 from hphjax.analysis import linalg, sysid, sysid_metrics
 from hphjax.model.precision import require_float64
 from hphjax.vehicle.checks import ensure
+
+if TYPE_CHECKING:
+    from hphjax.analysis.sysid_data import Detrend
+    from hphjax.model.rollout import Trajectory
 
 OUTPUT_NAMES = ["u", "v", "w", "x", "y", "z", "p", "q", "r"]
 """Output channels of the thesis identification: carrier velocity (world), position, body
@@ -37,7 +44,10 @@ NOISE_FLOOR = 1e-9
 DUPLICATE_RTOL = 1e-6
 
 
-def thesis_io(tr, window: slice | tuple[int, int] | None = None, inputs=None, outputs=None,
+def thesis_io(tr: Trajectory | dict[str, np.ndarray | jax.Array],
+              window: slice | tuple[int, int] | None = None,
+              inputs: Sequence[int] | np.ndarray | None = None,
+              outputs: Sequence[int] | np.ndarray | None = None,
               noise_floor: float = NOISE_FLOOR) -> tuple[jax.Array, jax.Array]:
     """The thesis's identification data (sec. 3.3): (u (S, m), y (S, l)) of a trajectory.
 
@@ -52,7 +62,7 @@ def thesis_io(tr, window: slice | tuple[int, int] | None = None, inputs=None, ou
     ``rates``). Pure: jit, vmap and derivatives (the floor is a selection; a zeroed channel
     has zero derivative, the others pass through unchanged).
     """
-    def get(k):
+    def get(k: str) -> np.ndarray | jax.Array:
         return tr[k] if isinstance(tr, dict) else getattr(tr, k)
     u = jnp.asarray(get("torque"))
     y = jnp.concatenate([jnp.asarray(get("vel")), jnp.asarray(get("pos")),
@@ -68,7 +78,8 @@ def thesis_io(tr, window: slice | tuple[int, int] | None = None, inputs=None, ou
     return u, jnp.where(moving, y, 0.0)
 
 
-def active_channels(u, y, noise_floor: float = NOISE_FLOOR, dup_rtol: float = DUPLICATE_RTOL
+def active_channels(u: npt.ArrayLike, y: npt.ArrayLike, noise_floor: float = NOISE_FLOOR,
+                    dup_rtol: float = DUPLICATE_RTOL
                     ) -> tuple[tuple[int, ...], tuple[int, ...]]:
     """(input indices, output indices) that carry signal, from concrete (S, m), (S, l) data
     (eager; e.g. `thesis_io`'s window).
@@ -107,8 +118,10 @@ def window_slice(n_samples: int, dt_sample: float, t_start: float,
     return slice(k0, k1)
 
 
-def identify(tr, dt_sample: float, order: int | None = 3, t_start: float = 5.0,
-             t_stop: float | None = None, inputs=None, **kw) -> sysid.StateSpace:
+def identify(tr: Trajectory | dict[str, np.ndarray | jax.Array], dt_sample: float,
+             order: int | None = 3, t_start: float = 5.0, t_stop: float | None = None,
+             inputs: Sequence[int] | np.ndarray | None = None,
+             **kw: Any) -> sysid.StateSpace:
     """N4SID model of the thesis's u -> y data (`thesis_io`) of one trajectory (float64).
 
     ``inputs``: the rotor indices (static) whose drive torque is an input; default all.
@@ -215,7 +228,8 @@ def _padded_modes(ss: sysid.StateSpace, K: int, w: jax.Array) -> tuple[jax.Array
             jnp.concatenate([dom, jnp.full(pad, -1, dom.dtype)]))
 
 
-def _prepare(u, y, dt: float, opts: IdentifyOptions):
+def _prepare(u: jax.Array, y: jax.Array, dt: float, opts: IdentifyOptions,
+             ) -> tuple[jax.Array, jax.Array, float, jax.Array, jax.Array]:
     """Stroboscopic decimation and sensor noise: (u, y, dt, weights (l,), finite ())."""
     q = opts.samples_per_period
     if q > 1 and opts.stroboscopic and not opts.lifted:
@@ -226,7 +240,7 @@ def _prepare(u, y, dt: float, opts: IdentifyOptions):
         jnp.all(jnp.isfinite(y), axis=(-3, -2, -1))
     y = jnp.where(finite[..., None, None, None], y, 0.0)
 
-    def sd(y):
+    def sd(y: jax.Array) -> jax.Array:
         return jnp.std(y.reshape(y.shape[:-3] + (-1, l)), axis=-2)
 
     if opts.noise:  # one draw per cell's shape, broadcast over the batch (batch-invariant)
@@ -241,7 +255,7 @@ def _folds(R: int) -> np.ndarray:
     return np.array([[k for k in range(R) if k != r] for r in range(R)])  # (R, R - 1)
 
 
-def _per_cell(f, batched: bool):
+def _per_cell(f: Callable[..., tuple], batched: bool) -> Callable[..., tuple]:
     """jit of f, over a leading cell axis: on the CPU by ``lax.map`` (one cell at a time:
     concurrent large LAPACK calls hang jaxlib 0.10's CPU thread pool, cf.
     `hphjax.sweep.evaluate`), elsewhere by ``vmap`` (one batched kernel per operation for
@@ -249,7 +263,7 @@ def _per_cell(f, batched: bool):
     if not batched:
         return jax.jit(f)
 
-    def one_by_one(*a):
+    def one_by_one(*a: jax.Array) -> tuple:
         return jax.lax.map(lambda t: f(*t), a)
 
     return jax.jit(lambda *a: jax.lax.platform_dependent(*a, cpu=one_by_one,
@@ -257,9 +271,9 @@ def _per_cell(f, batched: bool):
 
 
 @functools.lru_cache(maxsize=64)
-def _stage_factor(i: int, detrend, batched: bool):
+def _stage_factor(i: int, detrend: Detrend, batched: bool) -> Callable[..., tuple]:
     """jit(vmap?) of the full and leave-one-record-out factorisations (one program)."""
-    def f(u, y):
+    def f(u: jax.Array, y: jax.Array) -> tuple[sysid._Factor, sysid._Factor]:
         o = _folds(u.shape[0])
         full = sysid._factor(u, y, i, detrend, True)
         # one copy of the factorisation in the program, mapped over the folds in sequence
@@ -272,10 +286,12 @@ def _stage_factor(i: int, detrend, batched: bool):
 
 
 @functools.lru_cache(maxsize=256)
-def _stage_order(n: int, i: int, K: int, detrend, dt: float, batched: bool):
+def _stage_order(n: int, i: int, K: int, detrend: Detrend, dt: float,
+                 batched: bool) -> Callable[..., tuple]:
     """jit(vmap?) of order n: the full model's padded modes, each fold's held-out error and
     spectral radius (one small program per order: compiles stay short)."""
-    def fold(fr, ur, yr, w):
+    def fold(fr: sysid._Factor, ur: jax.Array, yr: jax.Array,
+             w: jax.Array) -> tuple[jax.Array, jax.Array]:
         m = sysid.StateSpace(*sysid._finish(fr, n, i), dt=dt)
         ok = sysid.is_valid(m)
         err = jnp.where(ok, sysid_metrics.prediction_error(m, ur, yr, detrend, w), jnp.inf)
@@ -284,7 +300,8 @@ def _stage_order(n: int, i: int, K: int, detrend, dt: float, batched: bool):
                         jnp.nan)
         return err, rad
 
-    def f(full, folds, u, y, w):
+    def f(full: sysid._Factor, folds: sysid._Factor, u: jax.Array, y: jax.Array,
+          w: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array, jax.Array]:
         ss = sysid.StateSpace(*sysid._finish(full, n, i), dt=dt)
         z, dom = _padded_modes(ss, K, w)
         # fold r left record r out: its model predicts record r (one copy, in sequence)
@@ -382,7 +399,9 @@ def identify_excited(u: jax.Array, y: jax.Array, dt: float,
     return _select(zs, doms, errs, rads, valid, full.s, finite, float(dt), opts)
 
 
-def _select(zs, doms, errs, rads, valid, sv, finite, dt, opts):
+def _select(zs: jax.Array, doms: jax.Array, errs: jax.Array, rads: jax.Array,
+            valid: jax.Array, sv: jax.Array, finite: jax.Array, dt: float,
+            opts: IdentifyOptions) -> dict[str, jax.Array]:
     """Order selection, band and verdict from the per-order stage outputs (traced ok)."""
     K = zs.shape[-1]
     cv = jnp.mean(errs, axis=-2)
@@ -470,9 +489,11 @@ def _era(basis: tuple[jax.Array, ...], n: int,
     return M, Uu[:, :n] * r, (r[:, None] * Vt[:n])[:, :mL]
 
 
-def _predict(H0, M, C, G, U) -> jax.Array:
+def _predict(H0: jax.Array, M: jax.Array, C: jax.Array, G: jax.Array,
+             U: jax.Array) -> jax.Array:
     """Y_k = D U_k + sum_j C M^{j-1} G U_{k-j} for records U (R, P, mL) (zero start)."""
-    def step(x, Uk):  # x: state at the period's start, (R, n)
+    def step(x: jax.Array, Uk: jax.Array,
+             ) -> tuple[jax.Array, jax.Array]:  # x: state at the period's start, (R, n)
         return x @ M.T + Uk @ G.T, x @ C.T + Uk @ H0.T
 
     x0 = jnp.zeros((U.shape[0], M.shape[0]), U.dtype)
@@ -480,9 +501,10 @@ def _predict(H0, M, C, G, U) -> jax.Array:
 
 
 @functools.lru_cache(maxsize=32)
-def _stage_lifted(K: int, q: int, h: int, batched: bool):
+def _stage_lifted(K: int, q: int, h: int, batched: bool) -> Callable[..., tuple]:
     """One program per cell: every order's modes, the folds' held-out errors and radii."""
-    def f(u, y, w):
+    def f(u: jax.Array, y: jax.Array, w: jax.Array,
+          ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array, jax.Array, jax.Array]:
         l = y.shape[-1]
         U, Y = _lift(u, y * w, q, h)
         R = U.shape[0]
@@ -505,7 +527,8 @@ def _stage_lifted(K: int, q: int, h: int, batched: bool):
             doms.append(jnp.concatenate([d, jnp.full(K - n, -1, d.dtype)]))
             valid.append(ok)
 
-            def fold(br, Dr, Ur, Yr, n=n):
+            def fold(br: tuple[jax.Array, ...], Dr: jax.Array, Ur: jax.Array, Yr: jax.Array,
+                     n: int = n) -> tuple[jax.Array, jax.Array]:
                 Mr, Cr, Gr = _era(br, n, mL)
                 e = jnp.sum((Yr - _predict(Dr, Mr, Cr, Gr, Ur[None])[0]) ** 2) / \
                     jnp.maximum(jnp.sum(Yr ** 2), 1e-300)
@@ -528,7 +551,8 @@ def lifted_inputs(opts: IdentifyOptions, m: int) -> int:
     return (opts.samples_per_period // opts.hold_samples) * m
 
 
-def _identify_lifted(u, y, dt: float, opts: IdentifyOptions, batched: bool) -> dict:
+def _identify_lifted(u: jax.Array, y: jax.Array, dt: float, opts: IdentifyOptions,
+                     batched: bool) -> dict:
     q, h = opts.samples_per_period, opts.hold_samples
     ensure(q % h == 0, "hold", h,
            f"a divisor of samples_per_period={q} (lifted identification: hold must divide it)")

@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 import numpy as np
+import numpy.typing as npt
 
 
 def _lstsq(a: jax.Array, b: jax.Array) -> jax.Array:
@@ -83,7 +84,8 @@ def _jacobi_core(a: jax.Array) -> tuple[jax.Array, ...]:
         return jnp.concatenate([top[:, :1], bot[:, :1], top[:, 1:-1], bot[:, 1:], top[:, -1:]],
                                axis=1)
 
-    def rnd(_, c):
+    def rnd(_: jax.Array, c: tuple[jax.Array, jax.Array, jax.Array],
+            ) -> tuple[jax.Array, jax.Array, jax.Array]:
         X, J, off = c
         xt, xb, jt, jb = X[:, :h], X[:, h:], J[:, :h], J[:, h:]
         al = jnp.sum(xt * xt, axis=0)
@@ -102,13 +104,14 @@ def _jacobi_core(a: jax.Array) -> tuple[jax.Array, ...]:
         X, J = ring(xt, xb), ring(jt, jb)
         return X, J, jnp.maximum(off, jnp.max(rel))
 
-    def sweep(c):
+    def sweep(c: tuple[jax.Array, jax.Array, jax.Array, jax.Array],
+              ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
         X, J, _, k = c
         X, J, off = jax.lax.fori_loop(0, pe - 1, rnd, (X, J, jnp.zeros((), dt)),
                                       unroll=min(_JACOBI_UNROLL, pe - 1))
         return X, J, off, k + 1
 
-    def more(c):
+    def more(c: tuple[jax.Array, jax.Array, jax.Array, jax.Array]) -> jax.Array:
         return (c[2] > tol) & (c[3] < _JACOBI_MAX_SWEEPS)
 
     X, J, _, k = jax.lax.while_loop(more, sweep, (X, J, jnp.asarray(jnp.inf, dt), 0))
@@ -129,7 +132,8 @@ def _svd_jacobi(a: jax.Array) -> tuple[jax.Array, jax.Array]:
 
 
 @_svd_jacobi.defjvp
-def _svd_jacobi_jvp(primals, tangents):
+def _svd_jacobi_jvp(primals: tuple[jax.Array], tangents: tuple[jax.Array],
+                    ) -> tuple[tuple[jax.Array, jax.Array], tuple[jax.Array, jax.Array]]:
     (a,), (da,) = primals, tangents
     U, s, W, _ = _jacobi_core(a)
     V = W / jnp.where(s > 0, s, 1.0)[None, :]  # right singular vectors (q, p)
@@ -149,7 +153,7 @@ def _svd(a: jax.Array) -> tuple[jax.Array, jax.Array]:
     other platforms for matrices of at most 32 x 32 (XLA's CUDA lowering batches those in
     one gesvdj call); the batched one-sided Jacobi SVD (`_svd_jacobi`) for larger ones off
     the CPU."""
-    def lapack(x):
+    def lapack(x: jax.Array) -> tuple[jax.Array, ...]:
         return tuple(jnp.linalg.svd(x, full_matrices=False)[:2])
 
     if max(a.shape[-2:]) <= 32:
@@ -164,7 +168,7 @@ def _svd(a: jax.Array) -> tuple[jax.Array, jax.Array]:
 # LAPACK call, so CPU results are those of ``jnp.linalg.eigvals`` / ``jnp.linalg.eig``.
 
 
-def _host_eig(a: np.ndarray, vectors: bool):
+def _host_eig(a: np.ndarray, vectors: bool) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """numpy's eig of a (..., n, n) real batch: w (..., n) complex (and V (..., n, n)).
     A matrix with a non-finite entry, or whose iteration does not converge, gives NaN."""
     a = np.asarray(a)
@@ -175,7 +179,7 @@ def _host_eig(a: np.ndarray, vectors: bool):
     V = np.full(flat.shape, np.nan, cdt)
     good = np.flatnonzero(np.all(np.isfinite(flat), axis=(-2, -1)))
 
-    def solve(x):
+    def solve(x: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         return np.linalg.eig(x) if vectors else (np.linalg.eigvals(x), None)
 
     try:
@@ -196,7 +200,7 @@ def _host_eig(a: np.ndarray, vectors: bool):
     return (w, V.reshape(a.shape).astype(cdt)) if vectors else w
 
 
-def _complex(dtype) -> np.dtype:
+def _complex(dtype: npt.DTypeLike) -> np.dtype:
     return np.result_type(dtype, np.complex64)
 
 
@@ -218,7 +222,8 @@ def _eigvals_host(a: jax.Array) -> jax.Array:
 
 
 @_eigvals_host.defjvp
-def _eigvals_host_jvp(primals, tangents):
+def _eigvals_host_jvp(primals: tuple[jax.Array], tangents: tuple[jax.Array],
+                      ) -> tuple[jax.Array, jax.Array]:
     """dw = diag(V^-1 dA V), the derivative rule of ``jnp.linalg.eigvals``."""
     (a,), (da,) = primals, tangents
     w, V = _eig_host(a)

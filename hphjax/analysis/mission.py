@@ -37,6 +37,8 @@ cells (a sweep's "passes the prize" map).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -45,6 +47,10 @@ import numpy as np
 from hphjax.model._mjx import mjx
 from hphjax.model.rider import RiderParams, scale_level
 from hphjax.model.rotations import euler_to_matrix
+
+if TYPE_CHECKING:
+    from hphjax.model.design import Design
+    from hphjax.model.rollout import Simulator, Trajectory
 
 CRITERIA = ("height", "duration", "box", "energy")
 
@@ -68,7 +74,29 @@ class PrizeRules:
     aloft_width: float = 0.02
 
 
-def cockpit_point(pos: jax.Array, euler: jax.Array, below_hub) -> jax.Array:
+class TrajectoryFields(Protocol):
+    # the fields of a `hphjax.model.rollout.Trajectory` that `evaluate` reads (any object
+    # with them will do)
+    @property
+    def time(self) -> jax.Array: ...
+
+    @property
+    def pos(self) -> jax.Array: ...
+
+    @property
+    def euler(self) -> jax.Array: ...
+
+    @property
+    def finite(self) -> jax.Array: ...
+
+    @property
+    def power(self) -> jax.Array: ...
+
+    @property
+    def rider(self) -> dict[str, jax.Array] | None: ...
+
+
+def cockpit_point(pos: jax.Array, euler: jax.Array, below_hub: float | jax.Array) -> jax.Array:
     """(M1): the point under the cockpit (S, 3) m from pos (S, 3), euler (S, 3), c () m."""
     off = jnp.stack([0.0 * below_hub, 0.0 * below_hub, -below_hub]).astype(pos.dtype)
     return pos + jnp.einsum("sij,j->si", euler_to_matrix(jnp.asarray(euler)), off)
@@ -76,7 +104,8 @@ def cockpit_point(pos: jax.Array, euler: jax.Array, below_hub) -> jax.Array:
 
 def _longest_run(flag: jax.Array) -> jax.Array:
     """Longest run of consecutive True samples (integer count) of flag (S,)."""
-    def f(c, x):
+    def f(c: tuple[jax.Array, jax.Array],
+          x: jax.Array) -> tuple[tuple[jax.Array, jax.Array], None]:
         run = jnp.where(x, c[0] + 1, 0)
         return (run, jnp.maximum(c[1], run)), None
     (_, best), _ = jax.lax.scan(f, (jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32)), flag)
@@ -89,13 +118,14 @@ def _softmax_mean(x: jax.Array, tau: float) -> jax.Array:
     return jnp.sum(w * x)
 
 
-def default_below_hub(design) -> jax.Array:
+def default_below_hub(design: Design) -> jax.Array:
     """c of (M1) for a design: max(0, -carrier_z) m (the lowest ground-contact point)."""
     return jnp.maximum(0.0, -design.carrier_z)
 
 
-def evaluate(traj, rules: PrizeRules = PrizeRules(), rider: RiderParams | None = None,
-             below_hub=None) -> dict[str, jax.Array]:
+def evaluate(traj: TrajectoryFields, rules: PrizeRules = PrizeRules(),
+             rider: RiderParams | None = None,
+             below_hub: float | jax.Array | None = None) -> dict[str, jax.Array]:
     """Mission figures, margins, verdict and smooth margin of one trajectory (pure jnp).
 
     Args:
@@ -158,7 +188,8 @@ def evaluate(traj, rules: PrizeRules = PrizeRules(), rider: RiderParams | None =
     return out
 
 
-def mechanical_energy(sim, design, qpos: jax.Array, qvel: jax.Array):
+def mechanical_energy(sim: Simulator, design: Design, qpos: jax.Array,
+                      qvel: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Kinetic 1/2 v^T M(q) v and potential -sum_b m_b g . x_com,b energies (J) of samples
     qpos (S, nq), qvel (S, nv), computed from MuJoCo's mass matrix and body COMs (independent
     of the step's energy accounts). Returns (ke (S,), pe (S,))."""
@@ -166,7 +197,7 @@ def mechanical_energy(sim, design, qpos: jax.Array, qvel: jax.Array):
     d0 = mjx.make_data(mx)
     grav = mx.opt.gravity
 
-    def one(q, v):
+    def one(q: jax.Array, v: jax.Array) -> tuple[jax.Array, jax.Array]:
         d = mjx.fwd_position(mx, d0.replace(qpos=q.astype(d0.qpos.dtype)))
         m = mjx.full_m(mx, d)
         ke = 0.5 * v @ (m @ v)
@@ -175,7 +206,7 @@ def mechanical_energy(sim, design, qpos: jax.Array, qvel: jax.Array):
     return jax.vmap(one)(qpos, qvel)
 
 
-def energy_balance(sim, design, traj) -> dict[str, np.ndarray]:
+def energy_balance(sim: Simulator, design: Design, traj: Trajectory) -> dict[str, np.ndarray]:
     """The flight's energy budget, each term computed on its own (J, at every sample):
 
         E_rider = E_loss + W_air + W_ground,diss + dKE + dPE + dKE_crank + residual
@@ -212,14 +243,15 @@ def to_python(result: dict) -> dict:
     return out
 
 
-def with_power(design, p60):
+def with_power(design: Design, p60: float | jax.Array) -> Design:
     """The design with its rider scaled to a 60 s power ``p60`` W
     (`hphjax.model.rider.scale_level`)."""
     return design.replace(rider=scale_level(design.rider, p60))
 
 
-def required_power(run, design, rules: PrizeRules = PrizeRules(), lo: float = 200.0,
-                   hi: float = 2000.0, tol: float = 2.0):
+def required_power(run: Callable[[Design], Trajectory], design: Design,
+                   rules: PrizeRules = PrizeRules(), lo: float = 200.0, hi: float = 2000.0,
+                   tol: float = 2.0) -> tuple[float | None, list[tuple[float, bool, float]]]:
     """Least rider 60 s power (W) that passes, by bisection on the verdict.
 
     ``run(design) -> Trajectory`` (compiled once; the rider level is traced). Assumes the
@@ -229,7 +261,7 @@ def required_power(run, design, rules: PrizeRules = PrizeRules(), lo: float = 20
     c = default_below_hub(design)
     hist = []
 
-    def ok(p):
+    def ok(p: float) -> bool:
         d = with_power(design, p)
         m = evaluate(run(d), rules, d.rider, c)
         hist.append((float(p), bool(m["passed"]), float(m["smooth_margin"])))
@@ -247,7 +279,8 @@ def required_power(run, design, rules: PrizeRules = PrizeRules(), lo: float = 20
     return hi, hist
 
 
-def flight_start(time: np.ndarray, height: np.ndarray, aloft_height: float = 0.05):
+def flight_start(time: np.ndarray, height: np.ndarray,
+                 aloft_height: float = 0.05) -> float | None:
     """Start time (s) of the longest continuous flight (numpy; for figures), None if none."""
     a = np.asarray(height) > aloft_height
     best, start, cur = 0, None, 0

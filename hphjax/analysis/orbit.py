@@ -42,7 +42,8 @@ is not among the project's dependencies.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -60,6 +61,9 @@ from hphjax.vehicle.derived import rotor_rpm
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.units import rad_s_to_rpm, rpm_to_rad_s
 
+if TYPE_CHECKING:
+    from hphjax.model.rollout import SimState, Simulator
+
 BACKTRACK = (1.0, 0.5, 0.25, 0.125, 0.0625)
 NEUTRAL_TOL = 1e-6
 ORBIT_TOL = 1e-6
@@ -68,7 +72,7 @@ ORBIT_TOL = 1e-6
 # --------------------------------------------------------------------------- coordinates
 
 
-def tangent_names(sim) -> list[str]:
+def tangent_names(sim: Simulator) -> list[str]:
     """Names of the tangent coordinates (see the module docstring)."""
     nq, nv, nr, free = _layout(sim)
     hub_q = {int(j): i for i, j in enumerate(np.asarray(sim.index.hub_qpos))}
@@ -83,7 +87,7 @@ def tangent_names(sim) -> list[str]:
             + [f"pid{i}_prev_error" for i in range(nr)])
 
 
-def neutral_mask(sim) -> np.ndarray:
+def neutral_mask(sim: Simulator) -> np.ndarray:
     """True for the tangent directions held out of the reduced state (module docstring)."""
     names = tangent_names(sim)
     drop = {"x", "y", "yaw_vec"} | {n for n in names if n.endswith("_azimuth")}
@@ -93,7 +97,7 @@ def neutral_mask(sim) -> np.ndarray:
     return np.array([n in drop for n in names])
 
 
-def retract(sim, x: jax.Array, delta: jax.Array) -> jax.Array:
+def retract(sim: Simulator, x: jax.Array, delta: jax.Array) -> jax.Array:
     """x (+) delta: a tangent perturbation (n_tangent,) applied to a packed state."""
     nq, nv, nr, free = _layout(sim)
     if not free:
@@ -102,7 +106,7 @@ def retract(sim, x: jax.Array, delta: jax.Array) -> jax.Array:
     return jnp.concatenate([x[:3] + delta[:3], quat, x[7:] + delta[6:]])
 
 
-def difference(sim, a: jax.Array, b: jax.Array) -> jax.Array:
+def difference(sim: Simulator, a: jax.Array, b: jax.Array) -> jax.Array:
     """a (-) b in tangent coordinates (n_tangent,)."""
     nq, nv, nr, free = _layout(sim)
     if not free:
@@ -119,7 +123,8 @@ def difference(sim, a: jax.Array, b: jax.Array) -> jax.Array:
 COMMENSURATE_RTOL = 0.01
 
 
-def commensurate(period, rotor_periods):
+def commensurate(period: float | np.ndarray | jax.Array,
+                 rotor_periods: np.ndarray | jax.Array) -> np.bool_ | jax.Array:
     """Whether ``period`` is an integer multiple of every rotor period (2 pi / (Nb Omega),
     the same units) within `COMMENSURATE_RTOL` (the one rule; numpy or traced JAX arrays)."""
     xp = jnp if isinstance(period, jax.Array) or isinstance(rotor_periods, jax.Array) else np
@@ -127,7 +132,7 @@ def commensurate(period, rotor_periods):
     return xp.all(xp.abs(ratio - xp.round(ratio)) <= COMMENSURATE_RTOL * ratio)
 
 
-def check_period_steps(steps, max_steps: int = MAX_PERIOD_STEPS, name: str = "steps") -> int:
+def check_period_steps(steps: float, max_steps: int = MAX_PERIOD_STEPS, name: str = "steps") -> int:
     """``steps`` as an int, or `ConfigError` naming ``name`` and the range 1..``max_steps``."""
     try:
         ok = int(steps) == steps and 1 <= int(steps) <= max_steps
@@ -140,7 +145,7 @@ def check_period_steps(steps, max_steps: int = MAX_PERIOD_STEPS, name: str = "st
     return int(steps)
 
 
-def period_steps(sim, design: Design | None = None, override: int | None = None,
+def period_steps(sim: Simulator, design: Design | None = None, override: int | None = None,
                  max_steps: int = MAX_PERIOD_STEPS) -> int:
     """Steps of one common period of every rotor (the one rotor-period rule).
 
@@ -177,7 +182,8 @@ def period_steps(sim, design: Design | None = None, override: int | None = None,
     return int(round(longest))
 
 
-def period_map(sim, design: Design, steps: int):
+def period_map(sim: Simulator, design: Design,
+               steps: int) -> Callable[[jax.Array], tuple[jax.Array, jax.Array]]:
     """x -> (Phi^N(x) packed, period means [total thrust N, shaft power W, carrier z m])."""
     mx, props = sim.model(design)
     template = sim.init_state(mx, design)
@@ -185,21 +191,21 @@ def period_map(sim, design: Design, steps: int):
     spin = jnp.asarray(idx.spin)
     driven = jnp.asarray(idx.driven_mask())
 
-    def body(st, _):
+    def body(st: SimState, _: None) -> tuple[SimState, jax.Array]:
         st = sim.step(mx, props, design, st)
         omega = spin * st.data.qvel[idx.hub_dof]
         power = jnp.sum(jnp.where(driven, st.drive, 0.0) * omega)
         z = st.data.qpos[2] if idx.carrier_free else design.height
         return st, jnp.stack([jnp.sum(st.thrust), power, z])
 
-    def phi(x):
+    def phi(x: jax.Array) -> tuple[jax.Array, jax.Array]:
         st, means = jax.lax.scan(body, unpack(sim, x, template), None, length=steps)
         return pack(st), jnp.mean(means, axis=0)
 
     return phi
 
 
-def start_state(sim, design: Design, start: str = "trim") -> jax.Array:
+def start_state(sim: Simulator, design: Design, start: str = "trim") -> jax.Array:
     """Packed initial guess of the orbit: ``trim`` (the hover trim, level and at rest) or
     ``initial`` (the design's own initial state, e.g. the thesis's start from rest)."""
     if start == "trim":
@@ -236,7 +242,8 @@ def _pinv(A: jax.Array, rcond: float) -> jax.Array:
     return (Vt.T * jnp.where(keep, 1.0 / jnp.where(keep, s, 1.0), 0.0)) @ U.T
 
 
-def _newton(sim, design: Design, x0: jax.Array, steps: int, opt: Options):
+def _newton(sim: Simulator, design: Design, x0: jax.Array, steps: int,
+            opt: Options) -> tuple[jax.Array, jax.Array, jax.Array]:
     """(x*, residual norm, iterations): settle + damped Newton (values only)."""
     phi = period_map(sim, design, steps)
     mask = ~neutral_mask(sim)
@@ -246,14 +253,15 @@ def _newton(sim, design: Design, x0: jax.Array, steps: int, opt: Options):
     if opt.settle_periods:
         x = jax.lax.fori_loop(0, opt.settle_periods, lambda _, x: phi(x)[0], x)
 
-    def rnorm(x):
+    def rnorm(x: jax.Array) -> jax.Array:
         r = difference(sim, phi(x)[0], x)[mask]
         nr = jnp.linalg.norm(r)
         return jnp.where(jnp.isfinite(nr), nr, jnp.inf)
 
-    def body(c):
+    def body(c: tuple[jax.Array, jax.Array, jax.Array, jax.Array],
+             ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
         k, x, res, _ = c
-        def tangent_map(dl):
+        def tangent_map(dl: jax.Array) -> tuple[jax.Array, jax.Array]:
             # d/d(delta) of P(x (+) delta) (-) P(x): the reference point held constant,
             # the primal P(x) returned beside the Jacobian (one period map, not two)
             y = phi(retract(sim, x, dl))[0]
@@ -272,7 +280,7 @@ def _newton(sim, design: Design, x0: jax.Array, steps: int, opt: Options):
         return (k + 1, jnp.where(better, cands[j], x), jnp.where(better, res_c[j], res),
                 ~better)
 
-    def cond(c):
+    def cond(c: tuple[jax.Array, jax.Array, jax.Array, jax.Array]) -> jax.Array:
         k, _, res, stuck = c
         return (k < opt.max_iter) & (res > opt.tol) & ~stuck
 
@@ -281,17 +289,18 @@ def _newton(sim, design: Design, x0: jax.Array, steps: int, opt: Options):
     return x, res, k
 
 
-def _residual_fn(sim, steps):
+def _residual_fn(sim: Simulator, steps: int,
+                 ) -> tuple[Callable[[jax.Array, Design, jax.Array], jax.Array], np.ndarray]:
     mask = ~neutral_mask(sim)
 
-    def r(delta, design, xs):
+    def r(delta: jax.Array, design: Design, xs: jax.Array) -> jax.Array:
         xd = retract(sim, xs, delta)
         return difference(sim, period_map(sim, design, steps)(xd)[0], xd)[mask]
 
     return r, mask
 
 
-def solve(sim, design: Design, steps: int, x0: jax.Array | None = None,
+def solve(sim: Simulator, design: Design, steps: int, x0: jax.Array | None = None,
           options: Options = Options()) -> tuple[jax.Array, jax.Array, jax.Array]:
     """The periodic orbit of one design (pure; jit / vmap; IFT derivatives).
 
@@ -311,18 +320,19 @@ class _Static:
     """The static solver arguments (simulator, steps, options) as one nondiff argument,
     compared by the simulator's identity."""
 
-    def __init__(self, value):
+    def __init__(self, value: tuple[Simulator, int, Options]) -> None:
         self.value = value
 
-    def __hash__(self):
+    def __hash__(self) -> int:
         return id(self.value[0]) ^ hash(self.value[1:])
 
-    def __eq__(self, other):
+    def __eq__(self, other: object) -> bool:
         return (isinstance(other, _Static) and self.value[0] is other.value[0]
                 and self.value[1:] == other.value[1:])
 
 
-def _core_primal(design, x0, static):
+def _core_primal(design: Design, x0: jax.Array,
+                 static: _Static) -> tuple[jax.Array, jax.Array, jax.Array]:
     sim, steps, opt = static.value
     x, res, k = _newton(sim, design, x0, steps, opt)
     return x, res, k.astype(x.dtype)
@@ -332,7 +342,10 @@ _core = jax.custom_jvp(_core_primal, nondiff_argnums=(2,))
 
 
 @_core.defjvp
-def _core_jvp(static, primals, tangents):
+def _core_jvp(static: _Static, primals: tuple[Design, jax.Array],
+              tangents: tuple[Design, jax.Array],
+              ) -> tuple[tuple[jax.Array, jax.Array, jax.Array],
+                         tuple[jax.Array, jax.Array, jax.Array]]:
     design, x0 = primals
     ddesign, _ = tangents
     sim, steps, opt = static.value
@@ -400,7 +413,7 @@ class FloquetResult:
         return VERDICTS[int(self.verdict)]
 
 
-def floquet(sim, design: Design | None = None, *, steps: int | None = None,
+def floquet(sim: Simulator, design: Design | None = None, *, steps: int | None = None,
             start: str = "trim", x0: jax.Array | None = None, settle_periods: int = 0,
             max_iter: int = 8, tol: float = 1e-12, orbit_tol: float = ORBIT_TOL,
             neutral_tol: float = NEUTRAL_TOL, temperature: float = 0.01) -> FloquetResult:
@@ -431,8 +444,9 @@ def floquet(sim, design: Design | None = None, *, steps: int | None = None,
                       orbit_tol=orbit_tol, neutral_tol=neutral_tol, temperature=temperature)
 
 
-def floquet_at(sim, design: Design, xs: jax.Array, steps: int, *, residual=None,
-               iterations=None, orbit_tol: float = ORBIT_TOL, neutral_tol: float = NEUTRAL_TOL,
+def floquet_at(sim: Simulator, design: Design, xs: jax.Array, steps: int, *,
+               residual: jax.Array | None = None, iterations: jax.Array | None = None,
+               orbit_tol: float = ORBIT_TOL, neutral_tol: float = NEUTRAL_TOL,
                temperature: float = 0.01) -> FloquetResult:
     """Floquet outputs at a given orbit state x* (the monodromy by ``jacfwd`` through one
     period; pure). ``residual`` None: recomputed at x*."""
@@ -440,7 +454,7 @@ def floquet_at(sim, design: Design, xs: jax.Array, steps: int, *, residual=None,
     mask = ~neutral_mask(sim)
     n = int(mask.size)
 
-    def f(dl):
+    def f(dl: jax.Array) -> tuple[jax.Array, tuple[jax.Array, jax.Array]]:
         y, means = phi(retract(sim, xs, dl))
         return y, (y, means)
 
@@ -476,7 +490,7 @@ def floquet_at(sim, design: Design, xs: jax.Array, steps: int, *, residual=None,
                          verdict=jnp.where(ok, v, 3), steps=int(steps), dt=float(sim.dt))
 
 
-def names_reduced(sim) -> tuple[list[str], list[str]]:
+def names_reduced(sim: Simulator) -> tuple[list[str], list[str]]:
     """(kept, neutral) tangent names."""
     names = tangent_names(sim)
     mask = neutral_mask(sim)

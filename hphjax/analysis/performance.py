@@ -61,7 +61,7 @@ def hover_performance(v: Vehicle, rotor: int = 0, rpm: float | None = None,
     vt = omega * r.radius
     sel = np.asarray(b.index.el_rotor) == rotor
 
-    def point(o) -> tuple[float, float, float, Any]:
+    def point(o: aero.AeroOptions) -> tuple[float, float, float, Any]:
         T, Q, P, diag = aero.hover_loads(props, o, b.index, jnp.full(v.n_rotors, omega),
                                          height_ratio, climb)
         return float(T[rotor]), float(Q[rotor]), float(P[rotor]), diag

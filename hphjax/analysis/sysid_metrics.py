@@ -15,7 +15,7 @@ def simulate(ss: StateSpace, u: jax.Array, x0: jax.Array | None = None) -> jax.A
     """Response of ``ss`` to inputs u (T, m) from x0 (n,) (default 0): y (T, l). Pure."""
     x0 = jnp.zeros(ss.A.shape[-1], ss.A.dtype) if x0 is None else x0
 
-    def step(x, uk):
+    def step(x: jax.Array, uk: jax.Array) -> tuple[jax.Array, jax.Array]:
         return ss.A @ x + ss.B @ uk, ss.C @ x + ss.D @ uk
 
     return jax.lax.scan(step, x0, u)[1]
@@ -43,7 +43,7 @@ def prediction_error(ss: StateSpace, u: jax.Array, y: jax.Array, detrend: Detren
     w = 1.0 / jnp.maximum(jnp.std(y, axis=0), 1e-300) if weights is None else weights
     y0 = simulate(ss, u)  # zero initial state
 
-    def obs(P, _):
+    def obs(P: jax.Array, _: None) -> tuple[jax.Array, jax.Array]:
         return ss.A @ P, ss.C @ P
 
     O = jax.lax.scan(obs, jnp.eye(n, dtype=ss.A.dtype), None, length=T)[1]  # (T, l, n)

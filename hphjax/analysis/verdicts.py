@@ -3,7 +3,14 @@ orbit, the identification, the sweep, its store and the reports (no dependencies
 figure modules read them without JAX).
 """
 
+from __future__ import annotations
+
 import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import jax
+    import numpy as np
 
 VERDICTS = ("stable", "neutral", "unstable", "no-trim")
 """Floquet verdict codes 0..3 (`hphjax.analysis.orbit.FloquetResult.verdict`); "no-trim": no
@@ -32,7 +39,8 @@ OK, DIVERGED, LEFT_BOX, NOT_IDENTIFIED = 0, 1, 2, 3
 STATUS = {OK: "ok", DIVERGED: "diverged", LEFT_BOX: "left_box", NOT_IDENTIFIED: "not_identified"}
 
 
-def floquet_code(radius, neutral_tol: float):
+def floquet_code(radius: np.ndarray | np.floating | jax.Array,
+                 neutral_tol: float) -> np.ndarray | np.integer | jax.Array:
     """The Floquet verdict code of a spectral radius max |mu| (numpy or JAX array, any shape):
     2 unstable above 1 + ``neutral_tol``, 0 stable below 1 - ``neutral_tol``, 1 neutral
     between (and for NaN; the caller marks a missing orbit 3). Multipliers within the
