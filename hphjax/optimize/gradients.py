@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import jax
 import jax.numpy as jnp
@@ -51,6 +52,9 @@ from hphjax.model.precision import require_float64
 from hphjax.model.rollout import Simulator
 from hphjax.vehicle import params as params_lib
 from hphjax.vehicle.errors import ConfigError
+
+if TYPE_CHECKING:
+    from jax.typing import ArrayLike
 
 __all__ = [
     "PARAMS",
@@ -81,8 +85,10 @@ set_values = params_lib.set_values
 config_overrides = params_lib.config_overrides
 parse_params = params_lib.parse_params
 
+_T = TypeVar("_T")  # a pytree (the outputs of a function and their Jacobian share its form)
 
-def check_bounds(params: Sequence[Param], theta) -> None:
+
+def check_bounds(params: Sequence[Param], theta: ArrayLike) -> None:
     params_lib.check_values(params, theta)
 
 
@@ -144,11 +150,11 @@ def sysid_metrics(sim: Simulator, design: Design, n_steps: int | None = None,
     return out
 
 
-def sysid_fn(sim: Simulator, params: Sequence[Param], **kw) -> Callable:
+def sysid_fn(sim: Simulator, params: Sequence[Param], **kw: Any) -> Callable:
     """(theta (P,), base Design) -> `sysid_metrics` dict; pure. ``kw`` as sysid_metrics."""
     params = tuple(params)
 
-    def f(theta, base):
+    def f(theta: jax.Array, base: Design) -> dict:
         return sysid_metrics(sim, set_values(base, params, theta), **kw)
 
     return f
@@ -200,7 +206,8 @@ def floquet_fn(sim: Simulator, params: Sequence[Param], steps: int, newton_iters
     params = tuple(params)
     _check_floquet_params(params)
 
-    def f(theta, base, x0=None):
+    def f(theta: jax.Array, base: Design, x0: jax.Array | None = None
+          ) -> tuple[dict, jax.Array]:
         fl = orbit_lib.floquet(sim, set_values(base, params, theta), steps=steps, x0=x0,
                                settle_periods=settle_periods, max_iter=newton_iters,
                                temperature=temperature)
@@ -222,21 +229,22 @@ def floquet_grad_fn(sim: Simulator, params: Sequence[Param], steps: int,
     """
     f = floquet_fn(sim, params, steps, newton_iters, temperature, settle_periods)
 
-    def g(theta, base, x0=None):
+    def g(theta: jax.Array, base: Design, x0: jax.Array | None = None
+          ) -> tuple[dict, dict, jax.Array]:
         (out, x), (jac, _) = value_and_jacfwd(lambda th: f(th, base, x0), theta)
         return out, jac, x
 
     return g
 
 
-def value_and_jacfwd(fun: Callable, x: jax.Array):
+def value_and_jacfwd(fun: Callable[[jax.Array], _T], x: jax.Array) -> tuple[_T, _T]:
     """(fun(x), jacfwd(fun)(x)) in one forward pass (the primal comes with the jvps).
 
     ``x`` (P,); the Jacobian leaves have a trailing P axis.
     """
     basis = jnp.eye(x.shape[0], dtype=x.dtype)
 
-    def one(v):
+    def one(v: jax.Array) -> tuple[_T, _T]:
         return jax.jvp(fun, (x,), (v,))
 
     out, tangents = jax.vmap(one, out_axes=(None, -1))(basis)
@@ -354,7 +362,8 @@ def sensitivity_markdown(rep: dict, digits: int = 3) -> str:
 # --------------------------------------------------------------------------- helpers
 
 
-def central_fd(fun: Callable, theta, steps: Sequence[float] | float) -> list[np.ndarray]:
+def central_fd(fun: Callable, theta: ArrayLike, steps: Sequence[float] | float
+               ) -> list[np.ndarray]:
     """Central differences of fun(theta) -> pytree of arrays, one list entry per step.
 
     ``steps`` is a scalar or (P,) per-parameter steps (user units); returns the Jacobians
@@ -391,7 +400,7 @@ def elasticities(values: np.ndarray, jac: np.ndarray, theta: np.ndarray,
     return E, ref
 
 
-def compiled_memory(fn: Callable, *args) -> dict:
+def compiled_memory(fn: Callable, *args: Any) -> dict:
     """Compile ``jax.jit(fn)`` for args and read XLA's memory analysis (bytes) and times."""
     t0 = time.perf_counter()
     lowered = jax.jit(fn).lower(*args)

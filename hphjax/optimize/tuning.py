@@ -114,7 +114,7 @@ def resolve_bounds(params: Sequence[G.Param], overrides: dict[str, tuple[float, 
 
 
 def _loss(out: dict, jac: dict, objective: str, constraints: Constraints, penalty: float,
-          margin: float):
+          margin: float) -> tuple[float, np.ndarray, dict[str, float]]:
     """(loss, d loss / d theta (P,), constraint values) from outputs and their Jacobian.
 
     The penalty acts on g + margin, so that its equilibrium (where the penalty's pull
@@ -256,8 +256,10 @@ def tune(sim: Simulator, base: Design, params: Sequence[G.Param], *,
                       constraints=constraints, best_iter=best)
 
 
-def _evaluator(sim, base, params, path, temperature, settle_periods, newton_iters, orbit_tol,
-               sysid_kw):
+def _evaluator(sim: Simulator, base: Design, params: Sequence[G.Param], path: str,
+               temperature: float, settle_periods: int, newton_iters: int, orbit_tol: float,
+               sysid_kw: dict | None
+               ) -> Callable[..., tuple[dict, dict | None, jax.Array | None, int, bool]]:
     """(theta, x_prev[, values_only]) -> (outputs, jacobian, x*, n_calls, ok)."""
     if path == "floquet":
         steps = orbit_lib.period_steps(sim, base)
@@ -267,7 +269,8 @@ def _evaluator(sim, base, params, path, temperature, settle_periods, newton_iter
                                    settle_periods))
         trim_start = G.trim_start_fn(sim, params)
 
-        def run(theta, x_prev, values_only=False):
+        def run(theta: np.ndarray, x_prev: jax.Array | None, values_only: bool = False
+                ) -> tuple[dict, dict | None, jax.Array, int, bool]:
             th = jnp.asarray(theta)
             # warm: Newton from the previous iterate's orbit; cold: from this design's trim
             # (computed apart, so that both starts run the same compiled program)
@@ -302,7 +305,8 @@ def _evaluator(sim, base, params, path, temperature, settle_periods, newton_iter
     vj = jax.jit(lambda th: G.value_and_jacfwd(lambda t: f(t, base), th))
     vf = jax.jit(lambda th: f(th, base))
 
-    def run(theta, x_prev, values_only=False):
+    def run(theta: np.ndarray, x_prev: jax.Array | None, values_only: bool = False
+            ) -> tuple[dict, dict | None, None, int, bool]:
         th = jnp.asarray(theta)
         if values_only:
             out, jac = vf(th), None
