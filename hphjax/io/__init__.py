@@ -4,3 +4,5 @@ named arrays with a JSON sidecar), strict JSON, atomic writes and output-folder 
 (`plots`; of sweeps `plots_sweep`, of missions `plots_mission`; matplotlib on numpy arrays,
 never JAX) and the progress lines of long runs (`progress`: `ProgressBar`). Imports only the
 analysis and vehicle layers below it."""
+
+from __future__ import annotations

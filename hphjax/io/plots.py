@@ -13,7 +13,9 @@ minimum axis span (`MIN_SPAN`); a panel whose data vary less says "motion below 
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
@@ -25,6 +27,11 @@ from PIL import Image  # noqa: E402
 from hphjax.io.report_text import MU_FLOOR  # noqa: E402,F401  (|mu| not drawn)
 from hphjax.io.results import to_jsonable  # noqa: E402
 from hphjax.vehicle.units import rad_s_to_rpm  # noqa: E402
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    from numpy.typing import ArrayLike
 
 #: smallest y-axis span per unit: data varying less are drawn flat with a "motion below" note
 MIN_SPAN = {"m": 1e-3, "m/s": 1e-3, "deg": 1e-3, "rad/s": 1e-4, "RPM": 1e-2, "N m": 1e-2,
@@ -38,13 +45,13 @@ class PlotPath(type(Path())):
     plotted: dict
 
 
-def read_plotted(path) -> dict:
+def read_plotted(path: Path | str) -> dict:
     """The ``plotted`` dict stored in a PNG written by this module."""
     with Image.open(path) as im:
         return json.loads(im.text.get(PLOTTED_KEY, "{}"))
 
 
-def save(fig, path: Path, plotted: dict | None = None) -> PlotPath:
+def save(fig: Figure, path: Path, plotted: dict | None = None) -> PlotPath:
     path = PlotPath(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.plotted = dict(plotted or {})
@@ -55,7 +62,7 @@ def save(fig, path: Path, plotted: dict | None = None) -> PlotPath:
     return path
 
 
-def _ydata(ax) -> np.ndarray:
+def _ydata(ax: Axes) -> np.ndarray:
     """All finite y values of the lines drawn on ``ax``."""
     ys = [np.asarray(ln.get_ydata(), float).ravel() for ln in ax.get_lines()
           if not ln.get_label().startswith("_")]
@@ -63,8 +70,8 @@ def _ydata(ax) -> np.ndarray:
     return y[np.isfinite(y)]
 
 
-def floor_span(ax, unit: str, min_span: float | None = None, axis: str = "y",
-               note_pos=(0.02, 0.03)) -> bool:
+def floor_span(ax: Axes, unit: str, min_span: float | None = None, axis: str = "y",
+               note_pos: tuple[float, float] = (0.02, 0.03)) -> bool:
     """Give ``ax`` at least ``min_span`` (default `MIN_SPAN`[unit]) of y range.
 
     Lines whose own range is below it get " (flat < span unit)" in their label. Returns
@@ -113,7 +120,7 @@ def time_response(tr: dict, path: Path, title: str = "") -> PlotPath:
         a.set_xlabel("time (s)")
     fig.suptitle(title or "time response")
 
-    def yd(lab):
+    def yd(lab: str) -> np.ndarray:
         return np.asarray(drawn[lab].get_ydata(), float)
 
     plotted = {"min_height_m": float(np.min(yd("z"))), "max_height_m": float(np.max(yd("z"))),
@@ -123,7 +130,8 @@ def time_response(tr: dict, path: Path, title: str = "") -> PlotPath:
     return save(fig, path, plotted)
 
 
-def rotor_response(tr: dict, path: Path, names=None, title: str = "") -> PlotPath:
+def rotor_response(tr: dict, path: Path, names: Sequence[str] | None = None, title: str = ""
+                   ) -> PlotPath:
     """Per-rotor drive torque, speed, thrust and shaft power versus time (thesis fig. 4.7).
 
     The torque panel draws the sampled torque and, where ``tr`` has ``torque_peak``, the
@@ -264,8 +272,9 @@ def zplane(eigs: dict[str, np.ndarray], path: Path, title: str = "", *,
     return save(fig, path, plotted)
 
 
-def tornado(param_names, output_names, E, path: Path, title: str = "",
-            ref_labels=None, max_panels: int = 6) -> PlotPath:
+def tornado(param_names: Sequence[str], output_names: Sequence[str], E: ArrayLike, path: Path,
+            title: str = "", ref_labels: Sequence[str] | None = None, max_panels: int = 6
+            ) -> PlotPath:
     """Tornado plot of elasticities: one panel per output, one bar per parameter.
 
     ``E`` (n_outputs, n_params): normalised sensitivities (d ln y / d ln p, or the relative
@@ -304,8 +313,9 @@ def tornado(param_names, output_names, E, path: Path, title: str = "",
     return save(fig, path, {"max_abs_elasticity": plotted})
 
 
-def tuning_convergence(history: list[dict], param_names, path: Path, title: str = "",
-                       grid=None, units=None) -> PlotPath:
+def tuning_convergence(history: list[dict], param_names: Sequence[str], path: Path,
+                       title: str = "", grid: dict[str, Any] | None = None,
+                       units: Sequence[str] | None = None) -> PlotPath:
     """Design tuning: objective and spectral radius, constraints, and one panel per parameter.
 
     ``history``: rows of `hphjax.optimize.tuning.TuneResult.history`; ``units``: one unit string per

@@ -9,6 +9,7 @@ chosen cells.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -19,6 +20,12 @@ from matplotlib.colors import TwoSlopeNorm  # noqa: E402
 
 from hphjax.io.plots import MIN_SPAN, MU_FLOOR, PlotPath  # noqa: E402
 from hphjax.io.plots import save as _save  # noqa: E402
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colorbar import Colorbar
+    from matplotlib.figure import Figure
 
 _STATUS_MARK = {1: ("x", "diverged"), 2: (".", "left 10 m box"), 3: ("s", "not identified")}
 
@@ -37,7 +44,7 @@ def colorbar_ticks(vmin: float, vmax: float, center: float = 1.0, per_side: int 
     return ticks, f"{{x:.{dec}f}}"
 
 
-def _colorbar(fig, mappable, ax, label: str):
+def _colorbar(fig: Figure, mappable: ScalarMappable, ax: Axes, label: str) -> Colorbar:
     norm = mappable.norm
     cb = fig.colorbar(mappable, ax=ax, label=label)
     if norm is not None and norm.vmin is not None and norm.vmax is not None:
@@ -226,7 +233,7 @@ def thumbnails(time: np.ndarray, pos: np.ndarray, euler: np.ndarray, labels: lis
     return _save(fig, path, {"cells": cells, "note": note})
 
 
-def _thumb_floor(ax, unit: str, pos) -> None:
+def _thumb_floor(ax: Axes, unit: str, pos: tuple[float, float]) -> None:
     """`hphjax.io.plots.floor_span` with a short note (thumbnails are small)."""
     span = MIN_SPAN[unit]
     lines = [ln for ln in ax.get_lines() if not ln.get_label().startswith("_")]
