@@ -54,6 +54,8 @@ stays in its own vmap lane: its NaNs are replaced before identification and neve
 another cell.
 """
 
+from __future__ import annotations
+
 # the private helpers too: tests and other modules use them as ``sweep._name``
 from hphjax.analysis.verdicts import DIVERGED, FLOQUET_VERDICT, LEFT_BOX, NOT_IDENTIFIED, OK, STATUS
 from hphjax.sweep.dataset import finish, load, load_sweep, to_netcdf

@@ -18,6 +18,7 @@ import secrets
 import socket
 import time
 from pathlib import Path
+from typing import Literal
 
 from hphjax.io.results import CLAIM_TIMEOUT_S
 from hphjax.sweep.files import _HOST_TAG, _pid_of_tmp, claim_path, create_exclusive
@@ -80,7 +81,7 @@ def _alive(pid: int, start: str | None) -> bool:
     return True
 
 
-def _read_claim(path: Path):
+def _read_claim(path: Path) -> dict | Literal["missing"] | None:
     """The claim's content (dict), None when it is unreadable, or "missing"."""
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)
@@ -127,7 +128,7 @@ def _claim_age(held: dict, path: Path) -> float:
     return max(0.0, min(ages)) if ages else 0.0
 
 
-def _claim_stale(held, path: Path) -> tuple[bool, str, str]:
+def _claim_stale(held: dict | Literal["missing"] | None, path: Path) -> tuple[bool, str, str]:
     """(stale, who, why): whether the claim may be taken over, who holds it, and why
     (for the line that says it is taken over)."""
     if path.is_symlink():  # never one of ours: planted

@@ -12,7 +12,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
@@ -25,6 +25,10 @@ from hphjax.sweep.grid import Grid, _apply_values, _split_name, validate
 from hphjax.sweep.options import Analysis, check_analysis
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.units import rad_s_to_rpm
+
+if TYPE_CHECKING:
+    from hphjax.model.design import Design
+    from hphjax.model.rollout import Simulator, Trajectory
 
 # Smallest vmap width per device: XLA compiles a batch of 1 differently on a multi-device
 # mesh (round-off differs at 1e-14, which N4SID amplifies); from 2 up the cells are
@@ -62,7 +66,8 @@ class Evaluator:
         return self.batch * len(self.devices)
 
     # ---- per-cell pure pieces
-    def _reduce(self, tr, design):
+    def _reduce(self, tr: Trajectory, design: Design
+                ) -> tuple[dict[str, jax.Array], jax.Array, jax.Array]:
         """One cell's trajectory -> figures of merit, flags, thumbs and the identification data
         (`hphjax.analysis.identification.thesis_io` of the driven rotors over the window)."""
         a = self.analysis
@@ -108,7 +113,7 @@ class Evaluator:
         u, y = identification.thesis_io(clean, self.window, self.input_rotors)
         return out, u, y
 
-    def _identify(self, u, y, ok):
+    def _identify(self, u: jax.Array, y: jax.Array, ok: jax.Array) -> dict[str, jax.Array]:
         """N4SID of one cell's (u, y) window -> eigenvalues, spectral radius, validity."""
         ss = sysid.n4sid(u, y, order=self.analysis.order, dt=self.dt_sample)
         valid = sysid.is_valid(ss) & ok
@@ -126,7 +131,7 @@ class Evaluator:
             # barrier): concurrent large LAPACK calls hang jaxlib 0.10's CPU thread pool.
             ub, yb, _ = jax.lax.optimization_barrier((u, y, rho))
 
-            def again(_, key):
+            def again(_: None, key: jax.Array) -> tuple[None, jax.Array]:
                 ku, ky = jax.random.split(key)
                 nu = 1 + eps * jax.random.normal(ku, ub.shape, ub.dtype)
                 ny = 1 + eps * jax.random.normal(ky, yb.shape, yb.dtype)
@@ -141,7 +146,7 @@ class Evaluator:
             out.update(rho_id_repeats=reps, rho_id_spread=jnp.max(allr) - jnp.min(allr))
         return out
 
-    def _floquet(self, design):
+    def _floquet(self, design: Design) -> dict[str, jax.Array]:
         a = self.analysis
         d0 = design.replace(attitude=jnp.zeros_like(design.attitude),
                             velocity=jnp.zeros_like(design.velocity),
@@ -161,7 +166,7 @@ class Evaluator:
                     rho_fl_per_sample=fl.radius ** (self.dt_sample / T))
 
     # ---- batched stages
-    def _local_stage1(self, values):
+    def _local_stage1(self, values: jax.Array) -> dict[str, jax.Array]:
         designs = jax.vmap(lambda v: _apply_values(self.sim, self.base, self.names, v))(values)
         trs = jax.vmap(self.sim.rollout)(designs)
         out, u, y = jax.vmap(self._reduce)(trs, designs)
@@ -199,7 +204,7 @@ class Evaluator:
                 r["s_xid"].dtype)
         return r
 
-    def stage1(self):
+    def stage1(self) -> Callable[[jax.Array], dict[str, jax.Array]]:
         """Jitted stage 1 over the device mesh; input (batch x n_devices, P)."""
         if "stage1" not in self._compiled:
             # shard_map even on one device: the per-device program is then the same
@@ -209,10 +214,10 @@ class Evaluator:
             self._compiled["stage1"] = jax.jit(f)
         return self._compiled["stage1"]
 
-    def stage2(self):
+    def stage2(self) -> Callable[[jax.Array, jax.Array, jax.Array], dict[str, jax.Array]]:
         """Jitted single-device identification of a batch of (u, y) windows (lax.map)."""
         if "stage2" not in self._compiled:
-            def f(u, y, ok):
+            def f(u: jax.Array, y: jax.Array, ok: jax.Array) -> dict[str, jax.Array]:
                 return jax.lax.map(lambda a: self._identify(*a), (u, y, ok))
 
             self._compiled["stage2"] = jax.jit(f)
@@ -273,7 +278,7 @@ class Evaluator:
         res["stable_id"] = res["identified"] & (res["rho_id"] < 1.0)
         return res
 
-    def _excited_shapes(self, s1) -> dict:
+    def _excited_shapes(self, s1: dict[str, jax.ShapeDtypeStruct]) -> dict:
         """Shapes of `identify_excited`'s fields (traced, no compute), renamed *_xid."""
         opts = self.analysis.identify_options()
         r = jax.eval_shape(lambda u, y: identification.identify_excited(u, y, self.dt_exc,
@@ -304,8 +309,9 @@ def _xid(key: str) -> str:
     return f"{key[:-3]}_xid" if key.endswith("_id") else f"{key}_xid"
 
 
-def make_evaluator(sim, grid: Grid, analysis: Analysis = Analysis(), batch: int | None = None,
-                   devices: Sequence | None = None, fused: bool | None = None) -> Evaluator:
+def make_evaluator(sim: Simulator, grid: Grid, analysis: Analysis = Analysis(),
+                   batch: int | None = None, devices: Sequence | None = None,
+                   fused: bool | None = None) -> Evaluator:
     """Build the sweep's compiled pieces for a simulator (validates the grid first)."""
     v = sim.vehicle
     check_analysis(analysis, v)
@@ -361,7 +367,7 @@ def make_evaluator(sim, grid: Grid, analysis: Analysis = Analysis(), batch: int 
                      input_rotors=np.nonzero(driven)[0], steps_exc=steps_exc)
 
 
-def cell_bytes(sim, analysis: Analysis) -> int:
+def cell_bytes(sim: Simulator, analysis: Analysis) -> int:
     """Rough working memory of one cell (bytes): the sampled trajectory, the N4SID Hankel
     factorisation and, with Floquet, the tangent lanes of the period map."""
     S = sim.n_steps // sim.sample_every + 1
@@ -376,7 +382,7 @@ def cell_bytes(sim, analysis: Analysis) -> int:
     return int(b)
 
 
-def default_batch(sim, analysis: Analysis, devices) -> int:
+def default_batch(sim: Simulator, analysis: Analysis, devices: Sequence[jax.Device]) -> int:
     """Cells per device per step: half of the device memory (GPU) or a quarter of the host
     memory shared by the host devices (CPU), capped at 4096 (GPU) / 32 (CPU: throughput
     is flat beyond, and smaller steps checkpoint more often)."""

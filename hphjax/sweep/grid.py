@@ -19,7 +19,12 @@ from hphjax.vehicle.derived import rotor_parent
 from hphjax.vehicle.errors import ConfigError
 
 if TYPE_CHECKING:
+    import jax
+
+    from hphjax.model.design import Design
+    from hphjax.model.rollout import Simulator
     from hphjax.sweep.options import Analysis
+    from hphjax.vehicle.schema import Vehicle
 
 
 # --------------------------------------------------------------------------- parameters
@@ -182,7 +187,7 @@ def make_grid(specs: Sequence[str | Axis], sampling: str = "factorial",
     return Grid(axes=axes, sampling=sampling, n_samples=n_samples, seed=seed)
 
 
-def validate(grid: Grid, v, analysis: Analysis | None = None) -> None:
+def validate(grid: Grid, v: Vehicle, analysis: Analysis | None = None) -> None:
     """Check every grid value against its parameter's range and the vehicle; one-line
     `ConfigError` naming the parameter and the range. No JAX, no compute."""
     nr = v.n_rotors
@@ -220,7 +225,8 @@ def validate(grid: Grid, v, analysis: Analysis | None = None) -> None:
                                   "spacing cannot be scaled")
 
 
-def _apply_values(sim, base, names: tuple[str, ...], vals):
+def _apply_values(sim: Simulator, base: Design, names: tuple[str, ...], vals: jax.Array
+                  ) -> Design:
     """Design with the swept values written in (traced; ``vals`` (P,) in user units):
     `hphjax.vehicle.params.set_values`, the one setter."""
     return params_lib.set_values(base, params_lib.parse_params(list(names), sim.vehicle), vals)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -12,6 +13,9 @@ from hphjax.analysis.excitation import Excitation
 from hphjax.analysis.identification import IdentifyOptions, lifted_inputs, min_record_samples
 from hphjax.vehicle.checks import ensure
 from hphjax.vehicle.config import MAX_PERIOD_STEPS
+
+if TYPE_CHECKING:
+    from hphjax.vehicle.schema import Vehicle
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,15 +117,15 @@ class Analysis:
                                hold=None if self.exc_hold is None else int(self.exc_hold))
 
 
-def _is_int(x) -> bool:
+def _is_int(x: object) -> bool:
     return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
 
 
-def _is_num(x) -> bool:
+def _is_num(x: object) -> bool:
     return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
 
 
-def check_analysis(a: Analysis, v=None) -> None:
+def check_analysis(a: Analysis, v: Vehicle | None = None) -> None:
     """One-line `ConfigError` for an option outside its range (no JAX, no compute).
 
     With the vehicle ``v``, the identification window must also start before the end of

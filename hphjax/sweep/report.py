@@ -34,7 +34,7 @@ class SweepResult:
 
 
 
-def _json(x):
+def _json(x: object) -> Any:
     if isinstance(x, np.ndarray):
         return x.tolist()
     if isinstance(x, np.generic):
@@ -90,7 +90,7 @@ def cell_table(res: SweepResult) -> list[dict]:
             vals = np.asarray(a[f"coord:{name}"])
             row[name] = float(vals[pick[j]] if factorial else vals[c])
 
-        def get(k, pick=pick):
+        def get(k: str, pick: tuple[np.intp, ...] = pick) -> float:
             return float(np.asarray(a[k])[pick]) if k in a else float("nan")
 
         row["status"] = codes.get(int(np.asarray(a["status"])[pick]), "?")

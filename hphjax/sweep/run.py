@@ -7,9 +7,9 @@ import dataclasses
 import logging
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import jax
 import numpy as np
@@ -49,6 +49,10 @@ from hphjax.sweep.store import (
 from hphjax.vehicle import config as config_lib
 from hphjax.vehicle.errors import ConfigError
 
+if TYPE_CHECKING:
+    from hphjax.sweep.evaluate import Evaluator
+    from hphjax.vehicle.schema import Vehicle
+
 log = logging.getLogger(__name__)
 
 
@@ -56,7 +60,7 @@ def _process_info() -> tuple[int, int]:
     return jax.process_index(), jax.process_count()
 
 
-def _check_layout(batch, chunk_size) -> None:
+def _check_layout(batch: object, chunk_size: object) -> None:
     for name, x, lo in (("batch", batch, MIN_BATCH), ("chunk_size", chunk_size, 1)):
         if x is not None and (not isinstance(x, (int, np.integer)) or isinstance(x, bool)
                               or x < lo):
@@ -64,9 +68,12 @@ def _check_layout(batch, chunk_size) -> None:
                               + (" (a multiple of batch)" if name == "chunk_size" else ""))
 
 
-def run_sweep(v, grid: Grid, out: str | Path, analysis: Analysis = Analysis(),  # noqa: B008
+def run_sweep(v: Vehicle, grid: Grid, out: str | Path,
+              analysis: Analysis = Analysis(),  # noqa: B008
               *, batch: int | None = None, chunk_size: int | None = None, resume: bool = False,
-              sim=None, progress: Callable[[dict], None] | None = None, devices=None,
+              sim: rollout.Simulator | None = None,
+              progress: Callable[[dict], None] | None = None,
+              devices: Sequence[jax.Device] | None = None,
               fused: bool | None = None, run_meta: dict | None = None,
               wait_timeout: float = 24 * 3600.0) -> SweepResult:
     """Run (or resume) a sweep into ``out`` and return the assembled results.
@@ -120,7 +127,9 @@ def run_sweep(v, grid: Grid, out: str | Path, analysis: Analysis = Analysis(),  
                 fused, run_meta, wait_timeout, manifest_path, pid, nproc)
 
 
-def _layout(sim, grid, analysis, batch, chunk_size, devices, fused, nproc) -> tuple:
+def _layout(sim: rollout.Simulator, grid: Grid, analysis: Analysis, batch: int | None,
+            chunk_size: int | None, devices: Sequence[jax.Device] | None, fused: bool | None,
+            nproc: int) -> tuple:
     """The evaluator on this process's devices and the chunk size: ``(ev, chunk_size)``."""
     local = tuple(jax.local_devices() if devices is None else devices)
     n_global_dev = jax.device_count() if devices is None else len(local) * nproc
@@ -137,7 +146,9 @@ def _layout(sim, grid, analysis, batch, chunk_size, devices, fused, nproc) -> tu
     return ev, chunk_size
 
 
-def _new_manifest(v, sim, grid, analysis, ev, chunk_size, fields, run_meta) -> dict:
+def _new_manifest(v: Vehicle, sim: rollout.Simulator, grid: Grid, analysis: Analysis,
+                  ev: Evaluator, chunk_size: int, fields: dict[str, dict[str, Any]],
+                  run_meta: dict | None) -> dict:
     """The manifest of this sweep's arguments and layout, with its ``store_hash``."""
     n_cells = grid.n_cells
     manifest = {
@@ -331,8 +342,11 @@ class _ChunkLoop:
             time.sleep(0.2)
 
 
-def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devices, fused,
-         run_meta, wait_timeout, manifest_path, pid, nproc) -> SweepResult:
+def _run(v: Vehicle, grid: Grid, out: Path, analysis: Analysis, batch: int | None,
+         chunk_size: int | None, resume: bool, sim: rollout.Simulator | None,
+         progress: Callable[[dict], None] | None, devices: Sequence[jax.Device] | None,
+         fused: bool | None, run_meta: dict | None, wait_timeout: float, manifest_path: Path,
+         pid: int, nproc: int) -> SweepResult:
     """`run` once the arguments are checked (on this process's default device)."""
     if sim is None:
         sim = rollout.make_simulator(v)
@@ -352,7 +366,7 @@ def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devic
     arrays = ensure_arrays(out, manifest)
     digest = store_hash(manifest)
 
-    def size(k):
+    def size(k: int) -> int:
         return min(chunk_size, n_cells - k * chunk_size)
 
     mine = [k for k in range(n_chunks) if k % nproc == pid]
@@ -383,7 +397,7 @@ def _run(v, grid, out, analysis, batch, chunk_size, resume, sim, progress, devic
     return finish(out, timing=timing)
 
 
-def _localise(sim):
+def _localise(sim: rollout.Simulator) -> rollout.Simulator:
     """The simulator with its mjx.Model on this process's first device (``mjx.put_model``
     picks global device 0, which another process cannot address)."""
     dev = jax.local_devices()[0]
@@ -404,7 +418,7 @@ def _wait_for(paths: list[Path], timeout: float, what: str) -> None:
         time.sleep(0.2)
 
 
-def describe_device(dev) -> str:
+def describe_device(dev: jax.Device) -> str:
     kind = getattr(dev, "device_kind", "") or ""
     return f"{dev.platform}:{kind}".rstrip(":")
 

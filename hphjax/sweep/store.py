@@ -45,6 +45,7 @@ import json
 import logging
 import math
 import shutil
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -193,7 +194,7 @@ def _blocks(manifest: dict, k: int) -> list[tuple[tuple[int, ...], int]]:
     return out
 
 
-def _fill(dtype: str):
+def _fill(dtype: str) -> float | bool | int:
     kind = np.dtype(dtype).kind
     return np.nan if kind in "fc" else False if kind == "b" else -1
 
@@ -235,12 +236,16 @@ def ensure_arrays(out: Path, manifest: dict) -> dict[str, zarr.Array]:
     return arrays
 
 
-def _open_or_create(store, name, shape, chunks, dtype, dims, attrs) -> zarr.Array:
+def _open_or_create(store: zarr.storage.LocalStore, name: str, shape: tuple[int, ...],
+                    chunks: tuple[int, ...], dtype: str, dims: Sequence[str], attrs: dict
+                    ) -> zarr.Array:
     with zarr.config.set({"array.write_empty_chunks": True}):  # every chunk a file
         return _open_or_create_array(store, name, shape, chunks, dtype, dims, attrs)
 
 
-def _open_or_create_array(store, name, shape, chunks, dtype, dims, attrs) -> zarr.Array:
+def _open_or_create_array(store: zarr.storage.LocalStore, name: str, shape: tuple[int, ...],
+                          chunks: tuple[int, ...], dtype: str, dims: Sequence[str],
+                          attrs: dict) -> zarr.Array:
     try:
         a = zarr.open_array(store, path=name, mode="r+")
         if a.shape == tuple(shape) and str(a.dtype) == dtype and \
