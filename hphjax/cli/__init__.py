@@ -44,6 +44,7 @@ import signal
 import sys
 import threading
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from hphjax.cli import options
 from hphjax.cli.options import (  # noqa: F401 - the CLI's shared names, importable from here
@@ -75,6 +76,11 @@ from hphjax.cli.options import (  # noqa: F401 - the CLI's shared names, importa
 )
 from hphjax.io import report_text, results
 from hphjax.vehicle.errors import ConfigError
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
+    from types import FrameType
+    from typing import NoReturn
 
 PARSERS = ("hphjax.cli.parsers.core", "hphjax.cli.parsers.stability",
            "hphjax.cli.parsers.sweep", "hphjax.cli.parsers.tune", "hphjax.cli.parsers.render",
@@ -109,7 +115,7 @@ def setup_jax(float64: bool = True, start_backend: bool = True) -> None:
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit code 2
+    def error(self, message: str) -> NoReturn:  # one line, exit code 2
         log.error("%s", message)
         raise SystemExit(2)
 
@@ -132,7 +138,7 @@ class StderrHandler(logging.Handler):
             self.handleError(record)
 
 
-def _on_sigint(signum, frame) -> None:
+def _on_sigint(signum: int, frame: FrameType | None) -> None:
     # JAX's gc callbacks and C callbacks print and drop a KeyboardInterrupt raised inside
     # them: the event keeps it, and `main` answers 130 at the latest when the command ends
     options._interrupted.set()
@@ -158,7 +164,7 @@ def _print(result: dict, as_json: bool, command: str | None = None) -> None:
     sys.stdout.write(report_text.render(command, plain))
 
 
-def check_common(args, sub: argparse.ArgumentParser) -> None:
+def check_common(args: argparse.Namespace, sub: argparse.ArgumentParser) -> None:
     """The checks every command shares: environment, path arguments, the command's own
     range checks (``set_defaults(flag_check="module:function")``, imported once the
     environment is checked: a value out of range is named as such first), then flags that
@@ -180,7 +186,7 @@ def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.Argume
 
 
 @contextlib.contextmanager
-def _stderr_logging():
+def _stderr_logging() -> Iterator[None]:
     """The package's logger ``hphjax`` (the CLI's `log` and each library module's
     ``logging.getLogger(__name__)``: the warnings of loading and validation, ...) to stderr
     (`StderrHandler`), INFO and up, not passed on to the root logger's handlers (a program
@@ -210,7 +216,8 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGINT, _on_sigint)
     prev_hook = sys.unraisablehook
 
-    def quiet_interrupt(u) -> None:  # the dropped KeyboardInterrupt: no "Exception ignored"
+    def quiet_interrupt(u: sys.UnraisableHookArgs) -> None:
+        # the dropped KeyboardInterrupt: no "Exception ignored"
         if not isinstance(u.exc_value, KeyboardInterrupt):
             prev_hook(u)
 

@@ -1,5 +1,7 @@
 """``python -m hphjax.cli ...`` (the ``hphjax`` console script)."""
 
+from __future__ import annotations
+
 import sys
 
 try:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import jax
 
@@ -29,10 +30,16 @@ from hphjax.vehicle import config
 from hphjax.vehicle.errors import ConfigError
 from hphjax_bench import SUITES, plots, suite
 
+if TYPE_CHECKING:
+    import argparse
+    from collections.abc import Sequence
+
+    from hphjax.vehicle.schema import Vehicle
+
 MAX_HOST_DEVICES = 1024
 
 
-def vehicle_bytes(v, steps: int) -> int:
+def vehicle_bytes(v: Vehicle, steps: int) -> int:
     """A lower bound of one vehicle's memory in a batched rollout of ``steps`` steps, B:
     its sampled trajectory and the per-element working arrays of one step."""
     elements = sum(r.n_blades * r.n_elements for r in v.rotors)
@@ -40,7 +47,8 @@ def vehicle_bytes(v, steps: int) -> int:
     return 8 * (samples * (20 + 10 * v.n_rotors) + 64 * elements)
 
 
-def check_batch_memory(args, v, devices) -> None:
+def check_batch_memory(args: argparse.Namespace, v: Vehicle, devices: Sequence[jax.Device]
+                       ) -> None:
     """One-line `ConfigError` for a batch flag whose rollout cannot fit in the memory of
     ``devices`` (host memory on CPU, the devices' own on GPU), before anything is built."""
     if devices[0].platform == "cpu":
@@ -70,7 +78,7 @@ def _ints(text: str, flag: str) -> list[int]:
     return out
 
 
-def check_bench_args(args) -> list[str]:
+def check_bench_args(args: argparse.Namespace) -> list[str]:
     """One-line `ConfigError` for a flag out of range (no JAX); returns the suites."""
     if args.host_devices is not None and not 1 <= args.host_devices <= MAX_HOST_DEVICES:
         raise ConfigError(f"--host-devices={args.host_devices} is invalid: allowed "
@@ -94,7 +102,7 @@ def check_bench_args(args) -> list[str]:
     return suites
 
 
-def cmd_bench(args) -> dict:
+def cmd_bench(args: argparse.Namespace) -> dict:
     """The suite's numbers as one dict (``table``: the rollout rows, as before)."""
     suites = check_bench_args(args)
     elements = _ints(args.elements, "--elements") if args.elements else []

@@ -8,6 +8,7 @@ the persistent compilation cache, the backend checked), `require_hover_trim` and
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 import jax
 
@@ -15,6 +16,10 @@ from hphjax.cli.options import EXIT_NO_TRIM, Outcome, progress
 from hphjax.model import hover
 from hphjax.model.api import configure
 from hphjax.vehicle.errors import ConfigError
+
+if TYPE_CHECKING:
+    from hphjax.model.design import Design
+    from hphjax.model.rollout import Simulator
 
 
 def setup_jax(float64: bool = True, start_backend: bool = True) -> None:
@@ -35,7 +40,8 @@ def setup_jax(float64: bool = True, start_backend: bool = True) -> None:
                           f"machine has, e.g. cpu, or unset ({why[:160]})") from None
 
 
-def require_hover_trim(sim, design, label: str, key: str, result: dict, doing: str) -> None:
+def require_hover_trim(sim: Simulator, design: Design, label: str, key: str, result: dict,
+                       doing: str) -> None:
     """Trim ``design`` (free height where the carrier is free); `Outcome` (exit
     `EXIT_NO_TRIM`, one line ``label: why``, ``result`` with the trim's own under ``key``)
     when it has no hover trim. ``doing``: the progress line while it trims."""
@@ -46,7 +52,7 @@ def require_hover_trim(sim, design, label: str, key: str, result: dict, doing: s
         raise Outcome(EXIT_NO_TRIM, f"{label}: {res['message']}", {**result, key: res})
 
 
-def check_initial_trim(sim, design, result: dict | None = None) -> None:
+def check_initial_trim(sim: Simulator, design: Design, result: dict | None = None) -> None:
     """With ``initial.trim = true``: `Outcome` (exit `EXIT_NO_TRIM`, the trim's result in
     ``result["initial_trim"]``) when the vehicle has no hover trim to start from, instead
     of simulating from the trim solver's bracket end."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import jax
 
@@ -20,8 +21,11 @@ from hphjax.model import model, rollout
 from hphjax.vehicle import config as config_lib
 from hphjax.vehicle.errors import ConfigError
 
+if TYPE_CHECKING:
+    import argparse
 
-def cmd_simulate(args) -> dict:
+
+def cmd_simulate(args: argparse.Namespace) -> dict:
     if args.duration is not None:
         args.set = [*args.set, f"sim.duration={args.duration}"]
     v = load_vehicle(args)
@@ -64,7 +68,7 @@ def cmd_simulate(args) -> dict:
 # --------------------------------------------------------------------------- performance
 
 
-def cmd_performance(args) -> dict:
+def cmd_performance(args: argparse.Namespace) -> dict:
     sets = list(args.set)
     if args.elements is not None:
         sets.append(f"rotors.all.n_elements={args.elements}")
@@ -97,7 +101,7 @@ def cmd_performance(args) -> dict:
 # --------------------------------------------------------------------------- export
 
 
-def cmd_export_mjcf(args) -> dict:
+def cmd_export_mjcf(args: argparse.Namespace) -> dict:
     v = load_vehicle(args)
     xml = model.to_xml(v)
     if args.out is None:
@@ -118,7 +122,7 @@ def cmd_export_mjcf(args) -> dict:
     return {"file": str(path), "hint": f"python -m mujoco.viewer --mjcf={path}"}
 
 
-def cmd_presets(args) -> dict:
+def cmd_presets(args: argparse.Namespace) -> dict:
     names = config_lib.presets()
     return {"presets": names,
             "descriptions": {n: report_text.preset_description(n) for n in names}}

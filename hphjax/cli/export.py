@@ -9,12 +9,16 @@ from __future__ import annotations
 
 import importlib.util
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from hphjax.sweep import dataset
 from hphjax.vehicle.errors import ConfigError
 
+if TYPE_CHECKING:
+    import argparse
 
-def cmd_export(args) -> dict:
+
+def cmd_export(args: argparse.Namespace) -> dict:
     if importlib.util.find_spec("scipy") is None:
         raise ConfigError("--netcdf needs the scipy package (missing): pip install "
                           "'hphjax[netcdf]'")

@@ -29,7 +29,10 @@ import signal
 import sys
 import threading
 from pathlib import Path
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn
+
+if TYPE_CHECKING:
+    from types import FrameType
 
 EXIT_INTERRUPTED = 130
 LINE = "hphjax: interrupted"
@@ -60,7 +63,7 @@ def _quit() -> NoReturn:
         os._exit(EXIT_INTERRUPTED)
 
 
-def _on_sigint_now(signum, frame) -> None:
+def _on_sigint_now(signum: int, frame: FrameType | None) -> None:
     quit_now()
 
 

@@ -23,6 +23,7 @@ import math
 import time
 import tomllib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import jax
 import numpy as np
@@ -36,6 +37,11 @@ from hphjax.model import rollout
 from hphjax.vehicle import config as config_lib
 from hphjax.vehicle.checks import ensure
 from hphjax.vehicle.errors import ConfigError
+
+if TYPE_CHECKING:
+    import argparse
+
+    from hphjax.vehicle.schema import Record, Vehicle
 
 
 def _rider_overrides(path: str) -> list[str]:
@@ -55,7 +61,7 @@ def _rider_overrides(path: str) -> list[str]:
     return out
 
 
-def _toml_value(val) -> str:
+def _toml_value(val: object) -> str:
     if isinstance(val, bool):
         return "true" if val else "false"
     if isinstance(val, str):
@@ -68,7 +74,7 @@ TOL_W = 2.0  # --find-power: the default bisection tolerance
 MIN_TOL_W = 1e-3  # --find-power: the finest bisection tolerance (about 21 bisections)
 
 
-def _check_args(args) -> None:
+def _check_args(args: argparse.Namespace) -> None:
     """Every mission flag checked before any file is written or anything is compiled."""
     for name in ("cockpit_below_hub", "prize_height", "prize_duration", "box"):
         val = getattr(args, name)
@@ -95,7 +101,7 @@ def _check_args(args) -> None:
                           "(at most the --power-range width)")
 
 
-def _versus_record(v, res: dict) -> dict | None:
+def _versus_record(v: Vehicle, res: dict) -> dict | None:
     """The prediction beside the preset's ``[record]``: {name: {record, predicted, ratio}}."""
     rec = v.record
     pairs = {"flight_time_s": (rec.flight_time, res["flight_time"]),
@@ -107,8 +113,8 @@ def _versus_record(v, res: dict) -> dict | None:
     return out or None
 
 
-def _versus_line(rec, cmp: dict) -> str:
-    def fmt(k, d):
+def _versus_line(rec: Record, cmp: dict) -> str:
+    def fmt(k: str, d: dict) -> str:
         ratio = "" if d["ratio"] is None else f" (x{d['ratio']:.2f})"
         return f"{k} {d['predicted']:.3g} vs {d['record']:.3g}{ratio}"
     who = ", ".join(x for x in (rec.date, rec.pilot) if x)
@@ -116,7 +122,7 @@ def _versus_line(rec, cmp: dict) -> str:
             + (f" [{rec.source}]" if rec.source else ""))
 
 
-def cmd_mission(args) -> dict:
+def cmd_mission(args: argparse.Namespace) -> dict:
     _check_args(args)
     sets = []
     if args.pilot_mass is not None:

@@ -17,12 +17,16 @@ import sys
 import threading
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from hphjax.cli.interrupt import EXIT_INTERRUPTED as _EXIT_INTERRUPTED
 from hphjax.vehicle import config
 from hphjax.vehicle.assignments import split_assignment
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.schema import Vehicle
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 log = logging.getLogger("hphjax.cli")
 """The CLI's messages (`hphjax.cli.log`): progress (INFO, ``[hphjax] ...``), errors (ERROR,
@@ -137,7 +141,7 @@ def flag_error(err: ConfigError, flags: dict[str, str]) -> ConfigError:
     return ConfigError(f"{flags[field]}: {text}") if field in flags else err
 
 
-def excitation_fields(args) -> dict:
+def excitation_fields(args: argparse.Namespace) -> dict:
     """`hphjax.sweep.Analysis` keyword arguments of the excitation flags."""
     return dict(excite=bool(args.excite), exc_amplitude=args.exc_amplitude,
                 exc_periods=args.exc_periods, exc_records=args.exc_records,
@@ -157,7 +161,7 @@ def free_folder(base: Path) -> Path:
     return base.parent / f"{base.name}_{k}"
 
 
-def load_vehicle(args) -> Vehicle:
+def load_vehicle(args: argparse.Namespace) -> Vehicle:
     """The vehicle of ``--preset`` / ``--config`` (default preset ``gamera``) and ``--set``."""
     if not args.preset and not args.config:
         args.preset = "gamera"
@@ -239,7 +243,8 @@ FlagRule = tuple[tuple[str, ...], Callable[[argparse.Namespace], bool], str]
 ``acts`` holds; given otherwise, they are refused (nothing is silently ignored)."""
 
 
-def check_flags_act(args, sub: argparse.ArgumentParser, rules) -> None:
+def check_flags_act(args: argparse.Namespace, sub: argparse.ArgumentParser,
+                    rules: Sequence[FlagRule]) -> None:
     """One-line `ConfigError` for a flag given where it has no effect (`FlagRule`)."""
     flag_of = {a.dest: a.option_strings[-1] for a in sub._actions if a.option_strings}
     for dests, acts, allowed in rules:

@@ -23,7 +23,7 @@ import sys
 import warnings
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -35,6 +35,11 @@ from hphjax.model import model
 from hphjax.vehicle import config
 from hphjax.vehicle.checks import ensure
 from hphjax.vehicle.errors import ConfigError
+
+if TYPE_CHECKING:
+    import argparse
+
+    from hphjax.vehicle.schema import Vehicle
 
 BACKENDS = ("egl", "osmesa")
 
@@ -57,7 +62,8 @@ def gl_context(width: int, height: int) -> tuple[Any, str]:
     errors = []
     prev_hook = sys.unraisablehook
 
-    def quiet(u) -> None:  # a half-built backend GLContext fails again in its __del__
+    def quiet(u: sys.UnraisableHookArgs) -> None:
+        # a half-built backend GLContext fails again in its __del__
         if "GLContext.__del__" not in repr(getattr(u, "object", "")):
             prev_hook(u)
 
@@ -97,7 +103,7 @@ def keep_caches_in(out: Path) -> None:
         os.environ.setdefault(var, cache)
 
 
-def render_model(v) -> mujoco.MjModel:
+def render_model(v: Vehicle) -> mujoco.MjModel:
     """A render-only MjModel of vehicle ``v``: the simulator's MJCF + a large checkered floor."""
     spec, _ = model.build_spec(v)
     tex = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
@@ -120,7 +126,7 @@ def render_model(v) -> mujoco.MjModel:
     return model.compile_spec(spec)
 
 
-def vehicle_extent(v) -> float:
+def vehicle_extent(v: Vehicle) -> float:
     """Radius of the vehicle seen from its centre, m: max hub distance + rotor radius."""
     return max(math.hypot(r.position[0], r.position[1]) + r.radius for r in v.rotors)
 
@@ -128,7 +134,7 @@ def vehicle_extent(v) -> float:
 class Camera:
     """An offscreen renderer of one MjModel: ``frame(qpos, time=None) -> (H, W, 3) uint8``."""
 
-    def __init__(self, m, extent: float, width: int = 960, height: int = 720,
+    def __init__(self, m: mujoco.MjModel, extent: float, width: int = 960, height: int = 720,
                  azimuth: float = 135.0, elevation: float = -30.0) -> None:
         self.mujoco = mujoco
         self.m = m
@@ -215,7 +221,7 @@ def write_animation(frames: list[np.ndarray], path: Path, fps: float,
     return path
 
 
-def _load(args):
+def _load(args: argparse.Namespace) -> tuple[Vehicle, dict[str, np.ndarray] | None]:
     """Vehicle and (optional) trajectory from the arguments."""
     tr = None
     if args.results:
@@ -243,12 +249,12 @@ ANIMATION = "flight"  # + .gif / .mp4
 MAX_WIDTH, MAX_HEIGHT = 1280, 960  # the offscreen buffer of `hphjax.model.model.build_spec`
 
 
-def _check_args(args) -> None:
+def _check_args(args: argparse.Namespace) -> None:
     """Every numeric flag in its range (one-line `ConfigError`) before any work."""
-    def need(flag: str, value, ok: bool, allowed: str) -> None:
+    def need(flag: str, value: object, ok: bool, allowed: str) -> None:
         ensure(ok, flag, value, allowed)
 
-    def fin(x) -> bool:
+    def fin(x: object) -> bool:
         return isinstance(x, int | float) and math.isfinite(x)
 
     need("--width", args.width, 16 <= args.width <= MAX_WIDTH,
@@ -267,7 +273,7 @@ def _check_args(args) -> None:
         need("--fps", args.fps, fin(args.fps) and 0 < args.fps <= 120, "0 < fps <= 120")
 
 
-def cmd_render(args) -> dict:
+def cmd_render(args: argparse.Namespace) -> dict:
     _check_args(args)
     v, tr = _load(args)
     out = results.check_out_dir(args.out)

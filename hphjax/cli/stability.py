@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import jax
 import numpy as np
@@ -31,6 +32,12 @@ from hphjax.sweep import Analysis, check_analysis
 from hphjax.vehicle import config
 from hphjax.vehicle.errors import ConfigError
 
+if TYPE_CHECKING:
+    import argparse
+
+    from hphjax.model.design import Design
+    from hphjax.vehicle.schema import Vehicle
+
 
 def compare_spectra(s_id: np.ndarray, s_exact: np.ndarray) -> list[dict]:
     """Nearest exact exponent to each identified one (1/s), with the distance."""
@@ -42,7 +49,7 @@ def compare_spectra(s_id: np.ndarray, s_exact: np.ndarray) -> list[dict]:
     return rows
 
 
-def cmd_stability(args) -> dict:
+def cmd_stability(args: argparse.Namespace) -> dict:
     if args.order is not None and not 1 <= args.order <= 20:
         raise ConfigError(f"--order={args.order} is invalid: allowed 1..20")
     v = load_vehicle(args)
@@ -130,13 +137,13 @@ def cmd_stability(args) -> dict:
     return out
 
 
-def _analysis(args):
+def _analysis(args: argparse.Namespace) -> Analysis:
     """The `hphjax.sweep.Analysis` that the excitation flags describe (its `excitation`
     and `identify_options` are the experiment and the identification)."""
     return Analysis(**excitation_fields(args))
 
 
-def _check_excitation(args, v) -> None:
+def _check_excitation(args: argparse.Namespace, v: Vehicle) -> None:
     """One-line error naming the flag for an excitation flag out of range (no compute)."""
     try:
         check_analysis(_analysis(args), v)
@@ -144,7 +151,8 @@ def _check_excitation(args, v) -> None:
         raise flag_error(err, EXCITATION_FLAGS) from None
 
 
-def excited(sim, design, args, floquet_mu) -> dict:
+def excited(sim: rollout.Simulator, design: Design, args: argparse.Namespace,
+            floquet_mu: tuple[np.ndarray, float] | None) -> dict:
     """Designed-excitation identification of the design, modes beside the exact exponents."""
     an = _analysis(args)
     exc, opts = an.excitation(), an.identify_options()

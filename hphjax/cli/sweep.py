@@ -16,6 +16,7 @@ import sys
 import time
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import jax
 import numpy as np
@@ -41,19 +42,23 @@ from hphjax.sweep import MIN_BATCH, store
 from hphjax.vehicle.checks import ensure as need
 from hphjax.vehicle.errors import ConfigError
 
+if TYPE_CHECKING:
+    import argparse
+    from typing import Any
+
 
 def _host_devices(n: int | None) -> None:
     """Split the CPU into ``n`` XLA devices (before the backend starts; None: one per core)."""
     split_host_devices(n)
 
 
-def _distributed(args) -> None:
+def _distributed(args: argparse.Namespace) -> None:
     if getattr(args, "coordinator", None):
         jax.distributed.initialize(coordinator_address=args.coordinator,
                                    num_processes=args.num_processes, process_id=args.process_id)
 
 
-def analysis_from_args(args) -> sweep.Analysis:
+def analysis_from_args(args: argparse.Namespace) -> sweep.Analysis:
     return sweep.Analysis(order=args.order, t_start=args.t_start, t_stop=args.t_stop,
                           thumb_samples=args.thumbs, floquet=args.floquet,
                           floquet_settle=args.floquet_settle,
@@ -72,7 +77,7 @@ _FLAGS = {"order": "--order", "t_start": "--t-start", "t_stop": "--t-stop",
 MAX_HOST_DEVICES = 1024
 
 
-def check_sweep_args(args) -> None:
+def check_sweep_args(args: argparse.Namespace) -> None:
     """One-line `ConfigError` for a layout / device / process flag out of range (nothing
     computed)."""
     if args.batch is not None:
@@ -97,7 +102,7 @@ def check_sweep_args(args) -> None:
         need(i is not None and 0 <= i < n, "--process-id", i, f"0..{n - 1}")
 
 
-def make_grid(specs: list[str], **kw) -> sweep.Grid:
+def make_grid(specs: list[str], **kw: Any) -> sweep.Grid:
     """`hphjax.sweep.make_grid` with numpy's warnings about the text's numbers (inf, nan)
     silenced: its one-line `ConfigError` says what is wrong."""
     with warnings.catch_warnings(), np_errstate():
@@ -109,7 +114,7 @@ def np_errstate() -> np.errstate:
     return np.errstate(all="ignore")
 
 
-def cmd_sweep(args) -> dict:
+def cmd_sweep(args: argparse.Namespace) -> dict:
     check_sweep_args(args)
     sweep.check_out(args.out)
     v = load_vehicle(args)
@@ -154,7 +159,7 @@ def check_all_diverged(out: dict) -> None:
                                      "non-finite or runaway state); the store is written", out)
 
 
-def cmd_plot(args) -> dict:
+def cmd_plot(args: argparse.Namespace) -> dict:
     if not Path(args.dir).is_dir():
         raise ConfigError(f"DIR={args.dir!r} is invalid: allowed a sweep's --out folder")
     res = sweep.load(args.dir)

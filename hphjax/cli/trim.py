@@ -4,6 +4,7 @@ torque, power, CT, CP, FM and kG; the lift/weight curve over the free variable."
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import jax
 
@@ -14,8 +15,11 @@ from hphjax.model import hover as trim
 from hphjax.model import rollout
 from hphjax.vehicle.errors import ConfigError
 
+if TYPE_CHECKING:
+    import argparse
 
-def cmd_trim(args) -> dict:
+
+def cmd_trim(args: argparse.Namespace) -> dict:
     if args.height is not None:
         args.set = [*args.set, f"initial.height={args.height}"]
     v = load_vehicle(args)

@@ -14,6 +14,7 @@ import math
 import os
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +29,12 @@ from hphjax.vehicle import params as params_lib
 from hphjax.vehicle.assignments import parse_range
 from hphjax.vehicle.checks import ensure
 from hphjax.vehicle.errors import ConfigError
+
+if TYPE_CHECKING:
+    import argparse
+
+    from hphjax.model.design import Design
+    from hphjax.vehicle.schema import Vehicle
 
 DEFAULT_SENSITIVITY_PARAMS = {
     "floquet": "dihedral_deg,carrier_z_m,pitch_scale,mass_scale,inertia_scale",
@@ -47,12 +54,12 @@ def _parse_bounds(items: list[str]) -> dict[str, tuple[float, float]]:
     return out
 
 
-def _check_flags(args) -> None:
+def _check_flags(args: argparse.Namespace) -> None:
     """Every numeric flag in its range (one-line `ConfigError`), before any compute."""
     def need(name: str, ok: bool, allowed: str) -> None:
         ensure(ok, "--" + name.replace("_", "-"), getattr(args, name), allowed)
 
-    def fin(x) -> bool:
+    def fin(x: object) -> bool:
         return isinstance(x, int | float) and math.isfinite(x)
 
     need("settle_periods", 0 <= args.settle_periods <= 10_000, "0..10000")
@@ -78,7 +85,8 @@ def _check_flags(args) -> None:
             need(name, ok, allowed)
 
 
-def _vary(args, v):
+def _vary(args: argparse.Namespace, v: Vehicle
+          ) -> tuple[tuple[params_lib.Param, ...], np.ndarray | None]:
     """The ``--vary`` parameters of vehicle ``v`` (names, rotor indices, repeats, the
     Floquet path's fixed period) and, for ``tune``, the ``--bounds`` resolved against them:
     one-line `ConfigError` s, before any model is built."""
@@ -100,7 +108,8 @@ def _vary(args, v):
         raise ConfigError(f"--bounds: {err}") from None
 
 
-def _setup(args):
+def _setup(args: argparse.Namespace) -> tuple[Vehicle, rollout.Simulator,
+                                              tuple[params_lib.Param, ...], np.ndarray | None]:
     """Vehicle, flags, ``--vary`` / ``--bounds``, the JAX set-up, ``--out``, then the
     simulator: (vehicle, simulator, parameters, bounds or None)."""
     v = load_vehicle(args)
@@ -113,11 +122,11 @@ def _setup(args):
     return v, rollout.make_simulator(v), params, bounds
 
 
-def _sysid_kw(args) -> dict:
+def _sysid_kw(args: argparse.Namespace) -> dict:
     return {"spinup_s": args.spinup, "order": args.order}
 
 
-def check_start_trim(sim, design, path: str, result: dict) -> None:
+def check_start_trim(sim: rollout.Simulator, design: Design, path: str, result: dict) -> None:
     """`Outcome` (exit `EXIT_NO_TRIM`, ``result`` with the trim's own in ``start_trim``) when
     the start design has no hover trim to start from: the Floquet path's orbit starts from
     it; the identification path needs it only with ``initial.trim = true``."""
@@ -143,7 +152,7 @@ def check_start_orbit(summary: dict, start: dict, path: str) -> None:
 # --------------------------------------------------------------------------- tune
 
 
-def cmd_tune(args) -> dict:
+def cmd_tune(args: argparse.Namespace) -> dict:
     v, sim, params, bounds = _setup(args)
     cons = tune.Constraints(min_hover_height=args.min_height, max_power=args.power_budget)
     base = sim.default_design()
@@ -157,7 +166,7 @@ def cmd_tune(args) -> dict:
     progress(f"{v.name}: tuning {', '.join(names)} on the {args.path} path "
              f"(objective {args.objective}; compiling the gradient takes a minute or two)")
 
-    def report(row):
+    def report(row: dict) -> None:
         th = ", ".join(f"{n}={x:.4g}" for n, x in zip(names, row["theta"]))
         progress(f"iter {row['iter']:3d}: {th}  max|mu|={row['radius']:.5f} "
                  f"P={row['power_W']:.1f} W z*={row['hover_z_m']:.3f} m "
@@ -218,7 +227,7 @@ def cmd_tune(args) -> dict:
 # --------------------------------------------------------------------------- sensitivity
 
 
-def cmd_sensitivity(args) -> dict:
+def cmd_sensitivity(args: argparse.Namespace) -> dict:
     if args.vary is None:
         args.vary = DEFAULT_SENSITIVITY_PARAMS[args.path]
     v, sim, params, _ = _setup(args)

@@ -5,3 +5,5 @@ implementation as ``"module:function"`` in ``set_defaults(run=..., flag_check=..
 `hphjax.cli.implementation` imports that module when the command runs. `hphjax.cli.PARSERS`
 lists the modules in the order of ``hphjax --help``.
 """
+
+from __future__ import annotations

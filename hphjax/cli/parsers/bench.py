@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from hphjax.cli.options import add_vehicle_args
+
+if TYPE_CHECKING:
+    import argparse
+    from collections.abc import Callable
 
 IMPL = "hphjax.cli.bench"  # the module that runs the command (`hphjax.cli.main`)
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     s = sub.add_parser("bench", help="benchmark suite: rollout throughput, C peers, map "
                                      "stages, gradient cost, scaling (JSON + figures)")
     add_vehicle_args(s)
@@ -63,7 +69,7 @@ def register(sub) -> None:
                    flag_rules=BENCH_RULES)
 
 
-def _suite(*names: str):
+def _suite(*names: str) -> Callable[[argparse.Namespace], bool]:
     return lambda a: any(n in [x.strip() for x in str(a.suite).split(",")] for n in names)
 
 

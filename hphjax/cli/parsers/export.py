@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import argparse
+
 IMPL = "hphjax.cli.export"  # the module that runs the commands (`hphjax.cli.main`)
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     s = sub.add_parser("export", help="a sweep's store as one netCDF file")
     s.add_argument("dir", metavar="OUT", help="a sweep's --out folder")
     s.add_argument("--netcdf", required=True, metavar="FILE", help="the netCDF file to write")

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from hphjax.cli.options import EXCITATION_DESTS, add_excitation_args, add_vehicle_args
+
+if TYPE_CHECKING:
+    import argparse
 
 IMPL = "hphjax.cli.stability"  # the module that runs the commands (`hphjax.cli.main`)
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     s = sub.add_parser("stability", help="identified and exact (Floquet) stability of a vehicle")
     add_vehicle_args(s)
     s.add_argument("--order", type=int, default=None,

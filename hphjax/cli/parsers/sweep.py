@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from hphjax.cli.options import EXCITATION_DESTS, add_excitation_args, add_vehicle_args
 from hphjax.io.results import CLAIM_TIMEOUT_S
 from hphjax.vehicle.param_table import PARAMETERS
+
+if TYPE_CHECKING:
+    import argparse
 
 IMPL = "hphjax.cli.sweep"  # the module that runs the commands (`hphjax.cli.main`)
 
@@ -19,7 +24,7 @@ def params_names() -> str:
                      for p in PARAMETERS.values())
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     s = sub.add_parser("sweep", help="stability map over a grid of design parameters")
     add_vehicle_args(s)
     s.add_argument("--grid", action="append", metavar="NAME=LO:HI:N",

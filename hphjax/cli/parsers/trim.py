@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from hphjax.cli.options import add_vehicle_args
+
+if TYPE_CHECKING:
+    import argparse
 
 IMPL = "hphjax.cli.trim"  # the module that runs the commands (`hphjax.cli.main`)
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     s = sub.add_parser("trim", help="hover equilibrium: free height, collective or rpm")
     add_vehicle_args(s)
     s.add_argument("--free", default=None, choices=("height", "collective", "rpm", "none"),

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from hphjax.cli.options import add_vehicle_args
 from hphjax.cli.parsers.sweep import params_names
 from hphjax.optimize.limits import DEFAULT_MIN_HOVER_HEIGHT_M, DEFAULT_POWER_BUDGET_W, OBJECTIVES
+
+if TYPE_CHECKING:
+    import argparse
 
 IMPL = "hphjax.cli.tune"  # the module that runs the commands (`hphjax.cli.main`)
 
@@ -26,7 +31,7 @@ FLOAT64_RULE = (("float32",), lambda a: False,
 """``--float32`` refused: `hphjax.tune` and `hphjax.sensitivity` need float64."""
 
 
-def _common(p) -> None:
+def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--path", choices=("floquet", "sysid"), default="floquet",
                    help="exact Floquet multipliers (default) or the identified model")
     p.add_argument("--settle-periods", type=int, default=0,
@@ -38,7 +43,7 @@ def _common(p) -> None:
     p.add_argument("--order", type=int, default=3, help="sysid: model order")
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     s = sub.add_parser("tune", help="gradient-based design tuning (optax) for stability")
     add_vehicle_args(s)
     s.add_argument("--vary", required=True,
