@@ -41,4 +41,6 @@ second run may read it from disk); ``run_s`` is the best of ``repeat`` calls aft
 warm-up call, each ended by ``jax.block_until_ready``.
 """
 
+from __future__ import annotations
+
 SUITES = ("rollout", "peers", "map", "grad", "scaling", "profile")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -14,8 +15,11 @@ from hphjax.analysis import orbit
 from hphjax.optimize import gradients
 from hphjax_bench.timing import _best_of
 
+if TYPE_CHECKING:
+    from hphjax.model.rollout import Simulator
 
-def grad_cost(sim, cells: int = 2, params: str = "dihedral_deg", newton_iters: int = 8,
+
+def grad_cost(sim: Simulator, cells: int = 2, params: str = "dihedral_deg", newton_iters: int = 8,
               steps: int | None = None, repeat: int = 1, spread: float = 1.0,
               progress: Callable[[str], None] | None = None) -> dict:
     """Batched spectral-radius gradient vs the forward evaluation of the same cells (suite
@@ -38,11 +42,11 @@ def grad_cost(sim, cells: int = 2, params: str = "dihedral_deg", newton_iters: i
     fwd1 = gradients.floquet_fn(sim, ps, steps, newton_iters)
     grd1 = gradients.floquet_grad_fn(sim, ps, steps, newton_iters)
 
-    def fwd(th):
+    def fwd(th: jax.Array) -> jax.Array:
         return jax.vmap(lambda t: fwd1(t, base)[0]["radius"])(th)
 
-    def grd(th):
-        def one(t):
+    def grd(th: jax.Array) -> tuple[jax.Array, jax.Array]:
+        def one(t: jax.Array) -> tuple[jax.Array, jax.Array]:
             out, jac, _ = grd1(t, base)
             return out["radius"], jac["radius"]
         return jax.vmap(one)(th)

@@ -10,6 +10,7 @@ import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
@@ -21,8 +22,12 @@ from hphjax.model.api import shard_batch
 from hphjax.sweep.store import _atomic_write_npz
 from hphjax_bench.timing import _best_of
 
+if TYPE_CHECKING:
+    from hphjax.model.design import Design
+    from hphjax.model.rollout import Simulator
 
-def _bmap(fused: bool):
+
+def _bmap(fused: bool) -> Callable[[Callable], Callable]:
     return jax.vmap if fused else (lambda f: lambda x: jax.lax.map(f, x))
 
 
@@ -34,7 +39,9 @@ def _lax_map(f: Callable) -> Callable:
 def _id_stages(i_rows: int, order: int, dt_sample: float) -> tuple[Callable, ...]:
     """The identification's stages, one cell each: ``(hankel, qr, svd, realise, eig)``."""
 
-    def hankel(u, y):  # sysid._factor, steps 1 (pre-processing and Hankel rows)
+    def hankel(u: jax.Array, y: jax.Array
+               ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+        # sysid._factor, steps 1 (pre-processing and Hankel rows)
         T, m = u.shape
         l = y.shape[1]
         ok_u, ok_y = sysid_data._channel_ok(u, y, True)
@@ -52,21 +59,22 @@ def _id_stages(i_rows: int, order: int, dt_sample: float) -> tuple[Callable, ...
         h = sysid_data._detrend(h.T, True).T / math.sqrt(j)
         return h, su, sy, ok
 
-    def qr(h):
+    def qr(h: jax.Array) -> jax.Array:
         return jnp.linalg.qr(h.T, mode="r").T
 
-    def svd(L, m):
+    def svd(L: jax.Array, m: int) -> tuple[jax.Array, jax.Array]:
         i = i_rows
         l = L.shape[0] // (2 * i) - m
         mi, li = m * i, l * i
         c = 2 * mi + li
         return linalg._svd(L[c:, mi:c])  # as sysid._factor: LAPACK on the CPU, else Jacobi
 
-    def realise(L, U, s, su, sy, ok):
+    def realise(L: jax.Array, U: jax.Array, s: jax.Array, su: jax.Array, sy: jax.Array,
+                ok: jax.Array) -> sysid.StateSpace:
         A, B, C, D, sv = sysid._finish(sysid._Factor(L, U, s, su, sy, ok), order, i_rows)
         return sysid.StateSpace(A, B, C, D, sv, dt=dt_sample)
 
-    def eig(ss, ok):
+    def eig(ss: sysid.StateSpace, ok: jax.Array) -> jax.Array:
         valid = sysid.is_valid(ss) & ok
         z = jnp.linalg.eigvals(jnp.where(valid, ss.A, jnp.zeros_like(ss.A)))
         z = z[jnp.argsort(-jnp.abs(z))]
@@ -75,10 +83,11 @@ def _id_stages(i_rows: int, order: int, dt_sample: float) -> tuple[Callable, ...
     return hankel, qr, svd, realise, eig
 
 
-def _floquet_stages(sim, ev, a) -> tuple[Callable, Callable]:
+def _floquet_stages(sim: Simulator, ev: sweep.Evaluator, a: sweep.Analysis
+                    ) -> tuple[Callable, Callable]:
     """The Floquet stages over a batch of cell values: ``(orbit_solve, monodromy)``."""
 
-    def fl_design(design):
+    def fl_design(design: Design) -> Design:
         return design.replace(attitude=jnp.zeros_like(design.attitude),
                               velocity=jnp.zeros_like(design.velocity),
                               rates=jnp.zeros_like(design.rates))
@@ -86,8 +95,8 @@ def _floquet_stages(sim, ev, a) -> tuple[Callable, Callable]:
     fl_opts = orbit.Options(settle_periods=ev.settle_periods, max_iter=a.floquet_newton)
     start = "initial" if ev.settle_periods else "trim"
 
-    def s_orbit(x):
-        def one(v):
+    def s_orbit(x: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+        def one(v: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
             d0 = fl_design(sweep._apply_values(sim, ev.base, ev.names, v))
             if ev.settle_periods and a.floquet_start_height is not None and \
                     sim.index.carrier_free:
@@ -97,8 +106,10 @@ def _floquet_stages(sim, ev, a) -> tuple[Callable, Callable]:
             return xs, res, k
         return _bmap(ev.fused)(one)(x)
 
-    def s_monodromy(x, xs, res, k):
-        def one(args):
+    def s_monodromy(x: jax.Array, xs: jax.Array, res: jax.Array, k: jax.Array
+                    ) -> tuple[jax.Array, jax.Array]:
+        def one(args: tuple[jax.Array, jax.Array, jax.Array, jax.Array]
+                ) -> tuple[jax.Array, jax.Array]:
             v, xs, res, k = args
             d0 = fl_design(sweep._apply_values(sim, ev.base, ev.names, v))
             fl = orbit.floquet_at(sim, d0, xs, ev.steps_fl, residual=res, iterations=k,
@@ -115,7 +126,7 @@ def _floquet_stages(sim, ev, a) -> tuple[Callable, Callable]:
 def _stage_timer(stages: dict[str, dict], repeat: int) -> Callable:
     """``run(name, fn, *args)``: time stage ``name`` into ``stages``, return its output."""
 
-    def run(name, fn, *args, reps=repeat):
+    def run(name: str, fn: Callable, *args: Any, reps: int = repeat) -> Any:
         """Compile once (first call), then best-of-``reps`` per device step, summed."""
         st = stages.setdefault(name, {"compile_s": 0.0, "run_s": 0.0, "calls": 0})
         if "c" not in st:
@@ -138,7 +149,7 @@ def _add_wall(stages: dict[str, dict], name: str, t0: float) -> None:
     st["calls"] += 1
 
 
-def _end_to_end(ev, values: np.ndarray, tmp: Path, rho_staged: np.ndarray) -> dict:
+def _end_to_end(ev: sweep.Evaluator, values: np.ndarray, tmp: Path, rho_staged: np.ndarray) -> dict:
     """Time the sweep's own `Evaluator.evaluate` (and store) of the same cells."""
     n = values.shape[0]
     t0 = time.perf_counter()
@@ -170,8 +181,9 @@ def _report(progress: Callable[[str], None], stages: dict[str, dict], res_out: d
                 f"{e['first_call_s_incl_compile']:.1f} s)" if e else ""))
 
 
-def map_stages(sim, grid_specs: Sequence[str], analysis=None, batch: int | None = None,
-               devices=None, repeat: int = 1, id_forms: Sequence[str] | None = None,
+def map_stages(sim: Simulator, grid_specs: Sequence[str], analysis: sweep.Analysis | None = None,
+               batch: int | None = None, devices: Sequence[jax.Device] | None = None,
+               repeat: int = 1, id_forms: Sequence[str] | None = None,
                end_to_end: bool = True, progress: Callable[[str], None] | None = None
                ) -> dict:
     """A stability map with the time split by stage (suite ``map``).
@@ -210,10 +222,11 @@ def map_stages(sim, grid_specs: Sequence[str], analysis=None, batch: int | None 
     order = analysis.order
     i_rows = sysid.default_block_rows(order)
     dev0 = ev.devices[0]
-    def mesh_f(f, devices):  # the sweep's mesh: shard_map on any device count
+    def mesh_f(f: Callable, devices: Sequence[jax.Device]
+               ) -> tuple[Callable, Callable]:  # the sweep's mesh: shard_map on any device count
         return shard_batch(f, devices, always=True)
 
-    def s_rollout(x):
+    def s_rollout(x: jax.Array) -> tuple[dict[str, jax.Array], jax.Array, jax.Array]:
         designs = jax.vmap(lambda v: sweep._apply_values(sim, ev.base, ev.names, v))(x)
         trs = jax.vmap(sim.rollout)(designs)
         out, u, y = jax.vmap(ev._reduce)(trs, designs)

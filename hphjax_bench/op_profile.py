@@ -11,11 +11,15 @@ import re
 import tempfile
 import time
 from collections import Counter
+from typing import TYPE_CHECKING
 
 import jax
 from jax.profiler import ProfileData
 
 from hphjax_bench.timing import _best_of, _round_steps, batch_designs
+
+if TYPE_CHECKING:
+    from hphjax.model.rollout import Simulator
 
 
 def _hlo_table(hlo_text: str, name: str) -> dict[int, str]:
@@ -107,7 +111,7 @@ def _norm(name: str) -> str:
     return name.replace(".", "_").replace("-", "_")
 
 
-def step_profile(sim, batch: int = 32, steps: int = 200, top: int | None = 15) -> dict:
+def step_profile(sim: Simulator, batch: int = 32, steps: int = 200, top: int | None = 15) -> dict:
     """Where the rollout step's time goes, op by op (suite ``profile``), on one device.
 
     Runs ``vmap(sim.rollout)`` of ``batch`` designs for ``steps`` steps once under

@@ -12,6 +12,7 @@ from __future__ import annotations
 import importlib.util
 import os
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import jax
 import numpy as np
@@ -28,6 +29,12 @@ from hphjax_bench.peers_numpy import numpy_loads
 from hphjax_bench.throughput import mjx_bare_row, mjx_rollout_row
 from hphjax_bench.timing import _round_steps, batch_designs
 
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from hphjax.model.rollout import Simulator
+    from hphjax_bench.peers_numpy import NumpyLoads
+
 # Tolerance of the C peer's trajectory against the MJX rollout, max |qpos| difference (m,
 # rad) after ``check_steps`` (200) steps, float64: the numpy and XLA programs evaluate the
 # same formulas in another order and with other libm routines (arctan2, exp, sqrt: a few
@@ -38,7 +45,7 @@ from hphjax_bench.timing import _round_steps, batch_designs
 PEER_TOL = 1e-10
 
 
-def check_c_peer(sim, steps: int = 200, batch: int = 2) -> dict:
+def check_c_peer(sim: Simulator, steps: int = 200, batch: int = 2) -> dict:
     """The C peer (naive loop, numpy loads) against the MJX rollout, step by step.
 
     Returns: max_abs_qpos_diff (over ``steps`` steps and ``batch`` designs), tol
@@ -64,8 +71,9 @@ def check_c_peer(sim, steps: int = 200, batch: int = 2) -> dict:
             "ok": bool(err < PEER_TOL and err_ls < PEER_TOL), "moved": moved}
 
 
-def _numba_peers(sim, loads, q0, v0, pid0, steps: int, repeat: int, final: np.ndarray,
-                 lock: dict) -> tuple[dict, dict[str, dict]]:
+def _numba_peers(sim: Simulator, loads: NumpyLoads, q0: np.ndarray, v0: np.ndarray,
+                 pid0: tuple[np.ndarray, np.ndarray], steps: int, repeat: int,
+                 final: np.ndarray, lock: dict) -> tuple[dict, dict[str, dict]]:
     """The numba lockstep variants (layouts x thread counts): ``(info, runs by row name)``;
     ``info`` says why they were skipped where numba is missing or the loads don't fit."""
     info: dict
@@ -103,7 +111,8 @@ def _numba_peers(sim, loads, q0, v0, pid0, steps: int, repeat: int, final: np.nd
     return info, numba_runs
 
 
-def peers(sim, batch: int = 64, steps: int = 2000, repeat: int = 2, devices=None,
+def peers(sim: Simulator, batch: int = 64, steps: int = 2000, repeat: int = 2,
+          devices: Sequence[jax.Device] | None = None,
           naive_steps: int | None = None, check_steps: int = 200, bare_mjx: bool = True,
           progress: Callable[[str], None] | None = None) -> dict:
     """MJX vs the plain-C peers at one batch, side by side in one run (suite ``peers``).
@@ -151,7 +160,7 @@ def peers(sim, batch: int = 64, steps: int = 2000, repeat: int = 2, devices=None
     bare = bare_rollout(sim, q0, v0, steps)
     mjx_bare = mjx_bare_row(sim, B, steps, repeat, devices) if bare_mjx else None
 
-    def row(name, vehicles, n, wall, **kw):
+    def row(name: str, vehicles: int, n: int, wall: float, **kw: object) -> dict:
         return {"peer": name, "vehicles": vehicles, "steps": n, "wall_s": wall,
                 "steps_per_s": vehicles * n / wall,
                 "vehicle_s_per_s": vehicles * n * dt / wall, **kw}

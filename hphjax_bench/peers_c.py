@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from typing import TYPE_CHECKING
 
 import jax
 import mujoco
@@ -27,17 +28,21 @@ import numpy as np
 
 from hphjax_bench.peers_numpy import NumpyLoads, gather
 
+if TYPE_CHECKING:
+    from hphjax.model.design import Design
+    from hphjax.model.rollout import Simulator
+
 try:
     from mujoco import rollout as mj_rollout
 except ImportError:  # pragma: no cover - old mujoco
     mj_rollout = None
 
 
-def initial_states(sim, designs) -> tuple[np.ndarray, np.ndarray, tuple]:
+def initial_states(sim: Simulator, designs: Design) -> tuple[np.ndarray, np.ndarray, tuple]:
     """(qpos (B, nq), qvel (B, nv), PID state ((B, nr), (B, nr))) of a batch of designs
     (a `Design` with a leading axis B on every leaf), exactly as the MJX rollout starts."""
 
-    def one(d):
+    def one(d: Design) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
         mx, _ = sim.model(d)
         st = sim.init_state(mx, d)
         return st.data.qpos, st.data.qvel, st.pid.integral, st.pid.prev_error
@@ -47,7 +52,7 @@ def initial_states(sim, designs) -> tuple[np.ndarray, np.ndarray, tuple]:
             (np.asarray(integ, float), np.asarray(prev, float)))
 
 
-def _data(m, qpos, qvel):
+def _data(m: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray) -> mujoco.MjData:
     d = mujoco.MjData(m)
     d.qpos[:] = qpos
     d.qvel[:] = qvel
@@ -57,8 +62,9 @@ def _data(m, qpos, qvel):
 # --------------------------------------------------------------------------- peers
 
 
-def naive_rollout(sim, loads: NumpyLoads, qpos0: np.ndarray, qvel0: np.ndarray, pid0,
-                  n_steps: int, record: bool = False) -> dict:
+def naive_rollout(sim: Simulator, loads: NumpyLoads, qpos0: np.ndarray, qvel0: np.ndarray,
+                  pid0: tuple[np.ndarray, np.ndarray], n_steps: int, record: bool = False
+                  ) -> dict:
     """One vehicle, Python loop: mj_step1 -> numpy loads -> xfrc_applied/ctrl -> mj_step2.
 
     Args: qpos0 (nq,), qvel0 (nv,), pid0 ((nr,), (nr,)). record: keep qpos per step.
@@ -86,8 +92,8 @@ def naive_rollout(sim, loads: NumpyLoads, qpos0: np.ndarray, qvel0: np.ndarray, 
     return out
 
 
-def lockstep_rollout(sim, loads: NumpyLoads, qpos0: np.ndarray, qvel0: np.ndarray, pid0,
-                     n_steps: int) -> dict:
+def lockstep_rollout(sim: Simulator, loads: NumpyLoads, qpos0: np.ndarray, qvel0: np.ndarray,
+                     pid0: tuple[np.ndarray, np.ndarray], n_steps: int) -> dict:
     """B MjData in lockstep, ONE vectorised numpy loads call per step for the whole batch.
 
     Args: qpos0 (B, nq), qvel0 (B, nv), pid0 ((B, nr), (B, nr)).
@@ -111,7 +117,7 @@ def lockstep_rollout(sim, loads: NumpyLoads, qpos0: np.ndarray, qvel0: np.ndarra
             "qpos": np.stack([d.qpos for d in datas]), "qvel": np.stack([d.qvel for d in datas])}
 
 
-def bare_rollout(sim, qpos0: np.ndarray, qvel0: np.ndarray, n_steps: int,
+def bare_rollout(sim: Simulator, qpos0: np.ndarray, qvel0: np.ndarray, n_steps: int,
                  nthread: int | None = None) -> dict | None:
     """``mujoco.rollout`` of B vehicles with zero controls and loads (no aero, open loop):
     the ceiling of plain-C stepping of the model, multi-threaded. None when unavailable.
@@ -141,8 +147,8 @@ def bare_rollout(sim, qpos0: np.ndarray, qvel0: np.ndarray, n_steps: int,
     return {"wall_s": best, "steps": n_steps, "batch": B, "nthread": nthread}
 
 
-def lockstep_profile(sim, loads: NumpyLoads, qpos0: np.ndarray, qvel0: np.ndarray, pid0,
-                     n_steps: int) -> dict:
+def lockstep_profile(sim: Simulator, loads: NumpyLoads, qpos0: np.ndarray, qvel0: np.ndarray,
+                     pid0: tuple[np.ndarray, np.ndarray], n_steps: int) -> dict:
     """Where the lockstep peer's time goes: seconds in ``mj_step1``, gathering the
     kinematics, the numpy loads call, writing the loads + ``mj_step2`` (same loop as
     `lockstep_rollout`, timed by part; the timers add ~1 us per part and step)."""

@@ -20,14 +20,17 @@ import dataclasses
 import glob
 import os
 import time
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
 
 from hphjax_bench.peers_c import _data
 from hphjax_bench.peers_numpy import NumpyLoads
+
+if TYPE_CHECKING:
+    from hphjax.model.rollout import Simulator
 
 _INFLOW_CODES = {"local": 0, "tiploss": 1, "momentum": 2}
 _KG_CODES = {"none": 0, "atlas": 1, "cheeseman_bennett": 2, "hayden": 3, "table": 4}
@@ -50,7 +53,8 @@ def _inflow_kernels(njit: Callable) -> tuple[Callable, ...]:
     """The numba inflow helpers: ``(kg_of, lam_closed, prandtl, root_momentum)``."""
 
     @njit
-    def kg_of(zr, code, min_ratio, cb_floor, tz, tk):
+    def kg_of(zr: float, code: int | np.integer, min_ratio: float, cb_floor: float, tz: np.ndarray,
+              tk: np.ndarray) -> float:
         z = max(zr, min_ratio)
         if code == 1:
             return 1.0 / (1.0 + (0.25 / z) ** 2)
@@ -63,18 +67,18 @@ def _inflow_kernels(njit: Callable) -> tuple[Callable, ...]:
         return 1.0
 
     @njit
-    def lam_closed(sigma, cla, theta, r, F):
+    def lam_closed(sigma: float, cla: float, theta: float, r: float, F: float) -> float:
         a = sigma * cla
         arg = max(1.0 + 32.0 * F * theta * r / a, 0.0)
         return a / (16.0 * F) * (np.sqrt(arg) - 1.0)
 
     @njit
-    def prandtl(nb, r, lam):
+    def prandtl(nb: float, r: float, lam: float) -> float:
         f = 0.5 * nb * (1.0 - r) / max(abs(lam), 1e-6)
         return (2.0 / np.pi) * np.arccos(min(max(np.exp(-f), 0.0), 1.0 - 1e-12))
 
     @njit
-    def root_momentum(B, C):
+    def root_momentum(B: float, C: float) -> float:
         tiny = 1e-20
         if B > 0.0:
             Sp = np.sqrt(max(B * B + C, 0.0) + tiny)
@@ -88,7 +92,9 @@ def _section_kernels(njit: Callable) -> tuple[Callable, ...]:
     """The numba section loads and smooth-ground helpers: ``(section, softplus, sigmoid)``."""
 
     @njit
-    def section(theta, UT, UR, UP, chord, dr, cla, cd0, k, cl_max, cd90, alpha0, rho):
+    def section(theta: float, UT: float, UR: float, UP: float, chord: float, dr: float,
+                cla: float, cd0: float, k: float, cl_max: float, cd90: float, alpha0: float,
+                rho: float) -> tuple[float, float]:
         U2 = UT * UT + UR * UR + UP * UP
         phi = np.arctan2(UP, UT)
         alpha = theta - phi
@@ -109,7 +115,7 @@ def _section_kernels(njit: Callable) -> tuple[Callable, ...]:
         return -D * c - L * s, -D * s + L * c
 
     @njit
-    def softplus(x):  # numpy's logaddexp(0, x)
+    def softplus(x: float) -> float:  # numpy's logaddexp(0, x)
         if x == 0.0:
             return np.log(2.0)
         if x > 0.0:
@@ -117,7 +123,7 @@ def _section_kernels(njit: Callable) -> tuple[Callable, ...]:
         return np.log1p(np.exp(x))
 
     @njit
-    def sigmoid(x):
+    def sigmoid(x: float) -> float:
         return 0.5 * (1.0 + np.tanh(0.5 * x))
 
     return section, softplus, sigmoid
@@ -128,7 +134,10 @@ def _element_kernel(njit: Callable, kg_of: Callable, lam_closed: Callable, prand
     """The numba BEMT of one blade element (``element``)."""
 
     @njit
-    def element(sxp, sxm, cvel, scom, xipos, e, iprm, fprm, P, el, tz, tk, out):
+    def element(sxp: np.ndarray, sxm: np.ndarray, cvel: np.ndarray, scom: np.ndarray,
+                xipos: np.ndarray, e: int | np.integer, iprm: np.ndarray, fprm: np.ndarray,
+                P: np.ndarray, el: np.ndarray, tz: np.ndarray, tk: np.ndarray,
+                out: np.ndarray) -> None:
         """out (6,) <- force and torque of element e of one vehicle (its MjData arrays)."""
         inflow, kgc, gem, iters, mtl = iprm[0], iprm[1], iprm[2], iprm[3], iprm[4]
         rho, gz, kg_min, cbf = fprm[0], fprm[1], fprm[2], fprm[3]
@@ -187,8 +196,11 @@ def _vehicle_kernel(njit: Callable, softplus: Callable, sigmoid: Callable) -> Ca
     """The numba per-vehicle sums onto bodies, ground and PID (``vehicle``)."""
 
     @njit
-    def vehicle(fe, cvel, scom, xipos, xpos, xmat, qvel, iprm, fprm, el, gli, glf, gpar,
-                pidi, pidf, pid_i, pid_p, ox, oc):
+    def vehicle(fe: np.ndarray, cvel: np.ndarray, scom: np.ndarray, xipos: np.ndarray,
+                xpos: np.ndarray, xmat: np.ndarray, qvel: np.ndarray, iprm: np.ndarray,
+                fprm: np.ndarray, el: np.ndarray, gli: np.ndarray, glf: np.ndarray,
+                gpar: np.ndarray, pidi: np.ndarray, pidf: np.ndarray, pid_i: np.ndarray,
+                pid_p: np.ndarray, ox: np.ndarray, oc: np.ndarray) -> None:
         """One vehicle's ox (nbody, 6) <- the element loads fe (ne, 6) summed onto their
         bodies + the smooth ground (`NumpyLoads.ground`); oc (nu,) <- the PID drive
         (`NumpyLoads.pid`), its state pid_i, pid_p (nr,) updated."""
@@ -261,8 +273,14 @@ def _parallel_kernels(numba: Any, pjit: Callable, step1_c: Any, step2_c: Any,
     """The numba ``prange`` kernels: ``(loads, rollout_vehicles, rollout_elements)``."""
 
     @pjit
-    def loads(sxp, sxm, cvel, scom, xipos, xpos, xmat, qvel, iprm, fprm, P, el, gli, glf,
-              gpar, pidi, pidf, tz, tk, pid_i, pid_p, fe, out_x, out_c):
+    def loads(sxp: Sequence[np.ndarray], sxm: Sequence[np.ndarray], cvel: Sequence[np.ndarray],
+              scom: Sequence[np.ndarray], xipos: Sequence[np.ndarray],
+              xpos: Sequence[np.ndarray], xmat: Sequence[np.ndarray],
+              qvel: Sequence[np.ndarray], iprm: np.ndarray, fprm: np.ndarray, P: np.ndarray,
+              el: np.ndarray, gli: np.ndarray, glf: np.ndarray, gpar: np.ndarray,
+              pidi: np.ndarray, pidf: np.ndarray, tz: np.ndarray, tk: np.ndarray,
+              pid_i: np.ndarray, pid_p: np.ndarray, fe: np.ndarray, out_x: np.ndarray,
+              out_c: np.ndarray) -> None:
         """out_x (B, nbody, 6), out_c (B, nu) <- the loads of B vehicles (typed lists of
         their MjData arrays); pid_i, pid_p (B, nr) updated; fe (B, ne, 6) scratch.
 
@@ -289,9 +307,16 @@ def _parallel_kernels(numba: Any, pjit: Callable, step1_c: Any, step2_c: Any,
                     el, gli, glf, gpar, pidi, pidf, pid_i[b], pid_p[b], out_x[b], out_c[b])
 
     @pjit
-    def rollout_vehicles(mptr, dptr, sxp, sxm, cvel, scom, xipos, xpos, xmat, qvel, xfrc,
-                         ctrl, iprm, fprm, P, el, gli, glf, gpar, pidi, pidf, tz, tk, pid_i,
-                         pid_p, fe, n_steps):
+    def rollout_vehicles(mptr: np.uint64, dptr: np.ndarray, sxp: Sequence[np.ndarray],
+                         sxm: Sequence[np.ndarray], cvel: Sequence[np.ndarray],
+                         scom: Sequence[np.ndarray], xipos: Sequence[np.ndarray],
+                         xpos: Sequence[np.ndarray], xmat: Sequence[np.ndarray],
+                         qvel: Sequence[np.ndarray], xfrc: Sequence[np.ndarray],
+                         ctrl: Sequence[np.ndarray], iprm: np.ndarray, fprm: np.ndarray,
+                         P: np.ndarray, el: np.ndarray, gli: np.ndarray, glf: np.ndarray,
+                         gpar: np.ndarray, pidi: np.ndarray, pidf: np.ndarray, tz: np.ndarray,
+                         tk: np.ndarray, pid_i: np.ndarray, pid_p: np.ndarray, fe: np.ndarray,
+                         n_steps: int) -> None:
         """``n_steps`` lockstep steps of the B ``MjData`` at addresses ``dptr``, one
         ``prange`` over the vehicles per step: mj_step1, the vehicle's elements, its sums,
         ground and PID written into xfrc_applied / ctrl, mj_step2."""
@@ -308,9 +333,16 @@ def _parallel_kernels(numba: Any, pjit: Callable, step1_c: Any, step2_c: Any,
                 step2_c(mptr, dptr[b])
 
     @pjit
-    def rollout_elements(mptr, dptr, sxp, sxm, cvel, scom, xipos, xpos, xmat, qvel, xfrc,
-                         ctrl, iprm, fprm, P, el, gli, glf, gpar, pidi, pidf, tz, tk, pid_i,
-                         pid_p, fe, n_steps):
+    def rollout_elements(mptr: np.uint64, dptr: np.ndarray, sxp: Sequence[np.ndarray],
+                         sxm: Sequence[np.ndarray], cvel: Sequence[np.ndarray],
+                         scom: Sequence[np.ndarray], xipos: Sequence[np.ndarray],
+                         xpos: Sequence[np.ndarray], xmat: Sequence[np.ndarray],
+                         qvel: Sequence[np.ndarray], xfrc: Sequence[np.ndarray],
+                         ctrl: Sequence[np.ndarray], iprm: np.ndarray, fprm: np.ndarray,
+                         P: np.ndarray, el: np.ndarray, gli: np.ndarray, glf: np.ndarray,
+                         gpar: np.ndarray, pidi: np.ndarray, pidf: np.ndarray, tz: np.ndarray,
+                         tk: np.ndarray, pid_i: np.ndarray, pid_p: np.ndarray, fe: np.ndarray,
+                         n_steps: int) -> None:
         """As `rollout_vehicles` with three ``prange`` per step: mj_step1 over the vehicles,
         the BEMT over every (vehicle, element) pair, sums + ground + PID + mj_step2 over
         the vehicles."""
@@ -436,7 +468,7 @@ _VIEW_FIELDS = ("site_xpos", "site_xmat", "cvel", "subtree_com", "xipos", "xpos"
                 "qvel", "xfrc_applied", "ctrl")
 
 
-def _views(datas) -> tuple:
+def _views(datas: Sequence[mujoco.MjData]) -> tuple:
     """numba typed lists of each ``MjData``'s arrays (views: no copy; the kernels read the
     kinematics from, and write ``xfrc_applied`` / ``ctrl`` into, MuJoCo's own memory)."""
     from numba.typed import List  # noqa: PLC0415 - optional (module docstring)
@@ -455,7 +487,8 @@ def _args(nl: NumbaLoads) -> tuple:
             nl.tk)
 
 
-def numba_loads_call(nl: NumbaLoads, datas, pid) -> tuple[np.ndarray, np.ndarray, tuple]:
+def numba_loads_call(nl: NumbaLoads, datas: Sequence[mujoco.MjData],
+                     pid: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray, tuple]:
     """The loads of B ``MjData`` (each after ``mj_step1``) by the numba kernel.
 
     Args: datas: list of B `mujoco.MjData`; pid ((B, nr), (B, nr)).
@@ -474,7 +507,8 @@ def numba_loads_call(nl: NumbaLoads, datas, pid) -> tuple[np.ndarray, np.ndarray
 NUMBA_LAYOUTS = ("vehicles", "elements")
 
 
-def numba_lockstep_rollout(sim, loads: NumpyLoads, qpos0: np.ndarray, qvel0: np.ndarray, pid0,
+def numba_lockstep_rollout(sim: Simulator, loads: NumpyLoads, qpos0: np.ndarray,
+                           qvel0: np.ndarray, pid0: tuple[np.ndarray, np.ndarray],
                            n_steps: int, nl: NumbaLoads | None = None, layout: str = "vehicles",
                            threads: int | None = None) -> dict:
     """B MjData in lockstep, the whole loop compiled with numba, ``mj_step1`` / ``mj_step2``
@@ -499,7 +533,7 @@ def numba_lockstep_rollout(sim, loads: NumpyLoads, qpos0: np.ndarray, qvel0: np.
     m = sim.built.mj_model
     B = qpos0.shape[0]
 
-    def setup():
+    def setup() -> tuple[list[mujoco.MjData], np.ndarray, tuple, tuple[np.ndarray, ...]]:
         datas = [_data(m, q, v) for q, v in zip(qpos0, qvel0)]
         ptr = np.array([d._address for d in datas], np.uint64)
         pid = tuple(np.array(x, np.float64, copy=True) for x in pid0)
@@ -509,7 +543,8 @@ def numba_lockstep_rollout(sim, loads: NumpyLoads, qpos0: np.ndarray, qvel0: np.
         raise ValueError(f"layout={layout!r} is invalid: allowed {' | '.join(NUMBA_LAYOUTS)}")
     kern = k[f"rollout_{layout}"]
 
-    def go(datas, ptr, v, pid, n):
+    def go(datas: list[mujoco.MjData], ptr: np.ndarray, v: tuple, pid: tuple[np.ndarray, ...],
+           n: int) -> None:
         kern(np.uint64(m._address), ptr, *v, *_args(nl), pid[0], pid[1],
              np.zeros((B, nl.P.shape[1], 6)), n)
 

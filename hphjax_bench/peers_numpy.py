@@ -20,11 +20,19 @@ tables, rider mode, the RK4 integrator (``mj_step2`` integrates with Euler only)
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
 from hphjax.model.aero import ground
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from hphjax.model.aero.bemt import AeroOptions, ElementProps
+    from hphjax.model.design import Design
+    from hphjax.model.rollout import Simulator
 
 # --------------------------------------------------------------------------- BEMT (numpy)
 
@@ -47,7 +55,7 @@ class NpProps:
     alpha0: np.ndarray  # rad, zero-lift angle
 
 
-def np_props(props) -> NpProps:
+def np_props(props: ElementProps) -> NpProps:
     """`hphjax.model.aero.bemt.ElementProps` (JAX, unbatched) -> `NpProps` (float64 numpy)."""
     if props.table is not None:
         raise ValueError("bench peers: airfoil tables are not ported to numpy (analytic "
@@ -59,7 +67,7 @@ def np_props(props) -> NpProps:
     return NpProps(**{f.name: arr(f.name) for f in dataclasses.fields(NpProps)})
 
 
-def ground_factor(z_over_r: np.ndarray, opts) -> np.ndarray:
+def ground_factor(z_over_r: np.ndarray, opts: AeroOptions) -> np.ndarray:
     """kG(z/R) of `hphjax.model.aero.ground.ground_factor` (its closed forms, evaluated in numpy:
     every model of the family, atlas | cheeseman_bennett (with ``ge_cb_floor``) | hayden |
     table | none); any shape."""
@@ -68,19 +76,21 @@ def ground_factor(z_over_r: np.ndarray, opts) -> np.ndarray:
                                 opts.ge_min_height_ratio, opts.ge_cb_floor, xp=np)
 
 
-def _lambda_closed_form(sigma, cla, theta, r, F):
+def _lambda_closed_form(sigma: np.ndarray, cla: np.ndarray, theta: np.ndarray, r: np.ndarray,
+                        F: np.ndarray) -> np.ndarray:
     """eq. 2.50 / 2.53 (theta: the pitch from zero lift, theta - alpha0)."""
     a = sigma * cla
     arg = np.maximum(1.0 + 32.0 * F * theta * r / a, 0.0)
     return a / (16.0 * F) * (np.sqrt(arg) - 1.0)
 
 
-def _prandtl_f(n_blades, r, lam):
+def _prandtl_f(n_blades: np.ndarray, r: np.ndarray, lam: np.ndarray) -> np.ndarray:
     f = 0.5 * n_blades * (1.0 - r) / np.maximum(np.abs(lam), 1e-6)
     return (2.0 / np.pi) * np.arccos(np.clip(np.exp(-f), 0.0, 1.0 - 1e-12))
 
 
-def section_forces(p: NpProps, theta, UT, UR, UP, opts) -> tuple[np.ndarray, np.ndarray]:
+def section_forces(p: NpProps, theta: np.ndarray, UT: np.ndarray, UR: np.ndarray,
+                   UP: np.ndarray, opts: AeroOptions) -> tuple[np.ndarray, np.ndarray]:
     """(Fx, Fz) in the element frame (..., ne), as `hphjax.model.aero.bemt.section_forces`."""
     U2 = UT * UT + UR * UR + UP * UP
     phi = np.arctan2(UP, UT)  # 0 at UT = UP = 0, as the JAX safe branch
@@ -100,7 +110,7 @@ def section_forces(p: NpProps, theta, UT, UR, UP, opts) -> tuple[np.ndarray, np.
     return -D * c - L * s, -D * s + L * c
 
 
-def _root_momentum(B, C):
+def _root_momentum(B: np.ndarray, C: np.ndarray) -> np.ndarray:
     tiny = 1e-20
     pos = B > 0.0
     Bp = np.where(pos, B, 1.0)
@@ -110,8 +120,9 @@ def _root_momentum(B, C):
     return np.where(pos, up_pos, up_neg)
 
 
-def element_forces(p: NpProps, UT, UR, Vn, omega_r, z_over_r, rotor_onehot,
-                   opts) -> tuple[np.ndarray, np.ndarray]:
+def element_forces(p: NpProps, UT: np.ndarray, UR: np.ndarray, Vn: np.ndarray,
+                   omega_r: np.ndarray, z_over_r: np.ndarray, rotor_onehot: np.ndarray,
+                   opts: AeroOptions) -> tuple[np.ndarray, np.ndarray]:
     """BEMT forces (Fx, Fz) (..., ne) N in element frames: `hphjax.model.aero.bemt.element_forces`.
 
     Args: UT, UR, Vn, omega_r, z_over_r (..., ne); rotor_onehot (ne, nr) float (the segment
@@ -137,7 +148,7 @@ def element_forces(p: NpProps, UT, UR, Vn, omega_r, z_over_r, rotor_onehot,
         om = np.maximum(omega_r, 0.0)
         ge = 1.0 / kg**2 if momentum else np.ones_like(kg)
 
-        def up_of(F):
+        def up_of(F: np.ndarray) -> np.ndarray:
             b = a * om / (16.0 * F * ge)
             return _root_momentum(b - 0.5 * Vn, 2.0 * b * theta_zl * p.r * om)
 
@@ -152,12 +163,12 @@ def element_forces(p: NpProps, UT, UR, Vn, omega_r, z_over_r, rotor_onehot,
         a_rotor = np.max(rotor_onehot * area[:, None], axis=0)  # (nr,)
         kg_in = kg if momentum else np.ones_like(kg)
 
-        def thrust(v_rotor):  # (..., nr) -> (..., nr)
+        def thrust(v_rotor: np.ndarray) -> np.ndarray:  # (..., nr) -> (..., nr)
             vi = kg_in * (v_rotor @ rotor_onehot.T)
             _, Fz = section_forces(p, theta, UT, UR, vi + Vn, opts)
             return Fz @ rotor_onehot
 
-        def v_of(T):
+        def v_of(T: np.ndarray) -> np.ndarray:
             return np.sqrt(np.maximum(T, 1e-12) / (2.0 * opts.rho * a_rotor))
 
         v = v_of(thrust(np.zeros(UT.shape[:-1] + (rotor_onehot.shape[1],))))
@@ -170,11 +181,11 @@ def element_forces(p: NpProps, UT, UR, Vn, omega_r, z_over_r, rotor_onehot,
     return section_forces(p, theta, UT, UR, vi + Vn, opts)
 
 
-def _softplus(x):
+def _softplus(x: np.ndarray) -> np.ndarray:
     return np.logaddexp(0.0, x)
 
 
-def _sigmoid(x):
+def _sigmoid(x: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 + np.tanh(0.5 * x))
 
 
@@ -261,7 +272,8 @@ class NumpyLoads:
         tau = np.cross(pt - kin["xipos"][..., self.g_body, :], f)
         return np.concatenate([self.scatter_g @ f, self.scatter_g @ tau], axis=-1)
 
-    def pid(self, qvel: np.ndarray, state) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    def pid(self, qvel: np.ndarray, state: tuple[np.ndarray, np.ndarray]
+            ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
         """Drive torque (..., nr) and new (integral, prev_error): `powerplant.pid_torque`."""
         g = self.gains
         integral0, prev = state
@@ -276,8 +288,8 @@ class NumpyLoads:
         q = np.where(self.driven, q, 0.0)
         return q, (integral, e)
 
-    def __call__(self, kin: dict,
-                 state) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    def __call__(self, kin: dict, state: tuple[np.ndarray, np.ndarray]
+                 ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
         xfrc = self.aero(kin)
         if self.gc.enabled:
             xfrc = xfrc + self.ground(kin)
@@ -290,14 +302,14 @@ class NumpyLoads:
 KIN_FIELDS = ("site_xpos", "site_xmat", "cvel", "subtree_com", "xipos", "xpos", "xmat", "qvel")
 
 
-def gather(datas) -> dict:
+def gather(datas: mujoco.MjData | Sequence[mujoco.MjData]) -> dict:
     """Kinematics of one `mujoco.MjData` (arrays as they are) or a list (stacked, (B, ...))."""
     if isinstance(datas, mujoco.MjData):
         return {k: getattr(datas, k) for k in KIN_FIELDS}
     return {k: np.stack([getattr(d, k) for d in datas]) for k in KIN_FIELDS}
 
 
-def check_supported(sim) -> None:
+def check_supported(sim: Simulator) -> None:
     """`ValueError` (one line) for what the numpy peers do not model."""
     v = sim.vehicle
     if sim.pilot is not None:
@@ -308,7 +320,7 @@ def check_supported(sim) -> None:
         raise ValueError("bench peers: aero.inflow='pitt_peters' is not ported to numpy")
 
 
-def numpy_loads(sim, design=None) -> NumpyLoads:
+def numpy_loads(sim: Simulator, design: Design | None = None) -> NumpyLoads:
     """The numpy loads of a `hphjax.model.rollout.Simulator` at a design (default the vehicle's).
 
     The element properties (static geometry, pitch) are evaluated once by the JAX

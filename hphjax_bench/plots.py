@@ -60,7 +60,8 @@ def plot_suite(res: dict, out_dir: str | Path, prefix: str = "bench") -> list[Pa
     if pr and pr.get("ops"):
         ops = pr["ops"][::-1]
 
-        def label(o):  # the hphjax functions, and MJX's stage (op scope) for the step's own
+        def label(o: dict) -> str:
+            # the hphjax functions, and MJX's stage (op scope) for the step's own
             fns = [x.split(":")[-1].split(".<locals>")[0] for x in o["sources"][:2]]
             stage = o.get("scope", "").removeprefix("closed_call/").split("/")[0]
             if stage.startswith(("fwd_", "euler", "rungekutta")):

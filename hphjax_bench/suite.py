@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 from hphjax.model import rollout
 from hphjax_bench import SUITES
@@ -15,16 +16,25 @@ from hphjax_bench.peers import peers
 from hphjax_bench.throughput import rollout_throughput, scaling
 from hphjax_bench.timing import device_info
 
+if TYPE_CHECKING:
+    import jax
 
-def run_suite(vehicle, suites: Sequence[str] = ("rollout",), *, batches=(1, 64, 256),
-              steps: int = 2000, repeat: int = 2, devices=None, peer_batch: int = 64,
+    from hphjax.sweep import Analysis
+    from hphjax.vehicle.schema import Vehicle
+
+
+def run_suite(vehicle: Vehicle, suites: Sequence[str] = ("rollout",), *,
+              batches: Sequence[int] = (1, 64, 256), steps: int = 2000, repeat: int = 2,
+              devices: Sequence[jax.Device] | None = None, peer_batch: int = 64,
               naive_steps: int | None = None, check_steps: int = 200,
-              map_grid: Sequence[str] = ("dihedral_deg=-5:5:4",), map_analysis=None,
-              map_batch: int | None = None, map_id_forms=None, grad_cells: int = 2,
+              map_grid: Sequence[str] = ("dihedral_deg=-5:5:4",),
+              map_analysis: Analysis | None = None, map_batch: int | None = None,
+              map_id_forms: Sequence[str] | None = None, grad_cells: int = 2,
               grad_params: str = "dihedral_deg", grad_newton: int = 8,
               grad_steps: int | None = None, elements: Sequence[int] = (),
               step_list: Sequence[int] = (), device_counts: Sequence[int] = (),
-              scale_batch: int = 64, map_vehicle=None, map_end_to_end: bool = True,
+              scale_batch: int = 64, map_vehicle: Vehicle | None = None,
+              map_end_to_end: bool = True,
               profile_batch: int = 32, progress: Callable[[str], None] | None = None) -> dict:
     """Run the named suites on one vehicle; one dict of every number (JSON-able).
 

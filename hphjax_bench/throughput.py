@@ -6,6 +6,7 @@ count (`scaling`, suite ``scaling``)."""
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import jax
 import numpy as np
@@ -17,8 +18,12 @@ from hphjax.vehicle import config
 from hphjax.vehicle.schema import Vehicle
 from hphjax_bench.timing import _round_steps, _timed, batch_designs
 
+if TYPE_CHECKING:
+    from hphjax.model.design import Design
 
-def mjx_rollout_row(sim, batch: int, steps: int, repeat: int = 2, devices=None) -> dict:
+
+def mjx_rollout_row(sim: rollout.Simulator, batch: int, steps: int, repeat: int = 2,
+                    devices: Sequence[jax.Device] | None = None) -> dict:
     """Forward MJX rollout of ``batch`` vehicles for ``steps`` steps (vmap, sharded over
     ``devices``): one table row (batch rounded up to a multiple of the device count).
 
@@ -31,7 +36,7 @@ def mjx_rollout_row(sim, batch: int, steps: int, repeat: int = 2, devices=None) 
     steps = _round_steps(sim, steps)
     designs = batch_designs(sim, gb)
 
-    def f(d):
+    def f(d: Design) -> jax.Array:
         tr = jax.vmap(lambda x: sim.rollout(x, n_steps=steps))(d)
         return tr.pos[:, -1]
 
@@ -43,7 +48,8 @@ def mjx_rollout_row(sim, batch: int, steps: int, repeat: int = 2, devices=None) 
             "per_device_batch": gb // nd, "final_pos": np.asarray(out)}
 
 
-def mjx_bare_row(sim, batch: int, steps: int, repeat: int = 2, devices=None) -> dict:
+def mjx_bare_row(sim: rollout.Simulator, batch: int, steps: int, repeat: int = 2,
+                 devices: Sequence[jax.Device] | None = None) -> dict:
     """Diagnostic: the MJX step of the same model with no applied loads (no BEMT, ground or
     PID; MJX's own Euler), as `mjx_rollout_row`: what the multibody step alone costs."""
     devs = list(jax.local_devices()[:1] if devices is None else devices)
@@ -51,11 +57,11 @@ def mjx_bare_row(sim, batch: int, steps: int, repeat: int = 2, devices=None) -> 
     gb = -(-int(batch) // nd) * nd
     designs = batch_designs(sim, gb)
 
-    def one(d):
+    def one(d: Design) -> jax.Array:
         mx, _ = sim.model(d)
         data = sim.init_state(mx, d).data
 
-        def body(x, _):
+        def body(x: mjx.Data, _: None) -> tuple[mjx.Data, None]:
             x = mjx.fwd_velocity(mx, mjx.fwd_position(mx, x))
             x = mjx.fwd_acceleration(mx, mjx.fwd_actuation(mx, x))
             return mjx.euler(mx, x.replace(qacc=x.qacc_smooth)), None
@@ -69,8 +75,9 @@ def mjx_bare_row(sim, batch: int, steps: int, repeat: int = 2, devices=None) -> 
             "steps_per_s": gb * steps / r, "vehicle_s_per_s": gb * steps * sim.dt / r}
 
 
-def rollout_throughput(sim, batches: Sequence[int], steps: int = 2000, repeat: int = 2,
-                       devices=None, progress: Callable[[str], None] | None = None) -> dict:
+def rollout_throughput(sim: rollout.Simulator, batches: Sequence[int], steps: int = 2000,
+                       repeat: int = 2, devices: Sequence[jax.Device] | None = None,
+                       progress: Callable[[str], None] | None = None) -> dict:
     """Rollout throughput vs batch (suite ``rollout``). Returns {"table": [rows], "dt", "dtype",
     "best"}: rows as `mjx_rollout_row` (without positions); ``best`` the row of most
     steps/s."""
@@ -88,10 +95,10 @@ def rollout_throughput(sim, batches: Sequence[int], steps: int = 2000, repeat: i
             "best": best}
 
 
-def scaling(vehicle, batches: Sequence[int] = (1, 4, 16, 64), steps: int = 1000,
+def scaling(vehicle: Vehicle, batches: Sequence[int] = (1, 4, 16, 64), steps: int = 1000,
             elements: Sequence[int] = (), step_list: Sequence[int] = (),
             device_counts: Sequence[int] = (), batch: int = 64, repeat: int = 2,
-            devices=None, rollout_rows: Sequence[dict] | None = None,
+            devices: Sequence[jax.Device] | None = None, rollout_rows: Sequence[dict] | None = None,
             progress: Callable[[str], None] | None = None) -> dict:
     """Cost curves of the forward rollout (suite ``scaling``): run time vs batch (or the rows
     of suite ``rollout``), vs elements per blade (``rotors.all.n_elements=N``, the simulator
@@ -102,7 +109,7 @@ def scaling(vehicle, batches: Sequence[int] = (1, 4, 16, 64), steps: int = 1000,
     devs = list(jax.local_devices()[:1] if devices is None else devices)
     sim = rollout.make_simulator(vehicle)
 
-    def curve(xname, xs, rowf):
+    def curve(xname: str, xs: list[int], rowf: Callable[[int], dict]) -> dict:
         rows = []
         for x in xs:
             r = rowf(x)
@@ -132,7 +139,7 @@ def scaling(vehicle, batches: Sequence[int] = (1, 4, 16, 64), steps: int = 1000,
         out["batch_curve"] = curve("batch", list(batches),
                                    lambda b: mjx_rollout_row(sim, b, steps, repeat, devs))
     if elements:
-        def by_el(ne):
+        def by_el(ne: int) -> dict:
             return mjx_rollout_row(rollout.make_simulator(with_elements(vehicle, ne)), batch,
                                    steps, repeat, devs)
         out["elements_curve"] = curve("n_elements", list(elements), by_el)
@@ -149,7 +156,7 @@ def scaling(vehicle, batches: Sequence[int] = (1, 4, 16, 64), steps: int = 1000,
     return out
 
 
-def with_elements(vehicle, n: int) -> Vehicle:
+def with_elements(vehicle: Vehicle, n: int) -> Vehicle:
     """The vehicle with ``--set rotors.all.n_elements=n`` applied (validated, rebuilt)."""
     d = config.apply_overrides(config.to_dict(vehicle), [f"rotors.all.n_elements={int(n)}"])
     return config.vehicle_from_dict(d)

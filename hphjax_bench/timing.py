@@ -7,15 +7,19 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
 
 from hphjax.model.design import Design
 
+if TYPE_CHECKING:
+    from hphjax.model.rollout import Simulator
 
-def device_info(devices=None) -> dict:
+
+def device_info(devices: Sequence[jax.Device] | None = None) -> dict:
     """Platform, ``device_kind`` and count of the devices a benchmark runs on."""
     devs = list(jax.local_devices() if devices is None else devices)
     d = devs[0]
@@ -24,7 +28,7 @@ def device_info(devices=None) -> dict:
             "jax": jax.__version__, "x64": bool(jax.config.jax_enable_x64)}
 
 
-def _best_of(c: Callable, *args, repeat: int = 2) -> tuple[float, object]:
+def _best_of(c: Callable, *args: Any, repeat: int = 2) -> tuple[float, object]:
     """(best wall s, output) of ``repeat`` calls of a compiled ``c(*args)``, each to
     ``block_until_ready`` (no warm-up: the caller's)."""
     best, out = math.inf, None
@@ -35,7 +39,7 @@ def _best_of(c: Callable, *args, repeat: int = 2) -> tuple[float, object]:
     return best, out
 
 
-def _timed(fn: Callable, *args, repeat: int = 2) -> tuple[float, float, object]:
+def _timed(fn: Callable, *args: Any, repeat: int = 2) -> tuple[float, float, object]:
     """(compile_s, best run_s, output) of ``jit(fn)(*args)``; one warm-up call."""
     t0 = time.perf_counter()
     c = jax.jit(fn).lower(*args).compile()
@@ -45,7 +49,7 @@ def _timed(fn: Callable, *args, repeat: int = 2) -> tuple[float, float, object]:
     return t1 - t0, best, out
 
 
-def batch_designs(sim, batch: int, spread_rad: float = 0.05) -> Design:
+def batch_designs(sim: Simulator, batch: int, spread_rad: float = 0.05) -> Design:
     """A `Design` batch (B on every leaf): the vehicle's design with initial roll spread
     over +-``spread_rad`` (every lane its own trajectory; the cost does not depend on it)."""
     base = sim.default_design()
@@ -53,6 +57,6 @@ def batch_designs(sim, batch: int, spread_rad: float = 0.05) -> Design:
     return jax.vmap(lambda a: base.replace(attitude=base.attitude.at[0].set(a)))(rolls)
 
 
-def _round_steps(sim, steps: int) -> int:
+def _round_steps(sim: Simulator, steps: int) -> int:
     every = sim.sample_every
     return max(every, steps // every * every)
