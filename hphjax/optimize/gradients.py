@@ -362,12 +362,12 @@ def sensitivity_markdown(rep: dict, digits: int = 3) -> str:
 # --------------------------------------------------------------------------- helpers
 
 
-def central_fd(fun: Callable, theta: ArrayLike, steps: Sequence[float] | float
-               ) -> list[np.ndarray]:
-    """Central differences of fun(theta) -> pytree of arrays, one list entry per step.
+def central_fd(fun: Callable[[jax.Array], _T], theta: ArrayLike,
+               steps: Sequence[float] | float) -> _T:
+    """Central differences of fun(theta) -> pytree of arrays: the Jacobian as the same
+    pytree (numpy leaves) with a trailing P axis.
 
-    ``steps`` is a scalar or (P,) per-parameter steps (user units); returns the Jacobians
-    as pytrees with a trailing P axis (numpy).
+    ``steps`` is a scalar or (P,) per-parameter steps (user units).
     """
     theta = np.asarray(theta, dtype=float)
     h = np.broadcast_to(np.asarray(steps, dtype=float), theta.shape)
