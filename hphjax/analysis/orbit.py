@@ -42,6 +42,7 @@ is not among the project's dependencies.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
@@ -185,6 +186,25 @@ def period_steps(sim: Simulator, design: Design | None = None, override: int | N
 def period_map(sim: Simulator, design: Design,
                steps: int) -> Callable[[jax.Array], tuple[jax.Array, jax.Array]]:
     """x -> (Phi^N(x) packed, period means [total thrust N, shaft power W, carrier z m])."""
+    phi = _period_map_jit(sim, steps)
+    return lambda x: phi(x, design)
+
+
+@functools.lru_cache(maxsize=32)
+def _period_map_jit(sim: Simulator, steps: int
+                    ) -> Callable[[jax.Array, Design], tuple[jax.Array, jax.Array]]:
+    """One jitted (x, design) -> `period_map` per simulator and period: every solver stage
+    and every derivative of it (jvp, vmap) traces the period's steps once."""
+
+    @jax.jit
+    def phi(x: jax.Array, design: Design) -> tuple[jax.Array, jax.Array]:
+        return _period_map(sim, design, steps)(x)
+
+    return phi
+
+
+def _period_map(sim: Simulator, design: Design,
+                steps: int) -> Callable[[jax.Array], tuple[jax.Array, jax.Array]]:
     mx, props = sim.model(design)
     template = sim.init_state(mx, design)
     idx = sim.index

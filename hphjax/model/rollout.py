@@ -18,6 +18,8 @@ pieces (index, options, shapes) and the compiled functions.
 from __future__ import annotations
 
 import dataclasses
+import functools
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -190,6 +192,14 @@ class Simulator:
         its centre of mass (MuJoCo ``xfrc_applied``), e.g. a designed excitation
         (`hphjax.analysis.excitation`); None: none.
         """
+        return self._step_jit(mx, props, design, st, wrench)
+
+    @functools.cached_property
+    def _step_jit(self) -> Callable[..., SimState]:
+        return jax.jit(self._step)
+
+    def _step(self, mx: mjx.Model, props: ElementProps, design: Design,
+              st: SimState, wrench: jax.Array | None = None) -> SimState:
         if self.pilot is not None:  # the human powerplant (hphjax.model.powerplant.rider_step)
             if wrench is not None:
                 raise NotImplementedError("an external wrench with powerplant.mode = rider")
