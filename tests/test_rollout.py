@@ -177,13 +177,21 @@ DESIGN_VALUE_SETS = ["rotors.all.dihedral_deg=-2", "carrier.com_z=-0.3",
 def test_design_values_in_the_description_do_not_change_the_program():
     """Vehicles that differ only in design values lower to the same program text (the
     values reach it as the traced `Design`), so they share one compilation; a structural
-    value (a PID gain) gives another program."""
-    def text(sets):
-        sim = rollout.make_simulator(config.load_vehicle("gamera", overrides=[*TINY, *sets]))
+    value (a PID gain) gives another program. The MJX model the programs close over is
+    equal leaf for leaf, so that no program (a Newton loop closes over all of it) sees
+    the compiled hub poses or masses, e.g. MuJoCo's inertias at qpos0."""
+    def make(sets):
+        return rollout.make_simulator(config.load_vehicle("gamera", overrides=[*TINY, *sets]))
+
+    def text(sim):
         f = jax.jit(lambda d: sim.rollout(d, n_steps=4, sample_every=2))
         return f.lower(sim.default_design()).as_text()
 
-    ref = text([])
+    base = make([])
+    ref, leaves = text(base), jax.tree.leaves(base.built.mjx_model)
     for s in DESIGN_VALUE_SETS:
-        assert text([s]) == ref, s
-    assert text(["powerplant.kp=2"]) != ref
+        sim = make([s])
+        assert text(sim) == ref, s
+        for a, b in zip(jax.tree.leaves(sim.built.mjx_model), leaves, strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=s)
+    assert text(make(["powerplant.kp=2"])) != ref

@@ -5,10 +5,11 @@ into the `mjx.Model` fields and the per-element aero inputs inside jit, so one c
 rollout serves a whole grid. Structure (rotor count, elements per blade, ...) stays in the
 static `hphjax.model.model.Index`; changing it rebuilds the model.
 
-Note on derived model constants: MJX has no ``mj_setConst``; fields MuJoCo derives at compile
-time from masses (``body_invweight0``, ``dof_invweight0``) keep their compiled values. They
-are only used by constraints and contacts, which the flight model does not use; the smooth
-ground force of this package is computed in JAX and does not read them either.
+Note on derived model constants: MJX has no ``mj_setConst``; the fields MuJoCo derives at
+compile time from masses and poses (``body_invweight0``, ``dof_invweight0``, ``dof_M0``,
+``stat``) are only used by constraints and contacts, which the flight model does not use (the
+smooth ground force of this package is computed in JAX and does not read them either), and
+`put_model` sets them to fixed values.
 ``body_subtreemass`` is used by MJX's ``subtree_vel`` only; `apply` updates it anyway.
 """
 
@@ -212,7 +213,29 @@ def put_model(m: mujoco.MjModel, index: Index, device: jax.Device | None = None)
               or np.any(mc.actuator_biastype == mujoco.mjtBias.mjBIAS_MUSCLE))
     if not muscle:
         mc.actuator_acc0[:] = 1.0
+    # what mj_setConst derives from the hub poses and masses at qpos0 and the flight model
+    # never reads: the inertias and sizes behind the constraint solver's scales (MJX reads
+    # none of dof_M0 and stat), the inverse weights of constraint rows (where there are
+    # none), the visual geoms' offsets and the lights (drawing uses the C model)
+    mc.dof_M0[:] = 1.0
+    mc.stat.meaninertia = mc.stat.meanmass = mc.stat.meansize = 1.0
+    mc.geom_pos[(mc.geom_contype == 0) & (mc.geom_conaffinity == 0)] = 0.0
+    mc.light_pos0[:] = mc.light_poscom0[:] = 0.0
+    if _constraint_free(mc):
+        mc.body_invweight0[:] = 1.0
+        mc.dof_invweight0[:] = 1.0
     return mjx.put_model(mc, device=device, impl="jax")
+
+
+def _constraint_free(m: mujoco.MjModel) -> bool:
+    """True when MuJoCo makes no constraint rows for ``m``: contacts disabled (the flight
+    model's ground force is this package's own), no equality, no joint or tendon limits, no
+    friction loss."""
+    no_contact = bool(m.opt.disableflags & (int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+                                            | int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)))
+    return (no_contact and m.neq == 0 and not np.any(m.jnt_limited)
+            and not np.any(m.dof_frictionloss > 0) and not np.any(m.tendon_limited)
+            and not np.any(m.tendon_frictionloss > 0))
 
 
 def _subtree_matrix(parent: np.ndarray) -> np.ndarray:
