@@ -37,7 +37,6 @@ interrupt.install()
 import argparse
 import contextlib
 import importlib
-import importlib.util
 import json
 import logging
 import signal
@@ -86,7 +85,6 @@ PARSERS = ("hphjax.cli.parsers.core", "hphjax.cli.parsers.stability",
            "hphjax.cli.parsers.sweep", "hphjax.cli.parsers.tune", "hphjax.cli.parsers.render",
            "hphjax.cli.parsers.mission", "hphjax.cli.parsers.trim", "hphjax.cli.parsers.bench",
            "hphjax.cli.parsers.export")
-PARSERS = tuple(m for m in PARSERS if importlib.util.find_spec(m) is not None)
 """The modules of the commands' parsers, in the order of ``hphjax --help``: each has
 ``register(subparsers)`` adding its parsers (`add_vehicle_args`, ...) with
 ``set_defaults(run="module:function")``; ``function(args) -> dict`` is printed (``--json``)
