@@ -36,7 +36,9 @@ the hub height.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import jax
@@ -221,6 +223,14 @@ def _phase_mean(sim: SimulatorLike, design: Design, omega: jax.Array,
     return jax.tree.map(lambda a: jnp.mean(a, axis=0), outs)
 
 
+@functools.lru_cache(maxsize=32)
+def _balanced_jit(sim: SimulatorLike, n_phase: int, newton: int
+                  ) -> Callable[[Design], dict[str, jax.Array]]:
+    """One jitted `_balanced` per simulator and options: the trim's shape pass and its
+    scan trace the force evaluation once."""
+    return jax.jit(lambda d: _balanced(sim, d, n_phase, newton))
+
+
 def _balanced(sim: SimulatorLike, design: Design, n_phase: int, newton: int) -> dict:
     """Loads at hover with the undriven rotors' speeds solved for zero hub torque."""
     idx = sim.index
@@ -267,9 +277,11 @@ def trim(sim: SimulatorLike, design: Design, free: str = "height", *, n_grid: in
     lo, hi = _range(sim, design, free)
     dtype = design.height.dtype
 
+    balanced = _balanced_jit(sim, n_phase, newton)
+
     def at(value: jax.Array) -> tuple[Design, dict[str, jax.Array]]:
         d = _free_value_design(sim, design, free, value)
-        return d, _balanced(sim, d, n_phase, newton)
+        return d, balanced(d)
 
     if free == "none":
         value = jnp.zeros((), dtype)
