@@ -301,6 +301,7 @@ DEPENDENT = {
     "root_cutout": ("hinge.offset", "pitch_deg"),
     "powerplant.rpm": ("rotors.pitch_deg", "rotors.rpm"),
     "sim.dt": ("sim.duration", "sim.sample_dt"), "sim.duration": ("sim.sample_dt",),
+    "sim.sample_dt": ("sim.duration",),  # the duration must hold whole samples
     "rider.cadence_max_rpm": ("rider.cadence_rpm",),
     # blade geometry: laws resolved onto the per-element chord and pitch, which
     # are then checked as if given per element (the stall check at the design inflow)
@@ -392,6 +393,11 @@ def test_any_value_of_any_numeric_field_is_validated_or_refused_by_name(preset, 
     model.compile_spec(spec)  # must compile: validation let it through
 
 
+def _field(path: str) -> tuple:
+    """The (path, type) entry of `FIELDS` for ``path``."""
+    return next(f for f in FIELDS if f[0] == path)
+
+
 EXTREME = st.sampled_from([1e-9, 1e-6, 1e-4, 1e-3, 0.01, 0.05, 0.1, 0.5, 0.999, 1, 2, 16, 200,
                            1e3, 1e4, 1e5, 1e6, 1e9, 1e12, -1e-3, -0.5, -45.0])
 MASS_SIZE = [(p, t) for p, t in FIELDS if p.split(".")[-1] in (
@@ -406,6 +412,8 @@ MASS_SIZE = [(p, t) for p, t in FIELDS if p.split(".")[-1] in (
 @given(preset=st.sampled_from(["gamera", "da_vinci_iii", "test_stand"]),
        blade=st.sampled_from(["rigid", "hinge", "elastic"]),
        sets=st.lists(st.tuples(st.sampled_from(MASS_SIZE), EXTREME), min_size=2, max_size=5))
+@example(preset="gamera", blade="rigid",  # a sample period that does not divide the duration
+         sets=[(_field("carrier.mass"), 0.001), (_field("sim.sample_dt"), 16)])
 def test_extreme_combinations_of_sizes_and_masses_compile_or_are_refused(preset, blade, sets):
     """Several masses, sizes and stiffnesses at once near their bounds, for every blade model:
     what validation accepts MuJoCo compiles (mjMINVAL, A + B >= C), or the ConfigError names
