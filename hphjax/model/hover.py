@@ -45,11 +45,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax.model import aero, ground_contact
+from hphjax.model import aero
 from hphjax.model._mjx import mjx
 from hphjax.model.aero import inflow_dynamic
 from hphjax.model.aero.ground import ground_factor
 from hphjax.model.design import Design
+from hphjax.model.loads import external_loads
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.units import rad_s_to_rpm
 
@@ -200,10 +201,10 @@ def _generalized_forces(sim: SimulatorLike, design: Design, omega: jax.Array,
                                          radius, 100.0), None
 
         nu, _ = jax.lax.scan(fp, jnp.full(idx.n_rotors, 1.0, d.qvel.dtype), None, length=30)
-        props = dataclasses.replace(props, inflow_state=nu[idx.el_rotor])
-    xfrc, out = aero.aero_loads(mx, idx, props, sim.opts, d, sim.vehicle.env.ground_z)
-    if sim.ground.enabled:
-        xg, _ = ground_contact.ground_loads(mx, sim.ground, d)
+    else:
+        nu = None
+    xfrc, xg, out = external_loads(sim, mx, props, nu, d)
+    if xg is not None:
         xfrc = xfrc + xg
     d = d.replace(xfrc_applied=xfrc, ctrl=jnp.zeros(mx.nu, d.qvel.dtype))
     d = mjx.fwd_actuation(mx, d)

@@ -29,11 +29,11 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from hphjax.model import aero, ground_contact, pilot, rider
+from hphjax.model import pilot, rider
 from hphjax.model._mjx import mjx
 from hphjax.model._mjx import smooth as mjx_smooth  # solve_m (not re-exported by mjx)
-from hphjax.model.aero import inflow_dynamic
 from hphjax.model.integrate import integrate_qpos
+from hphjax.model.loads import external_loads
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.schema import Vehicle
 
@@ -198,21 +198,11 @@ def rider_step(sim: SimulatorLike, mx: mjx.Model, props: ElementProps, design: D
     dt = sim.dt
     d = mjx.fwd_position(mx, st.data)
     d = mjx.fwd_velocity(mx, d)
-    # aero and ground loads, as Simulator.loads (kept apart for the energy accounts)
-    dyn = sim.opts.inflow == "pitt_peters"
-    if dyn:
-        nu = st.inflow if st.inflow is not None else jnp.zeros(idx.n_rotors, d.qvel.dtype)
-        props = dataclasses.replace(props, inflow_state=nu[idx.el_rotor])
-    xa, out = aero.aero_loads(mx, idx, props, sim.opts, d, sim.vehicle.env.ground_z)
-    xg = jnp.zeros_like(xa)
-    if sim.ground.enabled:
-        xg, gout = ground_contact.ground_loads(mx, sim.ground, d)
-        out = {**out, **gout}
-    inflow = st.inflow
-    if dyn:
-        radius = jnp.asarray(idx.radius, d.qvel.dtype)
-        inflow = inflow_dynamic.update(nu, out["inflow_thrust"], out["rotor_vc"],
-                                       sim.opts.rho, radius, dt)
+    # the aero and ground loads kept apart for the energy accounts
+    xa, xg, out = external_loads(sim, mx, props, st.inflow, d)
+    if xg is None:
+        xg = jnp.zeros_like(xa)
+    inflow = out.get("inflow_state", st.inflow)
     # pilot (P1-P4) and rider torque (R4-R6)
     h_seen, delay = pilot.push_delay(rs.delay, _height(sim, mx, d))
     p_env = rider.envelope(p, rs.wbal)

@@ -32,10 +32,10 @@ from hphjax.model import aero, ground_contact, pilot, powerplant, rider
 from hphjax.model import design as design_lib
 from hphjax.model import hover as trim_lib
 from hphjax.model._mjx import mjx
-from hphjax.model.aero import inflow_dynamic
 from hphjax.model.aero.bemt import AeroOptions, ElementProps
 from hphjax.model.design import Design
 from hphjax.model.integrate import integrate_qpos
+from hphjax.model.loads import external_loads
 from hphjax.model.model import Built, Index, build
 from hphjax.model.rotations import quat_to_euler
 from hphjax.vehicle.schema import Vehicle
@@ -162,20 +162,9 @@ class Simulator:
         ``inflow_state`` (nr,), the dynamic-inflow state after this step (pitt_peters).
         """
         idx = self.index
-        dyn = self.opts.inflow == "pitt_peters"
-        if dyn:
-            nu = st.inflow if st.inflow is not None else jnp.zeros(idx.n_rotors, d.qvel.dtype)
-            props = dataclasses.replace(props, inflow_state=nu[idx.el_rotor])
-        xfrc, out = aero.aero_loads(mx, idx, props, self.opts, d, self.vehicle.env.ground_z)
-        if self.ground.enabled:
-            xg, gout = ground_contact.ground_loads(mx, self.ground, d)
+        xfrc, xg, out = external_loads(self, mx, props, st.inflow, d)
+        if xg is not None:
             xfrc = xfrc + xg
-            out = {**out, **gout}
-        if dyn:
-            radius = jnp.asarray(idx.radius, d.qvel.dtype)
-            out["inflow_state"] = inflow_dynamic.update(nu, out["inflow_thrust"],
-                                                        out["rotor_vc"], self.opts.rho,
-                                                        radius, self.dt)
         spin = jnp.asarray(idx.spin, d.qvel.dtype)
         omega = spin * d.qvel[idx.hub_dof]
         q, pid = powerplant.pid_torque(self.gains, design.omega_cmd, omega, st.pid, self.dt)
