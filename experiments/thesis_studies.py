@@ -102,7 +102,7 @@ CASES = {
 SUMMARY_KEYS = ("duration_s", "finite", "min_height_m", "max_height_m", "final_height_m",
                 "steady_height_m", "peak_torque_Nm", "torque_settle_time_s", "max_drift_m",
                 "final_drift_m", "max_roll_deg", "max_pitch_deg", "max_rate_rad_s",
-                "total_steady_power_W", "total_steady_thrust_N")
+                "steady_power_W", "steady_thrust_N")
 
 
 def _git_revision() -> dict:

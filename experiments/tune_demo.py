@@ -219,7 +219,7 @@ def main(argv=None) -> int:
         sm = summary.summarize(tr)
         responses[label] = {k: sm[k] for k in ("steady_height_m", "max_roll_deg",
                                                "max_pitch_deg", "max_drift_m",
-                                               "total_steady_power_W", "finite")}
+                                               "steady_power_W", "finite")}
         plots.time_response(tr, out / f"time_response_{label}.png",
                             f"gamera, {label} design, initial roll 1 deg")
     checks["time_response"] = responses

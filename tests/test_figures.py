@@ -6,7 +6,9 @@ zoom; colour bars labelled over their range. Synthetic numpy inputs, plus one
 
 import json
 import logging
+import math
 
+import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
@@ -16,6 +18,7 @@ from hphjax import cli
 from hphjax.analysis import performance, summary
 from hphjax.cli import free_folder
 from hphjax.io import plots, plots_sweep, report_text
+from hphjax.sweep import labels
 from hphjax.vehicle import config
 
 
@@ -53,6 +56,40 @@ def test_time_response_extrema_and_round_off_floor(tmp_path):
     for k in ("min_height_m", "max_height_m", "max_roll_deg", "max_pitch_deg",
               "max_rate_rad_s"):
         assert p.plotted[k] == pytest.approx(s[k], rel=1e-12, abs=1e-300), k
+
+
+def test_figures_of_merit_by_hand_numpy_and_traced():
+    """The figures of merit, one definition for the sweep's fields and the summary: the
+    synthetic response's written out here sample by sample equal those of numpy (the
+    summary) and of jax.numpy (the sweep's traced cell); each is a labelled sweep field and
+    a summary key."""
+    tr = _trajectory()
+    S, nr = tr["omega"].shape
+    n = max(1, int(S * 0.1))
+    last = range(S - n, S)
+    x0, y0 = tr["pos"][0][0], tr["pos"][0][1]
+    drift = [math.hypot(p[0] - x0, p[1] - y0) for p in tr["pos"]]
+    want = {
+        "steady_thrust_N": sum(sum(tr["thrust"][i]) for i in last) / n,
+        "steady_power_W": sum(sum(tr["power"][i]) for i in last) / n,
+        "steady_height_m": sum(tr["pos"][i][2] for i in last) / n,
+        "min_height_m": min(p[2] for p in tr["pos"]),
+        "max_height_m": max(p[2] for p in tr["pos"]),
+        "max_drift_m": max(drift), "final_drift_m": drift[-1],
+        "final_speed_m_s": math.sqrt(sum(v * v for v in tr["vel"][-1])),
+        "max_attitude_deg": max(max(abs(e[0]), abs(e[1])) for e in tr["euler"]) * 180 / math.pi,
+        "max_rate_rad_s": max(abs(r) for row in tr["rates"] for r in row),
+        "peak_torque_Nm": 1260.0,
+        "steady_rpm": sum(sum(tr["omega"][i]) for i in last) / (n * nr) * 30 / math.pi,
+    }
+    s = summary.summarize(tr)
+    for xp in (np, jnp):
+        got = summary.figures_of_merit(tr, xp=xp)
+        assert set(got) == set(want)
+        for k, v in want.items():
+            assert float(got[k]) == pytest.approx(v, rel=1e-12, abs=1e-15), (xp.__name__, k)
+            assert s[k] == pytest.approx(v, rel=1e-12, abs=1e-15), k
+    assert set(want) <= set(labels.UNITS) and set(want) <= set(labels.DESCRIPTIONS)
 
 
 def test_floor_span_keeps_round_off_flat():

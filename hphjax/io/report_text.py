@@ -35,11 +35,14 @@ _LABELS: dict[str, tuple[str, str]] = {
     "peak_torque_Nm": ("peak drive torque", "N m"),
     "steady_torque_Nm": ("steady torque per rotor", "N m"),
     "torque_settle_time_s": ("torque within 2 % of steady from", "s"),
-    "steady_thrust_N": ("steady thrust per rotor", "N"),
-    "total_steady_thrust_N": ("total steady thrust", "N"),
-    "total_steady_power_W": ("total steady shaft power", "W"),
-    "steady_rpm": ("steady speed per rotor", "RPM"),
+    "rotor_steady_thrust_N": ("steady thrust per rotor", "N"),
+    "steady_thrust_N": ("total steady thrust", "N"),
+    "steady_power_W": ("total steady shaft power", "W"),
+    "rotor_steady_rpm": ("steady speed per rotor", "RPM"),
+    "steady_rpm": ("steady speed, mean of the rotors", "RPM"),
     "max_drift_m": ("max horizontal drift", "m"), "final_drift_m": ("final drift", "m"),
+    "final_speed_m_s": ("final speed", "m/s"),
+    "max_attitude_deg": ("max |roll| or |pitch|", "deg"),
     "max_roll_deg": ("max |roll|", "deg"), "max_pitch_deg": ("max |pitch|", "deg"),
     "max_rate_rad_s": ("max |body rate|", "rad/s"),
     "compile_s": ("compile time", "s"), "run_s": ("run time", "s"),
@@ -190,7 +193,7 @@ def stability(res: dict) -> str:
     s = res.get("summary")
     if s:
         keep = ("peak_torque_Nm", "min_height_m", "final_height_m", "max_drift_m",
-                "max_roll_deg", "total_steady_power_W")
+                "max_roll_deg", "steady_power_W")
         out += ["", "time response:", key_values({k: s[k] for k in keep if k in s})]
     out += ["", _files(res)]
     return "\n".join(x for x in out if x is not None).rstrip() + "\n"

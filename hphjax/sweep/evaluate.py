@@ -18,13 +18,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax.analysis import excitation, identification, linalg, orbit, stability, sysid
+from hphjax.analysis import excitation, identification, linalg, orbit, stability, summary, sysid
 from hphjax.analysis.verdicts import DIVERGED, LEFT_BOX, NOT_IDENTIFIED, OK
 from hphjax.model.api import shard_batch
 from hphjax.sweep.grid import Grid, _apply_values, _split_name, validate
 from hphjax.sweep.options import Analysis, check_analysis
 from hphjax.vehicle.errors import ConfigError
-from hphjax.vehicle.units import rad_s_to_rpm
 
 if TYPE_CHECKING:
     from hphjax.model.design import Design
@@ -71,8 +70,6 @@ class Evaluator:
         """One cell's trajectory -> figures of merit, flags, thumbs and the identification data
         (`hphjax.analysis.identification.thesis_io` of the driven rotors over the window)."""
         a = self.analysis
-        S = tr.time.shape[0]
-        n = max(1, int(S * a.tail))
         finite = jnp.all(tr.finite) & jnp.all(jnp.isfinite(tr.pos)) & \
             jnp.all(jnp.isfinite(tr.vel)) & jnp.all(jnp.isfinite(tr.rates)) & \
             jnp.all(jnp.isfinite(tr.torque))
@@ -86,22 +83,8 @@ class Evaluator:
         below = pos[:, 2] < self.sim.vehicle.env.ground_z
         outside = jnp.any(jnp.abs(horiz) > a.box_half_width, axis=1) | below
         t_exit = jnp.where(jnp.any(outside), tr.time[jnp.argmax(outside)], jnp.nan)
-        dist = jnp.linalg.norm(horiz, axis=1)
         nanif = lambda x: jnp.where(finite, x, jnp.nan)  # noqa: E731
-        fom = dict(
-            steady_thrust_N=jnp.mean(jnp.sum(clean["thrust"][-n:], axis=1)),
-            steady_power_W=jnp.mean(jnp.sum(clean["power"][-n:], axis=1)),
-            steady_height_m=jnp.mean(pos[-n:, 2]),
-            min_height_m=jnp.min(pos[:, 2]),
-            max_height_m=jnp.max(pos[:, 2]),
-            max_drift_m=jnp.max(dist),
-            final_drift_m=dist[-1],
-            final_speed_m_s=jnp.linalg.norm(vel[-1]),
-            max_attitude_deg=jnp.rad2deg(jnp.max(jnp.abs(clean["euler"][:, :2]))),
-            max_rate_rad_s=jnp.max(jnp.abs(clean["rates"])),
-            peak_torque_Nm=jnp.max(jnp.abs(clean["torque_peak"])),
-            steady_rpm=rad_s_to_rpm(jnp.mean(clean["omega"][-n:])),
-        )
+        fom = summary.figures_of_merit({**clean, "time": tr.time}, a.tail, xp=jnp)
         out = {k: nanif(x) for k, x in fom.items()}
         out.update(finite=finite, runaway=runaway & finite, left_box=jnp.any(outside) & finite,
                    below_ground=jnp.any(below) & finite,
