@@ -8,7 +8,7 @@ The unstable start is TINY with every rotor at -2 deg dihedral (max |mu| 1.153),
 every iterate converged and feasible) and what the CLI writes. A dihedral is a design value,
 so the CLI's programs are those of TINY itself, compiled before on this file's worker (the
 trim start and the gradient by test_gradients.py's ``fq`` fixture, the values by the grid
-test here): the CLI loads them from the persistent compilation cache.
+test here), so that the CLI can load them from the persistent compilation cache.
 
 Constraints at TINY's own hover: TINY trims at 3.406 m (the thesis size at 3.686 m), so the
 required hover height is 2.8 m, 18 % below the trim as the 3 m prize height is at the thesis
