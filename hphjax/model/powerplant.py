@@ -33,15 +33,14 @@ from hphjax.model import pilot, rider
 from hphjax.model._mjx import mjx
 from hphjax.model._mjx import smooth as mjx_smooth  # solve_m (not re-exported by mjx)
 from hphjax.model.integrate import integrate_qpos
-from hphjax.model.loads import external_loads
+from hphjax.model.loads import LoadsSimulator, external_loads
 from hphjax.vehicle.errors import ConfigError
 from hphjax.vehicle.schema import Vehicle
 
 if TYPE_CHECKING:
-    from hphjax.model.aero.bemt import AeroOptions, ElementProps
+    from hphjax.model.aero.bemt import ElementProps
     from hphjax.model.design import Design
-    from hphjax.model.ground_contact import GroundContact
-    from hphjax.model.model import Built, Index
+    from hphjax.model.model import Built
     from hphjax.model.pilot import PilotStatic
     from hphjax.model.rider import RiderState
 
@@ -63,32 +62,18 @@ class SimStateLike(Protocol):
     def _replace(self, **kw: Any) -> Self: ...
 
 
-class SimulatorLike(Protocol):
+class SimulatorLike(LoadsSimulator, Protocol):
     # the members of `hphjax.model.rollout.Simulator` read here and by `hphjax.model.hover`
-    # (rollout imports both modules: not importable in either)
+    # beside those of the load assembly (rollout imports both modules: not importable in
+    # either)
     @property
     def built(self) -> Built: ...
-
-    @property
-    def opts(self) -> AeroOptions: ...
 
     @property
     def gains(self) -> PIDGains: ...
 
     @property
-    def ground(self) -> GroundContact | None: ...
-
-    @property
     def pilot(self) -> PilotStatic | None: ...
-
-    @property
-    def vehicle(self) -> Vehicle: ...
-
-    @property
-    def index(self) -> Index: ...
-
-    @property
-    def dt(self) -> float: ...
 
     def model(self, design: Design) -> tuple[mjx.Model, ElementProps]: ...
 
