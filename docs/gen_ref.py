@@ -26,8 +26,8 @@ API_GROUPS = {
     "Identified stability": ["identify", "spectral_radius", "Excitation", "excite",
                              "IdentifyOptions", "identify_excited", "match_exponents"],
     "Design parameters": ["PARAMETERS", "parse_params", "set_values", "get_values"],
-    "Stability maps (sweeps)": ["make_grid", "Analysis", "run_sweep", "load_sweep",
-                                "ProgressBar"],
+    "Stability maps (sweeps)": ["make_grid", "Analysis", "FloquetOptions", "run_sweep",
+                                "load_sweep", "ProgressBar"],
     "Gradients and tuning": ["sensitivity", "tune", "Constraints"],
     "Scripts": ["configure"],
 }

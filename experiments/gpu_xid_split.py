@@ -94,7 +94,7 @@ def main(out: str, subset: int = 256, npt: int = 64, extra: list[str] | None = N
         xu, xy = np.asarray(o1["exc_u"]), np.asarray(o1["exc_y"])
         del o1
 
-    exc = analysis.excitation()
+    exc = analysis.excitation
 
     def records(values):
         d = jax.vmap(lambda v_: sweep._apply_values(sim, ev.base, ev.names, v_))(values)
@@ -107,8 +107,8 @@ def main(out: str, subset: int = 256, npt: int = 64, extra: list[str] | None = N
     xr = jax.block_until_ready(ce(xe))
     t2 = time.perf_counter()
     log("experiment", {"compile_s": t1 - t0, "run_s": t2 - t1, "steps_per_period":
-                       ev.steps_exc, "records": analysis.exc_records,
-                       "periods": analysis.exc_periods})
+                       ev.steps_exc, "records": exc.records,
+                       "periods": exc.periods})
     if "stage1" not in parts:  # the same records, from the experiment program
         xu, xy = (np.asarray(a) for a in xr)
     del xr

@@ -1,6 +1,6 @@
 """Identification you can trust: designed excitation vs the thesis's free response vs Floquet.
 
-Per cell of each study, one sweep (`hphjax.sweep`, ``Analysis(excite=True, floquet=True)``)
+Per cell of each study, one sweep (`hphjax.sweep`, ``Analysis(excitation=..., floquet=...)``)
 gives side by side
 - the thesis method: N4SID order 3 of the free response after the start perturbation
   (drive torques -> velocity, displacement, rates, from 5 s; ``rho_id``, ``sigma_id``);
@@ -46,15 +46,16 @@ import numpy as np
 BOUNDARY = 0.005  # 1/s: cells with |exact growth| below it may be "uncertain"
 
 # the Gamera studies' experiment: 8 records (module docstring); the rest the Analysis defaults
-GAMERA_EXC = dict(exc_records=8)
+GAMERA_EXC = {"excitation.records": 8}
 STUDIES = {
     "gamera_dihedral": dict(preset="gamera", sets=["ground.enabled=false", "initial.roll_deg=5"],
                             axes=[("dihedral_deg", -5.0, 5.0)], figure="4.14", exc=GAMERA_EXC),
     "da_vinci_carrier_z": dict(preset="da_vinci_iii", sets=["ground.enabled=false"],
                                axes=[("carrier_z_m", -1.0, 1.0)], figure="4.15",
-                               exc=dict(exc_periods=3, exc_samples_per_period=20, exc_hold=5,
-                                        exc_records=24, exc_start="orbit", xid_lifted=True,
-                                        exc_amplitude=1e-10)),
+                               exc={"excitation.periods": 3,
+                                    "excitation.samples_per_period": 20, "excitation.hold": 5,
+                                    "excitation.records": 24, "excitation.start": "orbit",
+                                    "identify.lifted": True, "excitation.amplitude": 1e-10}),
     "map2d": dict(preset="gamera", sets=["ground.enabled=false", "initial.roll_deg=5"],
                   axes=[("dihedral_deg", -5.0, 5.0), ("carrier_z_m", -1.0, 1.0)],
                   figure="map", exc=GAMERA_EXC),
@@ -93,9 +94,10 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--batch", type=int, default=None, help="cells per device")
     p.add_argument("--host-devices", type=int, default=None, help="CPU devices (default: cores)")
     p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE")
-    p.add_argument("--exc", action="append", default=[], metavar="FIELD=VALUE",
-                   help="override a field of the studies' designed experiment (an "
-                        "hphjax.Analysis exc_* or xid_* field), e.g. exc_records=8")
+    p.add_argument("--exc", action="append", default=[], metavar="PATH=VALUE",
+                   help="override an option of the studies' designed experiment or its "
+                        "identification (an hphjax.Analysis option path under excitation. "
+                        "or identify.), e.g. excitation.records=8")
     p.add_argument("--smoke", action="store_true", help="tiny run for CI")
     a = p.parse_args(argv)
     if a.smoke:
@@ -104,22 +106,19 @@ def parse(argv=None) -> argparse.Namespace:
 
 
 def exc_overrides(items: list[str]) -> dict:
-    """``FIELD=VALUE`` strings -> Analysis exc_*/xid_* fields, each value of its field's type."""
-    import dataclasses
-
-    from hphjax.sweep import Analysis
-    from hphjax.vehicle.assignments import parse_like, split_assignment
+    """``PATH=VALUE`` strings -> {Analysis option path: value text} for the experiment's
+    options (``excitation.*``, ``identify.*``; read as their fields' types by
+    `hphjax.sweep.Analysis.with_values`)."""
+    from hphjax.vehicle.assignments import split_assignment
     from hphjax.vehicle.errors import ConfigError
 
-    fields = {f.name: f.default for f in dataclasses.fields(Analysis)
-              if f.name.startswith(("exc_", "xid_"))}
-    allowed = f"FIELD=VALUE with FIELD one of {', '.join(sorted(fields))}"
+    allowed = "excitation.FIELD=VALUE or identify.FIELD=VALUE, e.g. excitation.records=8"
     out = {}
     for item in items:
         key, val = split_assignment(item, "--exc", allowed)
-        if key not in fields:
+        if not key.startswith(("excitation.", "identify.")):
             raise ConfigError(f"--exc {item!r} is invalid: allowed {allowed}")
-        out[key] = parse_like(key, val, fields[key])  # exc_hold (default None): an int
+        out[key] = val
     return out
 
 
@@ -132,11 +131,13 @@ def setup(args) -> None:
 def analysis(spec: dict, smoke: bool, floquet: bool = True):
     from hphjax import sweep
 
-    kw = dict(floquet=floquet and not smoke, excite=True, thumb_samples=0, **spec["exc"])
+    an = sweep.Analysis(thumb_samples=0).with_values({"excitation": "true", **spec["exc"]})
+    if floquet and not smoke:
+        an = an.with_values({"floquet": "true"})
     if smoke:
-        kw.update(exc_periods=20, exc_records=5, exc_channels=("mx", "my"), xid_max_order=4,
-                  floquet_newton=2)
-    return sweep.Analysis(**kw)
+        an = an.with_values({"excitation.periods": 20, "excitation.records": 5,
+                             "excitation.channels": ("mx", "my"), "identify.max_order": 4})
+    return an
 
 
 def metrics(a: dict, thesis_verdict: np.ndarray | None = None) -> dict:
@@ -259,7 +260,7 @@ def run_study(name: str, args, out: Path) -> dict:
         "seconds_per_cell_identify_batch1": (time.perf_counter() - t1) / (2 * k)}
     if "s_xid_match" in a and not args.smoke:
         row["modes_middle_cell"] = phase_check(a, an, res.meta)
-    steps_id = an.exc_periods * ev.steps_exc * an.excitation().n_rollouts
+    steps_id = an.excitation.periods * ev.steps_exc * an.excitation.n_rollouts
     row["cost"] = {"steps_per_cell_excited": steps_id, "steps_per_cell_thesis": v.n_steps,
                    "step_ratio_excited_over_thesis": steps_id / v.n_steps}
     row["values"] = {f"coord:{p}": np.asarray(a[f"coord:{p}"]).tolist() for p, _, _ in
@@ -343,7 +344,7 @@ def direct_study(name: str, args, out: Path) -> dict:
     shape = tuple(len(ax) for ax in ext["axes"])
     x = np.stack([m.ravel() for m in np.meshgrid(*ext["axes"], indexing="ij")], axis=1)
     an = analysis(spec, False, floquet=False)
-    exc, opts = an.excitation(), an.identify_options()
+    exc, opts = an.excitation, an.identify_options()
     N = orbit.period_steps(sim, base)
     dt = N // exc.samples_per_period * sim.dt
     from hphjax.model.api import shard_batch
@@ -548,7 +549,7 @@ def checks(args) -> dict:
     sim = rollout.make_simulator(v)
     base = sim.default_design()
     an = analysis(STUDIES["gamera_dihedral"], args.smoke)
-    exc, opts = an.excitation(), an.identify_options()
+    exc, opts = an.excitation, an.identify_options()
     N = orbit.period_steps(sim, base)
     T = N * sim.dt
     out = {}
@@ -563,7 +564,7 @@ def checks(args) -> dict:
                                  overrides=STUDIES["da_vinci_carrier_z"]["sets"])
         sdv = rollout.make_simulator(dv)
         bdv = sdv.default_design()
-        edv = analysis(STUDIES["da_vinci_carrier_z"], False, floquet=False).excitation()
+        edv = analysis(STUDIES["da_vinci_carrier_z"], False, floquet=False).excitation
         Ndv = orbit.period_steps(sdv, bdv)
         for z in (-1.0, 1.0):
             d = _apply_values(sdv, bdv, ("carrier_z_m",), jnp.array([z]))

@@ -66,7 +66,8 @@ def main(argv=None) -> int:
     lo2, hi2 = args.range or SECOND[args.second]
     grid = sweep.make_grid([f"dihedral_deg={args.dihedral[0]}:{args.dihedral[1]}:{args.n}",
                             f"{args.second}={lo2}:{hi2}:{args.n}"])
-    an = sweep.Analysis(floquet=args.floquet, thumb_samples=args.thumbs)
+    an = sweep.Analysis(floquet=sweep.FloquetOptions() if args.floquet else None,
+                        thumb_samples=args.thumbs)
     out = Path(args.out)
     t0 = time.perf_counter()
     res = sweep.run_sweep(v, grid, out, an, batch=args.batch, resume=True, progress=ProgressBar(),

@@ -236,8 +236,8 @@ def run_study(name: str, spec: dict, n: int, floquet: bool, args, out: Path) -> 
         spec.get("floquet_settle", 0.0)
     newton = args.floquet_newton if args.floquet_newton is not None else \
         spec.get("floquet_newton", 8)
-    an = sweep.Analysis(floquet=floquet, floquet_settle=settle, floquet_newton=newton,
-                        id_repeats=args.id_repeats)
+    an = sweep.Analysis(floquet=sweep.FloquetOptions(settle=settle, newton=newton)
+                        if floquet else None, id_repeats=args.id_repeats)
     store = out / f"{name}_n{n}"
     t0 = time.perf_counter()
     res = sweep.run_sweep(v, grid, store, an, batch=args.batch, resume=True,

@@ -18,7 +18,8 @@ Exact stability: `floquet`, `FloquetResult`, `period_steps`, `VERDICTS`. Identif
 stability: `identify`, `spectral_radius`; from a designed excitation: `Excitation`,
 `excite` (the experiment), `IdentifyOptions`, `identify_excited`, `match_exponents`.
 Parameters: `PARAMETERS`, `parse_params`,
-`set_values`, `get_values`. Maps: `make_grid`, `Analysis`, `run_sweep`, `load_sweep`.
+`set_values`, `get_values`. Maps: `make_grid`, `Analysis` (with `FloquetOptions`), `run_sweep`,
+`load_sweep`.
 Design: `sensitivity`, `tune`, `Constraints`. Errors: `ConfigError`. Scripts: `configure`
 (precision and the persistent compilation cache, as the CLI), `ProgressBar` (sweep progress).
 
@@ -78,6 +79,7 @@ _API = {
     "get_values": ("hphjax.vehicle.params", "get_values"),
     "make_grid": ("hphjax.sweep", "make_grid"),
     "Analysis": ("hphjax.sweep", "Analysis"),
+    "FloquetOptions": ("hphjax.sweep", "FloquetOptions"),
     "run_sweep": ("hphjax.sweep", "run_sweep"),
     "load_sweep": ("hphjax.sweep", "load_sweep"),
     "sensitivity": ("hphjax.optimize.gradients", "sensitivity"),

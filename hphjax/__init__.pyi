@@ -28,6 +28,7 @@ from hphjax.optimize.gradients import sensitivity as sensitivity
 from hphjax.optimize.tuning import Constraints as Constraints
 from hphjax.optimize.tuning import tune as tune
 from hphjax.sweep import Analysis as Analysis
+from hphjax.sweep import FloquetOptions as FloquetOptions
 from hphjax.sweep import load_sweep as load_sweep
 from hphjax.sweep import make_grid as make_grid
 from hphjax.sweep import run_sweep as run_sweep
@@ -41,8 +42,9 @@ from hphjax.vehicle.params import set_values as set_values
 from hphjax.vehicle.schema import Vehicle as Vehicle
 
 __all__ = [
-    "Analysis", "ConfigError", "Constraints", "Design", "Excitation", "FloquetResult",
-    "IdentifyOptions", "PARAMETERS", "ProgressBar", "Simulator", "Trajectory", "TrimResult",
+    "Analysis", "ConfigError", "Constraints", "Design", "Excitation", "FloquetOptions",
+    "FloquetResult", "IdentifyOptions", "PARAMETERS", "ProgressBar", "Simulator", "Trajectory",
+    "TrimResult",
     "VERDICTS", "Vehicle", "configure", "excite", "floquet", "get_values", "identify",
     "identify_excited", "load_sweep", "load_vehicle", "make_grid", "make_simulator",
     "match_exponents", "parse_params", "period_steps", "presets", "run_sweep", "sensitivity",

@@ -92,15 +92,17 @@ def _floquet_stages(sim: Simulator, ev: sweep.Evaluator, a: sweep.Analysis
                               velocity=jnp.zeros_like(design.velocity),
                               rates=jnp.zeros_like(design.rates))
 
-    fl_opts = orbit.Options(settle_periods=ev.settle_periods, max_iter=a.floquet_newton)
+    fo = a.floquet
+    assert fo is not None
+    fl_opts = orbit.Options(settle_periods=ev.settle_periods, max_iter=fo.newton)
     start = "initial" if ev.settle_periods else "trim"
 
     def s_orbit(x: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
         def one(v: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
             d0 = fl_design(sweep._apply_values(sim, ev.base, ev.names, v))
-            if ev.settle_periods and a.floquet_start_height is not None and \
+            if ev.settle_periods and fo.start_height is not None and \
                     sim.index.carrier_free:
-                d0 = d0.replace(height=jnp.full_like(d0.height, a.floquet_start_height))
+                d0 = d0.replace(height=jnp.full_like(d0.height, fo.start_height))
             xs, res, k = orbit.solve(sim, d0, ev.steps_fl, orbit.start_state(sim, d0, start),
                                      fl_opts)
             return xs, res, k
@@ -113,8 +115,8 @@ def _floquet_stages(sim: Simulator, ev: sweep.Evaluator, a: sweep.Analysis
             v, xs, res, k = args
             d0 = fl_design(sweep._apply_values(sim, ev.base, ev.names, v))
             fl = orbit.floquet_at(sim, d0, xs, ev.steps_fl, residual=res, iterations=k,
-                                  orbit_tol=a.floquet_residual_tol,
-                                  neutral_tol=a.neutral_tol)
+                                  orbit_tol=fo.residual_tol,
+                                  neutral_tol=fo.neutral_tol)
             return fl.radius, fl.multipliers
         if ev.fused:
             return jax.vmap(lambda *z: one(z))(x, xs, res, k)
@@ -238,7 +240,7 @@ def map_stages(sim: Simulator, grid_specs: Sequence[str], analysis: sweep.Analys
     run = _stage_timer(stages, repeat)
 
     ro, put = mesh_f(s_rollout, list(ev.devices))
-    if a.floquet:
+    if a.floquet is not None:
         s_orbit, s_monodromy = _floquet_stages(sim, ev, a)
         orb, _ = mesh_f(s_orbit, list(ev.devices))
         mono, _ = mesh_f(lambda x, xs, r, k: s_monodromy(x, xs, r, k), list(ev.devices))
@@ -260,7 +262,7 @@ def map_stages(sim: Simulator, grid_specs: Sequence[str], analysis: sweep.Analys
             if form == forms[0]:
                 rho_staged.append(rho)
         res = {"rho_id": rho_staged[-1], **out}
-        if a.floquet:
+        if a.floquet is not None:
             xs, r, k = run("orbit_solve", orb, x)
             rfl, mu = run("monodromy", mono, x, xs, r, k)
             res.update(rho_fl=rfl, floquet_mu=mu)
@@ -279,7 +281,8 @@ def map_stages(sim: Simulator, grid_specs: Sequence[str], analysis: sweep.Analys
         st["fraction_of_run"] = st["run_s"] / total_run if "[" not in k and total_run else None
     res_out = {"grid": list(grid_specs), "cells": n, "cells_padded": n_pad,
                "batch_per_device": ev.batch, "devices": len(ev.devices), "fused": ev.fused,
-               "id_forms": list(forms), "floquet": a.floquet, "floquet_steps": ev.steps_fl,
+               "id_forms": list(forms), "floquet": a.floquet is not None,
+               "floquet_steps": ev.steps_fl,
                "n_steps": sim.n_steps, "timing_method": (
                    "each stage a separately jitted function, compiled once "
                    "(jit.lower.compile), then timed per device step with "

@@ -17,8 +17,8 @@ def test_ensure_names_the_field_value_and_range():
     with pytest.raises(ConfigError, match=r"^--exc-start='orbit ' is invalid: allowed trim, "
                                           r"orbit$"):
         ensure(False, "--exc-start", "orbit ", "trim, orbit")
-    with pytest.raises(ConfigError, match=r"^excitation amplitude=0\.5 is invalid"):
-        ensure(False, "excitation amplitude", np.float64(0.5), "a fraction in (0, 0.1)")
+    with pytest.raises(ConfigError, match=r"^excitation\.amplitude=0\.5 is invalid"):
+        ensure(False, "excitation.amplitude", np.float64(0.5), "a fraction in (0, 0.1)")
     with pytest.raises(ConfigError, match=r"^n=3 is invalid"):  # numpy ints as Python's
         ensure(False, "n", np.int64(3), "1..2")
     with pytest.raises(ConfigError) as err:  # long values cut to one short line

@@ -134,13 +134,13 @@ def test_stability_bad_order_and_settle(capsys):
     (["--exc-records", "1"], "--exc-records", ">= 2"),
     (["--exc-amplitude", "0.5"], "--exc-amplitude", "(0, 0.1)"),
     (["--xid-lifted", "--exc-samples-per-period", "4", "--exc-hold", "2"], "--exc-records",
-     "= 9 with xid_lifted"),  # (4 / 2) x 4 channels + 1
+     "= 9 with identify.lifted"),  # (4 / 2) x 4 channels + 1
     (["--xid-lifted", "--exc-samples-per-period", "4", "--exc-hold", "3"], "--exc-hold",
-     "a divisor of exc_samples_per_period=4"),
-    (["--xid-lifted", "--exc-periods", "2"], "--exc-periods", ">= 3 with xid_lifted"),
+     "a divisor of excitation.samples_per_period=4"),
+    (["--xid-lifted", "--exc-periods", "2"], "--exc-periods", ">= 3 with identify.lifted"),
     (["--xid-lifted", "--exc-periods", "3", "--exc-records", "5"], "--xid-max-order",
-     "= 3 with xid_lifted"),  # min(1 x 6 outputs, 1 x 4 inputs) - 1
-    (["--exc-periods", "20"], "--exc-periods", ">= 25 with exc_records=4"),  # N4SID columns
+     "= 3 with identify.lifted"),  # min(1 x 6 outputs, 1 x 4 inputs) - 1
+    (["--exc-periods", "20"], "--exc-periods", ">= 25 with excitation.records=4"),  # N4SID columns
     (["--xid-max-order", "0"], "--xid-max-order", "1..40"),
 ])
 def test_excitation_flags_one_line_errors(command, args, flag, allowed, capsys, tmp_path):

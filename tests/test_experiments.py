@@ -58,8 +58,8 @@ def test_fast_experiments_run_their_smoke_mode(script, tmp_path):
 
 
 IDENTIFICATION_STUDY = ROOT / "experiments" / "identification_study.py"
-BAD_EXC = (("foo=1", "'foo=1'"), ("exc_records=x", "exc_records='x'"),
-           ("exc_records=1", "exc_records=1"))
+BAD_EXC = (("foo=1", "'foo=1'"), ("excitation.records=x", "excitation.records='x'"),
+           ("excitation.records=1", "excitation.records=1"))
 
 
 def _bad_exc_refused_in_one_line(tmp_path):
@@ -91,12 +91,12 @@ def test_identification_study_smoke_pieces_without_the_sweep(tmp_path, monkeypat
                 "metrics": {}, "noise": {"metrics": {}}}
 
     monkeypatch.setattr(ids, "run_study", run_study)
-    assert ids.main(["--smoke", "--exc", "exc_seed=3", "--host-devices", "1", "--out",
+    assert ids.main(["--smoke", "--exc", "excitation.seed=3", "--host-devices", "1", "--out",
                      str(tmp_path)]) == 0
     st = json.loads((tmp_path / "identification.json").read_text())["studies"]
     row = st["gamera_dihedral"]
     assert list(st) == ["gamera_dihedral"]
-    assert row["analysis"]["exc_seed"] == 3 and row["n_cells"] == 2
+    assert row["analysis"]["excitation"]["seed"] == 3 and row["n_cells"] == 2
     x = np.asarray(grids["gamera_dihedral"].cell_values())[:, 0]
     assert x.shape == (2,) and x[0] < x[1]  # the smoke's dihedral -5 and 5 deg
     sigma = np.array([-0.02, 0.01])
@@ -115,12 +115,12 @@ def test_identification_study_smoke_and_its_exc_overrides(tmp_path):
     smoke's missing exact values), an --exc override reaching the stored Analysis, and a bad
     --exc refused in one line with exit code 2 before any compute."""
     r = subprocess.run([sys.executable, str(IDENTIFICATION_STUDY), "--smoke", "--exc",
-                        "exc_seed=3", "--out", str(tmp_path)], capture_output=True, text=True,
-                       timeout=900, cwd=ROOT)
+                        "excitation.seed=3", "--out", str(tmp_path)], capture_output=True,
+                       text=True, timeout=900, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-2000:]
     st = json.loads((tmp_path / "identification.json").read_text())["studies"]
     row = st["gamera_dihedral"]
-    assert row["analysis"]["exc_seed"] == 3 and row["n_cells"] == 2
+    assert row["analysis"]["excitation"]["seed"] == 3 and row["n_cells"] == 2
     assert len(row["values"]["sigma_xid"]) == 2 and (tmp_path / "gamera_dihedral.png").exists()
     _bad_exc_refused_in_one_line(tmp_path)
 
@@ -146,4 +146,4 @@ def test_identification_study_direct_map_against_the_committed_exact_values(tmp_
     sx = np.asarray(val["sigma_xid"])
     assert np.all(np.abs(sx - sfl) <= np.maximum(0.1 * np.abs(sfl), 0.005)), (sx, sfl)
     assert np.array_equal(np.asarray(val["verdict_xid"]), np.where(sfl > 0, 2, 0))
-    assert row["analysis"]["exc_records"] == 8 and (tmp_path / "map2d.png").exists()
+    assert row["analysis"]["excitation"]["records"] == 8 and (tmp_path / "map2d.png").exists()

@@ -24,6 +24,8 @@ from shapes import TINY, cli_sets
 
 from hphjax import sweep
 from hphjax.analysis import excitation, identification, orbit, stability, sysid, sysid_metrics
+from hphjax.analysis.excitation import Excitation
+from hphjax.analysis.identification import IdentifyOptions
 from hphjax.model import api, rollout
 from hphjax.sweep.grid import _apply_values
 from hphjax.vehicle import config
@@ -268,9 +270,10 @@ def test_sweep_lifted_identification_of_the_da_vinci_matches_floquet(tmp_path):
     and the verdict is unstable with the band above zero."""
     v = config.load_vehicle(preset="da_vinci_iii", overrides=["ground.enabled=false", "sim.dt=0.01",
                                                               "sim.duration=12"])
-    an = sweep.Analysis(t_start=1.0, thumb_samples=0, excite=True, floquet=True,
-                        exc_periods=3, exc_samples_per_period=20, exc_hold=5, exc_records=24,
-                        exc_start="orbit", exc_amplitude=1e-10, xid_lifted=True)
+    an = sweep.Analysis(t_start=1.0, thumb_samples=0, floquet=sweep.FloquetOptions(),
+                        excitation=Excitation(periods=3, samples_per_period=20, hold=5,
+                                              records=24, start="orbit", amplitude=1e-10),
+                        identify=IdentifyOptions(lifted=True))
     res = sweep.run_sweep(v, sweep.make_grid(["carrier_z_m=-1:1:2"]), tmp_path / "s", an, batch=2)
     a = res.arrays
     exact = np.asarray(a["sigma_fl"], float)
@@ -291,11 +294,13 @@ EXCITED_GRID = ["roll_deg=0,5", "dihedral_deg=0,1,-4.5"]
 @pytest.fixture(scope="module")
 def excited_sweep(tmp_path_factory):
     """The TINY Gamera at 0, +1 and -4.5 deg dihedral, each from a level start and from
-    5 deg roll, `Analysis(excite=True, floquet=True)` with the default experiment, one
+    5 deg roll, `Analysis(excitation=Excitation(), floquet=FloquetOptions())` (the default
+    experiment), one
     device, 2 cells per step (the level start's 0 and +1 deg cells together): (analysis,
     result)."""
     v = config.load_vehicle(preset="gamera", overrides=EXCITED_SETS)
-    an = sweep.Analysis(t_start=1.0, thumb_samples=0, excite=True, floquet=True)
+    an = sweep.Analysis(t_start=1.0, thumb_samples=0, excitation=Excitation(),
+                        floquet=sweep.FloquetOptions())
     res = sweep.run_sweep(v, sweep.make_grid(EXCITED_GRID), tmp_path_factory.mktemp("xs") / "s",
                           an, batch=2)
     return an, res
@@ -309,7 +314,7 @@ def _level(res) -> dict:
 
 
 def test_sweep_stores_the_excited_identification(excited_sweep):
-    """Analysis(excite=True) with its default experiment (4 channels, 4 records of 30 rotor
+    """Analysis(excitation=Excitation()), the default experiment (4 channels, 4 records of 30 rotor
     periods, orders 1..12): the *_xid fields land in the store with the declared shapes, and
     the identified growth rate of the level and +1 deg Gamera (stable) and of the -4.5 deg
     one (unstable) equals the exact Floquet exponent ln max|mu| / T of the same cells
@@ -323,8 +328,8 @@ def test_sweep_stores_the_excited_identification(excited_sweep):
     for k in ("sigma_xid", "verdict_xid", "s_xid", "order_xid", "exc_u", "exc_y",
               "s_xid_match"):
         assert k in a
-    assert a["exc_u"].shape[1:] == (an.exc_records, an.exc_periods, 4)
-    assert a["s_xid"].shape[1:] == (an.xid_max_order,)
+    assert a["exc_u"].shape[1:] == (an.excitation.records, an.excitation.periods, 4)
+    assert a["s_xid"].shape[1:] == (an.identify.max_order,)
     np.testing.assert_array_equal(a["coord:dihedral_deg"], [0, 1, -4.5])
     exact = np.log(np.max(np.abs(a["floquet_mu"]), axis=-1)) / a["dt_xid"]
     assert np.all(exact[:2] < 0)  # the level and +1 deg cells
@@ -430,7 +435,7 @@ def test_pairs_remove_the_quadratic_mode_of_an_unstable_tiny_gamera(tiny, excite
     exact = float(np.log(np.max(np.abs(a["floquet_mu"][k]))) / T)
     assert exact > 0, exact
     opts = an.identify_options()
-    raw = dataclasses.replace(an.excitation(), paired=False, reference=False)
+    raw = dataclasses.replace(an.excitation, paired=False, reference=False)
     u, odd, minus_ref, even = _pair_parts(sim, base, raw, N)
     # both as the two cells of a step of the excited sweep (its compiled identification)
     r = identification.identify_excited(np.stack([u, u]), np.stack([odd, minus_ref]), T, opts)
@@ -457,9 +462,9 @@ def test_pairs_remove_the_quadratic_mode_of_an_unstable_gamera():
     v = config.load_vehicle(preset="gamera", overrides=["ground.enabled=false"])
     sim = rollout.make_simulator(v)
     base = sim.default_design()
-    an = sweep.Analysis(excite=True)
+    an = sweep.Analysis(excitation=Excitation())
     opts = an.identify_options()
-    raw = dataclasses.replace(an.excitation(), paired=False, reference=False)
+    raw = dataclasses.replace(an.excitation, paired=False, reference=False)
     N = orbit.period_steps(sim, base)
     T = N * sim.dt
     u, odd, minus_ref, even = _pair_parts(sim, base, raw, N)

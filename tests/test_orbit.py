@@ -242,7 +242,7 @@ def test_period_rule_commensurate_and_the_one_step_limit(tiny):
     with pytest.raises(errors.ConfigError, match=r"one period is 75 steps .*allowed "
                        r"max_steps=50 \(an argument of period_steps"):
         orbit.period_steps(sim, max_steps=50)
-    with pytest.raises(errors.ConfigError, match=rf"floquet_steps={lim + 1} is invalid: "
+    with pytest.raises(errors.ConfigError, match=rf"floquet\.steps={lim + 1} is invalid: "
                        rf"allowed None or an integer 1\.\.{lim}"):
-        sweep.check_analysis(sweep.Analysis(floquet=True, floquet_steps=lim + 1),
+        sweep.check_analysis(sweep.Analysis(floquet=sweep.FloquetOptions(steps=lim + 1)),
                              sim.vehicle)

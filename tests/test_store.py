@@ -140,7 +140,7 @@ def test_n_cells_is_exact():
     (["--t-start", "100"], "--t-start: t_start=100.0 is invalid: allowed < sim.duration=8 s"),
     (["--thumbs", "-1"], "--thumbs: thumb_samples=-1 is invalid: allowed an integer 0..10000"),
     (["--host-devices", "0"], "--host-devices=0 is invalid: allowed 1..1024"),
-    (["--floquet", "--floquet-newton", "-1"], "floquet_newton=-1 is invalid"),
+    (["--floquet", "--floquet-newton", "-1"], "--floquet-newton: floquet.newton=-1 is invalid"),
     (["--coordinator", "127.0.0.1:1", "--num-processes", "2", "--process-id", "2"],
      "--process-id=2 is invalid: allowed 0..1"),
     (["--grid", "carrier_z_m=1,,2"], "grid 'carrier_z_m=1,,2' is invalid: an empty value"),

@@ -129,13 +129,12 @@ def test_validate_vehicle_specific():
     sweep.validate(sweep.make_grid(["carrier_z_m=-1:1:11", "rpm=300:400:3"]), dv)
     g = config.load_vehicle(preset="gamera")
     with pytest.raises(ConfigError, match="--floquet"):
-        sweep.validate(sweep.make_grid(["rpm=18:22:3"]), g, sweep.Analysis(floquet=True))
+        sweep.validate(sweep.make_grid(["rpm=18:22:3"]), g,
+                       sweep.Analysis(floquet=sweep.FloquetOptions()))
     for h in (-1.0, 0.0, float("nan")):  # the Floquet settle must start above the ground
-        with pytest.raises(ConfigError, match=r"floquet_start_height=.*allowed \(0, 1000\]"):
+        with pytest.raises(ConfigError, match=r"floquet\.start_height=.*allowed \(0, 1000\]"):
             sweep.validate(sweep.make_grid(["dihedral_deg=0"]), g,
-                           sweep.Analysis(floquet=True, floquet_start_height=h))
-    sweep.validate(sweep.make_grid(["dihedral_deg=0"]), g,
-                   sweep.Analysis(floquet=False, floquet_start_height=-1.0))  # unused: fine
+                           sweep.Analysis(floquet=sweep.FloquetOptions(start_height=h)))
 
 
 def test_cli_out_of_range_fails_before_compute(tmp_path, capsys):

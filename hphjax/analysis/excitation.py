@@ -131,7 +131,7 @@ class Excitation:
     def check(self, sim: Simulator | None = None) -> None:
         """One-line `ConfigError` for an option outside its range (no compute)."""
         def need(ok: bool, field: str, allowed: str) -> None:
-            ensure(ok, f"excitation {field}", getattr(self, field), allowed)
+            ensure(ok, f"excitation.{field}", getattr(self, field), allowed)
 
         nr = None if sim is None else sim.index.n_rotors
         omegas = {"omega"} | ({f"omega{k}" for k in range(nr)} if nr else set())
@@ -282,7 +282,7 @@ def excite(sim: Simulator, design: Design, exc: Excitation, steps: int,
     """
     q = exc.samples_per_period
     if steps % q:
-        raise ConfigError(f"excitation samples_per_period={q} does not divide the period's "
+        raise ConfigError(f"excitation.samples_per_period={q} does not divide the period's "
                           f"{steps} steps")
     every = steps // q
     n = exc.periods * q

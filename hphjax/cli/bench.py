@@ -124,9 +124,9 @@ def cmd_bench(args: argparse.Namespace) -> dict:
     check_batch_memory(args, v, devs)
     if args.out:
         check_out_dir(args.out)  # before any compute, after the checks
-    analysis = sweep.Analysis(thumb_samples=0, floquet=args.map_floquet,
-                              floquet_newton=args.floquet_newton,
-                              floquet_steps=args.floquet_steps)
+    floquet = sweep.FloquetOptions(newton=args.floquet_newton, steps=args.floquet_steps) \
+        if args.map_floquet else None
+    analysis = sweep.Analysis(thumb_samples=0, floquet=floquet)
     res = suite.run_suite(
         v, suites, batches=args.batch, steps=args.steps, repeat=args.repeat, devices=devs,
         peer_batch=args.peer_batch, naive_steps=args.naive_steps,

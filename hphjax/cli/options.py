@@ -121,34 +121,37 @@ EXCITATION_DESTS = ("exc_amplitude", "exc_periods", "exc_records", "exc_unpaired
 """Destinations of the designed-excitation flags (`add_excitation_args`)."""
 
 
-EXCITATION_FLAGS = {"exc_amplitude": "--exc-amplitude", "exc_periods": "--exc-periods",
-                    "exc_records": "--exc-records", "exc_samples_per_period":
-                    "--exc-samples-per-period", "exc_hold": "--exc-hold",
-                    "exc_start": "--exc-start", "xid_max_order": "--xid-max-order",
-                    "amplitude": "--exc-amplitude",
-                    "periods": "--exc-periods", "records": "--exc-records",
-                    "samples_per_period": "--exc-samples-per-period", "hold": "--exc-hold"}
-"""Flag of each `hphjax.sweep.Analysis` / `hphjax.analysis.excitation.Excitation` field."""
+EXCITATION_FLAGS = {"excitation.amplitude": "--exc-amplitude",
+                    "excitation.periods": "--exc-periods", "excitation.records": "--exc-records",
+                    "excitation.paired": "--exc-unpaired",
+                    "excitation.samples_per_period": "--exc-samples-per-period",
+                    "excitation.hold": "--exc-hold", "excitation.start": "--exc-start",
+                    "identify.max_order": "--xid-max-order", "identify.lifted": "--xid-lifted"}
+"""Flag of each `hphjax.sweep.Analysis` option path that the designed-excitation flags set."""
 
 
 def flag_error(err: ConfigError, flags: dict[str, str]) -> ConfigError:
-    """``err`` of an `Analysis` / `Excitation` field, the flag named in front."""
-    text = str(err).removeprefix("excitation ")
+    """``err`` of an `Analysis` option (its message starts ``path=value``), the flag named in
+    front."""
+    text = str(err)
     try:
-        field, _ = split_assignment(text, "", "")  # the message starts with field=value
+        path, _ = split_assignment(text, "", "")
     except ConfigError:
         return err
-    return ConfigError(f"{flags[field]}: {text}") if field in flags else err
+    return ConfigError(f"{flags[path]}: {text}") if path in flags else err
 
 
 def excitation_fields(args: argparse.Namespace) -> dict:
-    """`hphjax.sweep.Analysis` keyword arguments of the excitation flags."""
-    return dict(excite=bool(args.excite), exc_amplitude=args.exc_amplitude,
-                exc_periods=args.exc_periods, exc_records=args.exc_records,
-                exc_paired=not args.exc_unpaired,
-                exc_samples_per_period=args.exc_samples_per_period, exc_hold=args.exc_hold,
-                exc_start=args.exc_start, xid_max_order=args.xid_max_order,
-                xid_lifted=bool(args.xid_lifted))
+    """`hphjax.sweep.Analysis.with_values` paths and values of the excitation flags (none
+    without ``--excite``)."""
+    if not args.excite:
+        return {}
+    return {"excitation": "true", "excitation.amplitude": args.exc_amplitude,
+            "excitation.periods": args.exc_periods, "excitation.records": args.exc_records,
+            "excitation.paired": not args.exc_unpaired,
+            "excitation.samples_per_period": args.exc_samples_per_period,
+            "excitation.hold": args.exc_hold, "excitation.start": args.exc_start,
+            "identify.max_order": args.xid_max_order, "identify.lifted": bool(args.xid_lifted)}
 
 
 def free_folder(base: Path) -> Path:

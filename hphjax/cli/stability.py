@@ -140,7 +140,7 @@ def cmd_stability(args: argparse.Namespace) -> dict:
 def _analysis(args: argparse.Namespace) -> Analysis:
     """The `hphjax.sweep.Analysis` that the excitation flags describe (its `excitation`
     and `identify_options` are the experiment and the identification)."""
-    return Analysis(**excitation_fields(args))
+    return Analysis().with_values(excitation_fields(args))
 
 
 def _check_excitation(args: argparse.Namespace, v: Vehicle) -> None:
@@ -155,7 +155,9 @@ def excited(sim: rollout.Simulator, design: Design, args: argparse.Namespace,
             floquet_mu: tuple[np.ndarray, float] | None) -> dict:
     """Designed-excitation identification of the design, modes beside the exact exponents."""
     an = _analysis(args)
-    exc, opts = an.excitation(), an.identify_options()
+    exc, opts = an.excitation, an.identify_options()
+    if exc is None:
+        raise ValueError("excited: the arguments ask for no designed excitation (--excite)")
     steps = orbit.period_steps(sim, design)
     T = steps * sim.dt
     progress(f"designed excitation: {exc.n_rollouts} rollouts of {exc.periods} periods "

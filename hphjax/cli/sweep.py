@@ -59,21 +59,25 @@ def _distributed(args: argparse.Namespace) -> None:
 
 
 def analysis_from_args(args: argparse.Namespace) -> sweep.Analysis:
-    return sweep.Analysis(order=args.order, t_start=args.t_start, t_stop=args.t_stop,
-                          thumb_samples=args.thumbs, floquet=args.floquet,
-                          floquet_settle=args.floquet_settle,
-                          floquet_steps=args.floquet_steps,
-                          floquet_newton=args.floquet_newton,
-                          floquet_start_height=args.floquet_start_height,
-                          id_repeats=args.id_repeats, **excitation_fields(args))
+    """The `hphjax.sweep.Analysis` of the sweep command's flags (`_FLAGS`: option path ->
+    flag)."""
+    values = {"order": args.order, "t_start": args.t_start, "t_stop": args.t_stop,
+              "thumb_samples": args.thumbs, "id_repeats": args.id_repeats,
+              **excitation_fields(args)}
+    if args.floquet:
+        values.update({"floquet": "true", "floquet.settle": args.floquet_settle,
+                       "floquet.steps": args.floquet_steps,
+                       "floquet.newton": args.floquet_newton,
+                       "floquet.start_height": args.floquet_start_height})
+    return sweep.Analysis().with_values(values)
 
 
-# CLI flag of each Analysis field, for the one-line errors
 _FLAGS = {"order": "--order", "t_start": "--t-start", "t_stop": "--t-stop",
-          "thumb_samples": "--thumbs", "floquet_settle": "--floquet-settle",
-          "floquet_steps": "--floquet-steps", "floquet_newton": "--floquet-newton",
-          "floquet_start_height": "--floquet-start-height", "id_repeats": "--id-repeats",
+          "thumb_samples": "--thumbs", "floquet.settle": "--floquet-settle",
+          "floquet.steps": "--floquet-steps", "floquet.newton": "--floquet-newton",
+          "floquet.start_height": "--floquet-start-height", "id_repeats": "--id-repeats",
           **EXCITATION_FLAGS}
+"""CLI flag of each Analysis option path, for the one-line errors."""
 MAX_HOST_DEVICES = 1024
 
 

@@ -4,7 +4,8 @@ One subpackage, split by concern:
 
 - `hphjax.sweep.grid`: the named parameters (``PARAMETERS``), axes, grids, validation and
   the map from swept values to a `Design`;
-- `hphjax.sweep.options`: the per-cell analysis options (`Analysis`, `check_analysis`);
+- `hphjax.sweep.options`: the per-cell analysis options (`Analysis`, nesting `FloquetOptions`,
+  the designed `Excitation` and its `IdentifyOptions`; `check_analysis`);
 - `hphjax.sweep.evaluate`: the compiled stages (`Evaluator`, `make_evaluator`, memory
   sizing);
 - `hphjax.sweep.store`: the store on disk, a zarr (v3) group (manifest, arrays, chunk
@@ -76,7 +77,7 @@ from hphjax.sweep.grid import (  # noqa: F401
     parse_axis,
     validate,
 )
-from hphjax.sweep.options import Analysis, check_analysis
+from hphjax.sweep.options import Analysis, FloquetOptions, check_analysis, option_paths
 from hphjax.sweep.run import (  # noqa: F401
     _localise,
     _process_info,
@@ -108,7 +109,8 @@ from hphjax.sweep.store import (  # noqa: F401
 __all__ = [
     "PARAMETERS", "Axis", "Grid", "make_grid", "parse_axis", "validate",
     "DIVERGED", "FLOQUET_VERDICT", "LEFT_BOX", "MIN_BATCH", "NOT_IDENTIFIED", "OK", "STATUS",
-    "Analysis", "Evaluator", "cell_bytes", "check_analysis", "default_batch",
+    "Analysis", "Evaluator", "FloquetOptions", "cell_bytes", "check_analysis", "default_batch",
+    "option_paths",
     "make_evaluator",
     "FORMAT", "STORE_HASH", "UNITS", "SweepResult", "check_capacity", "check_chunk",
     "check_out", "chunk_files", "chunk_path", "claim_path", "finish", "load", "load_sweep",

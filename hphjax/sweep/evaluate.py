@@ -130,19 +130,20 @@ class Evaluator:
         return out
 
     def _floquet(self, design: Design) -> dict[str, jax.Array]:
-        a = self.analysis
+        fo = self.analysis.floquet
+        assert fo is not None
         d0 = design.replace(attitude=jnp.zeros_like(design.attitude),
                             velocity=jnp.zeros_like(design.velocity),
                             rates=jnp.zeros_like(design.rates))
         start = "trim"
         if self.settle_periods:
             start = "initial"
-            if a.floquet_start_height is not None and self.sim.index.carrier_free:
+            if fo.start_height is not None and self.sim.index.carrier_free:
                 # (a test stand's height is a design value of its own: left as it is)
-                d0 = d0.replace(height=jnp.full_like(design.height, a.floquet_start_height))
+                d0 = d0.replace(height=jnp.full_like(design.height, fo.start_height))
         fl = orbit.floquet(self.sim, d0, steps=self.steps_fl, start=start,
-                           settle_periods=self.settle_periods, max_iter=a.floquet_newton,
-                           orbit_tol=a.floquet_residual_tol, neutral_tol=a.neutral_tol)
+                           settle_periods=self.settle_periods, max_iter=fo.newton,
+                           orbit_tol=fo.residual_tol, neutral_tol=fo.neutral_tol)
         T = fl.period
         return dict(floquet_mu=fl.multipliers, rho_fl=fl.radius, floquet_residual=fl.residual,
                     floquet_verdict=fl.verdict, sigma_fl=fl.growth_rate,
@@ -157,11 +158,11 @@ class Evaluator:
             out.update(jax.vmap(self._identify)(u, y, out["finite"]))
         else:
             out.update(u=u, y=y)
-        if self.analysis.floquet:
+        if self.analysis.floquet is not None:
             bmap = jax.vmap if self.fused else (lambda f: lambda x: jax.lax.map(f, x))
             out.update(bmap(self._floquet)(designs))
-        if self.analysis.excite:
-            exc = self.analysis.excitation()
+        if self.analysis.excitation is not None:
+            exc = self.analysis.excitation
             xu, xy = jax.vmap(lambda d: excitation.excite(self.sim, d, exc,
                                                           self.steps_exc))(designs)
             out.update(exc_u=xu, exc_y=xy)
@@ -170,7 +171,10 @@ class Evaluator:
     @property
     def dt_exc(self) -> float:
         """Sample time of the excitation records (s)."""
-        return self.steps_exc // self.analysis.exc_samples_per_period * self.sim.dt
+        exc = self.analysis.excitation
+        if exc is None or self.steps_exc is None:
+            raise ValueError("dt_exc: this sweep has no designed excitation")
+        return self.steps_exc // exc.samples_per_period * self.sim.dt
 
     def identify_excited(self, out: dict) -> dict:
         """The designed-excitation identification of a step's records (host arrays in
@@ -241,7 +245,7 @@ class Evaluator:
                 ident = self.stage2()(jax.device_put(u, dev), jax.device_put(y, dev),
                                       jax.device_put(out["finite"], dev))
                 out.update({k: np.asarray(v) for k, v in ident.items()})
-            if self.analysis.excite:
+            if self.analysis.excitation is not None:
                 out.update(self.identify_excited(out))
             parts.append(out)
             if first:
@@ -268,7 +272,7 @@ class Evaluator:
                                                                         opts),
                            s1["exc_u"], s1["exc_y"])
         out = {_xid(k): (tuple(v.shape[1:]), str(v.dtype)) for k, v in r.items()}
-        if self.analysis.floquet:
+        if self.analysis.floquet is not None:
             out["s_xid_match"] = out["s_xid"]
         return out
 
@@ -280,7 +284,7 @@ class Evaluator:
             u, y = s1.pop("u"), s1.pop("y")
             s1.update(jax.eval_shape(self.stage2(), u, y, s1["finite"]))
         out = {k: (tuple(v.shape[1:]), str(v.dtype)) for k, v in s1.items()}
-        if self.analysis.excite:
+        if self.analysis.excitation is not None:
             out.update(self._excited_shapes(s1))
         out["status"] = ((), "int8")
         out["stable_id"] = ((), "bool")
@@ -325,21 +329,19 @@ def make_evaluator(sim: Simulator, grid: Grid, analysis: Analysis = Analysis(),
                           "lengthen sim.duration or shorten sim.sample_dt")
     base = sim.default_design()
     steps_fl, settle = None, 0
-    if analysis.floquet:
-        if any(_split_name(n)[0] == "rpm" for n in grid.names) and analysis.floquet_steps is None:
-            raise ConfigError("grid rpm with --floquet: the rotor period changes across the "
-                              "grid; drop --floquet or sweep rpm in separate runs")
-        steps_fl = orbit.period_steps(sim, base, analysis.floquet_steps)
-        settle = int(math.ceil(analysis.floquet_settle / (steps_fl * sim.dt)))
+    fo, exc = analysis.floquet, analysis.excitation
+    if fo is not None:  # (a grid of rpm without fixed steps: refused by `validate`)
+        steps_fl = orbit.period_steps(sim, base, fo.steps)
+        settle = int(math.ceil(fo.settle / (steps_fl * sim.dt)))
     steps_exc = None
-    if analysis.excite:
+    if exc is not None:
         if any(_split_name(n)[0] == "rpm" for n in grid.names):
             raise ConfigError("grid rpm with excite: the rotor period (the sample time of "
                               "the excitation) changes across the grid")
-        analysis.excitation().check(sim)
-        steps_exc = steps_fl or orbit.period_steps(sim, base, analysis.floquet_steps)
-        if steps_exc % analysis.exc_samples_per_period:
-            raise ConfigError(f"exc_samples_per_period={analysis.exc_samples_per_period} "
+        exc.check(sim)
+        steps_exc = steps_fl or orbit.period_steps(sim, base, None)
+        if steps_exc % exc.samples_per_period:
+            raise ConfigError(f"excitation.samples_per_period={exc.samples_per_period} "
                               f"does not divide the period's {steps_exc} steps")
     ts = analysis.thumb_samples
     thumb_idx = (np.unique(np.round(np.linspace(0, S - 1, ts)).astype(int)) if ts
@@ -360,7 +362,7 @@ def cell_bytes(sim: Simulator, analysis: Analysis) -> int:
     i = 2 * analysis.order
     rows = 2 * i * (nr + 9)
     b = 8 * (S * per_sample * 3 + S * rows * 2)
-    if analysis.floquet:
+    if analysis.floquet is not None:
         b += 8 * 40 * (nq + nv + 3 * nr) * 64  # jacfwd lanes x carried state, generous
     return int(b)
 

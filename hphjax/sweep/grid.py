@@ -191,9 +191,10 @@ def validate(grid: Grid, v: Vehicle, analysis: Analysis | None = None) -> None:
     """Check every grid value against its parameter's range and the vehicle; one-line
     `ConfigError` naming the parameter and the range. No JAX, no compute."""
     nr = v.n_rotors
-    h0 = None if analysis is None or not analysis.floquet else analysis.floquet_start_height
+    fo = None if analysis is None else analysis.floquet
+    h0 = None if fo is None else fo.start_height
     if h0 is not None and not (v.env.ground_z < h0 <= 1000.0 and math.isfinite(h0)):
-        raise ConfigError(f"floquet_start_height={h0:g} is invalid: allowed "
+        raise ConfigError(f"floquet.start_height={h0:g} is invalid: allowed "
                           f"({v.env.ground_z:g}, 1000] m (above the ground plane)")
     mounted = [rotor_parent(v, i) >= 0 for i in range(nr)]
     for a in grid.axes:  # names, rotor indices and rotor kinds, axis by axis
@@ -213,8 +214,7 @@ def validate(grid: Grid, v: Vehicle, analysis: Analysis | None = None) -> None:
         params_lib.check_values([p], np.asarray(a.values)[:, None], what="grid ")
     for a in grid.axes:
         base, rotor = _split_name(a.name)
-        if base == "rpm" and analysis is not None and analysis.floquet \
-                and analysis.floquet_steps is None:
+        if base == "rpm" and fo is not None and fo.steps is None:
             raise ConfigError("grid rpm with --floquet: the rotor period changes across "
                               "the grid; drop --floquet or sweep rpm in separate runs")
         if base == "rotor_spacing_m":

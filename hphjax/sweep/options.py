@@ -1,21 +1,62 @@
-"""The per-cell analysis options of a sweep (`Analysis`, part of the manifest) and their
-range checks (`check_analysis`)."""
+"""The per-cell analysis options of a sweep (`Analysis`, part of the manifest), their range
+checks (`check_analysis`) and the one ``path=value`` parser that fills them (`with_values`).
+
+The options nest as the analysis does: the thesis's identification from the free response
+(`Analysis`'s own fields), the exact Floquet analysis of the hover orbit
+(``floquet=FloquetOptions(...)``, None: off), and a designed excitation with its
+identification (``excitation=Excitation(...)``, None: off; ``identify=IdentifyOptions(...)``).
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TYPE_CHECKING
+import types
+import typing
+from collections.abc import Iterable, Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from hphjax.analysis.excitation import Excitation
 from hphjax.analysis.identification import IdentifyOptions, lifted_inputs, min_record_samples
+from hphjax.analysis.orbit import NEUTRAL_TOL, ORBIT_TOL
+from hphjax.vehicle.assignments import parse_like, split_assignment
 from hphjax.vehicle.checks import ensure
 from hphjax.vehicle.config import MAX_PERIOD_STEPS
+from hphjax.vehicle.errors import ConfigError
 
 if TYPE_CHECKING:
     from hphjax.vehicle.schema import Vehicle
+
+
+@dataclasses.dataclass(frozen=True)
+class FloquetOptions:
+    """The exact Floquet multipliers of each cell's hover orbit (`hphjax.analysis.orbit.floquet`,
+    the one orbit solver): each cell's orbit starts from its hover trim (the multipliers
+    belong to the orbit, not to the initial condition).
+
+    settle: s simulated before Newton (0, the default: Newton from the trim; > 0: the
+      thesis's way, a settle from the design's initial state at rest, started at
+      ``start_height``).
+    newton: the most Newton iterations.
+    start_height: m, carrier height a settle starts from (None: the design's; a fixed
+      carrier, the test stand, always keeps its height).
+    steps: steps per period (None: `hphjax.analysis.orbit.period_steps`).
+    residual_tol: orbit residual above which the cell's verdict is "no-trim".
+    neutral_tol: multipliers within this of |mu| = 1 count as neutral.
+    """
+
+    settle: float = 0.0
+    newton: int = 8
+    start_height: float | None = 2.0
+    steps: int | None = None
+    residual_tol: float = ORBIT_TOL
+    neutral_tol: float = NEUTRAL_TOL
+
+
+_SECTIONS: dict[str, type] = {"floquet": FloquetOptions, "excitation": Excitation,
+                              "identify": IdentifyOptions}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,30 +71,20 @@ class Analysis:
       the thesis) also counts as having left the box (``below_ground``).
     runaway_speed, runaway_rate: m/s and rad/s above which a cell counts as diverged.
     thumb_samples: samples of the stored thumbnail time responses (0: none).
-    floquet: also the exact Floquet multipliers of the hover orbit (`hphjax.analysis.orbit.floquet`,
-      the one orbit solver): each cell's orbit starts from its hover trim (the multipliers
-      belong to the orbit, not to the initial condition).
-    floquet_settle: s simulated before Newton (0, the default: Newton from the trim; > 0:
-      the thesis's way, a settle from the design's initial state at rest, started at
-      ``floquet_start_height``); floquet_newton: the most Newton iterations;
-    floquet_start_height: m, carrier height a settle starts from (None: the design's; a
-      fixed carrier, the test stand, always keeps its height);
-    floquet_steps: steps per period (None: `hphjax.analysis.orbit.period_steps`);
-    floquet_residual_tol: orbit residual above which the cell's verdict is "no-trim".
     id_repeats, id_noise: identify each cell's data again ``id_repeats`` times with the
       data multiplied by (1 + id_noise * N(0, 1)) (fixed draws): ``rho_id_repeats`` and
       ``rho_id_spread`` (max - min, the original included) measure how much of the
       identified spectral radius is round-off.
-    excite: also identify each cell from a designed excitation (`hphjax.analysis.excitation`, from
-      the cell's level hover trim; the thesis's free-response identification above stays,
-      side by side): fields ``*_xid`` (`hphjax.analysis.identification.identify_excited`) and the
-      records ``exc_u``, ``exc_y``; with ``floquet`` also ``s_xid_match``, the nearest exact
-      exponent to each identified one. exc_channels, exc_signal, exc_amplitude,
-      exc_periods, exc_records, exc_samples_per_period, exc_hold, exc_seed, exc_paired,
-      exc_start: the `Excitation` (paired: +u / -u records, the odd part of the response;
-      start: from the trim or the periodic orbit); xid_max_order, xid_cv_tol, xid_noise,
-      xid_phase, xid_stroboscopic, xid_lifted (the lifted period-to-period system): the
-      `IdentifyOptions`.
+    floquet: also the exact Floquet multipliers of the hover orbit (`FloquetOptions`;
+      None: not computed).
+    excitation: also identify each cell from a designed excitation
+      (`hphjax.analysis.excitation.Excitation`, from the cell's level hover trim; None: not
+      run). The thesis's free-response identification above stays, side by side: fields
+      ``*_xid`` (`hphjax.analysis.identification.identify_excited`) and the records
+      ``exc_u``, ``exc_y``; with ``floquet`` also ``s_xid_match``, the nearest exact
+      exponent to each identified one.
+    identify: the options of that identification (`IdentifyOptions`); its samples per
+      period and hold are the experiment's (`identify_options`).
     """
 
     order: int = 3
@@ -64,57 +95,145 @@ class Analysis:
     runaway_speed: float = 50.0
     runaway_rate: float = 10.0
     thumb_samples: int = 100
-    floquet: bool = False
-    floquet_settle: float = 0.0
-    floquet_newton: int = 8
-    floquet_start_height: float | None = 2.0
-    floquet_steps: int | None = None
-    floquet_residual_tol: float = 1e-6
-    neutral_tol: float = 1e-6
     id_repeats: int = 0
     id_noise: float = 1e-12
-    excite: bool = False
-    exc_channels: tuple[str, ...] = ("fz", "mx", "my", "mz")
-    exc_signal: str = "prbs"
-    exc_amplitude: float = 1e-8
-    exc_periods: int = 30
-    exc_records: int = 4
-    exc_samples_per_period: int = 1
-    exc_hold: int | None = None
-    exc_seed: int = 0
-    exc_paired: bool = True
-    exc_start: str = "trim"
-    xid_max_order: int = 12
-    xid_cv_tol: float = 0.05
-    xid_noise: float = 0.0
-    xid_phase: int = 0
-    xid_stroboscopic: bool = True
-    xid_lifted: bool = False
+    floquet: FloquetOptions | None = None
+    excitation: Excitation | None = None
+    identify: IdentifyOptions = IdentifyOptions()
+
+    def __post_init__(self) -> None:
+        for name, kind in _SECTIONS.items():
+            x = getattr(self, name)
+            if not (isinstance(x, kind) or (x is None and name != "identify")):
+                none = "" if name == "identify" else " or None (off)"
+                raise ConfigError(f"{name}={x!r} is invalid: allowed "
+                                  f"{_article(kind.__name__)}{none}, "
+                                  f"e.g. {name}={kind.__name__}()")
 
     def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["exc_channels"] = list(self.exc_channels)
+        """The options as plain JSON values, sections nested (None: off)."""
+        d: dict[str, Any] = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                             if f.name not in _SECTIONS}
+        for name in _SECTIONS:
+            x = getattr(self, name)
+            d[name] = None if x is None else {
+                k: list(v) if isinstance(v, tuple) else v
+                for k, v in dataclasses.asdict(x).items()}
         return d
 
-    def excitation(self) -> Excitation:
-        """The designed experiment (`hphjax.analysis.excitation.Excitation`) of these options."""
-        return Excitation(channels=tuple(self.exc_channels), signal=self.exc_signal,
-                          amplitude=float(self.exc_amplitude), periods=int(self.exc_periods),
-                          records=int(self.exc_records),
-                          samples_per_period=int(self.exc_samples_per_period),
-                          hold=None if self.exc_hold is None else int(self.exc_hold),
-                          seed=int(self.exc_seed), paired=bool(self.exc_paired),
-                          start=str(self.exc_start))
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Analysis:
+        """The options of `to_dict`'s form, or of the flat form of stores written before the
+        options nested (``floquet_*``, ``excite``, ``exc_*``, ``xid_*``, ``neutral_tol``)."""
+        d = dict(d)
+        if "excite" in d or isinstance(d.get("floquet"), bool):
+            d = _nest_flat(d)
+        kw: dict[str, Any] = {k: v for k, v in d.items() if k not in _SECTIONS}
+        for name, kind in _SECTIONS.items():
+            x = d.get(name)
+            if x is not None:
+                kw[name] = kind(**{k: tuple(v) if isinstance(v, list) else v
+                                   for k, v in x.items()})
+        return cls(**kw)
 
     def identify_options(self) -> IdentifyOptions:
-        """`hphjax.analysis.identification.IdentifyOptions` of these options."""
-        return IdentifyOptions(max_order=int(self.xid_max_order), cv_tol=float(self.xid_cv_tol),
-                               noise=float(self.xid_noise),
-                               samples_per_period=int(self.exc_samples_per_period),
-                               phase=int(self.xid_phase),
-                               stroboscopic=bool(self.xid_stroboscopic),
-                               lifted=bool(self.xid_lifted),
-                               hold=None if self.exc_hold is None else int(self.exc_hold))
+        """``identify`` with the experiment's samples per period and hold (what
+        `hphjax.analysis.identification.identify_excited` of the records needs)."""
+        exc = self.excitation or Excitation()
+        return dataclasses.replace(self.identify, samples_per_period=exc.samples_per_period,
+                                   hold=exc.hold)
+
+    def with_values(self, values: Mapping[str, Any] | Iterable[str]) -> Analysis:
+        """These options with ``values`` set: ``{"floquet.newton": 4, "order": 5}`` or
+        ``"path=value"`` strings (``"excitation.channels=mx,my"``, ``"t_stop=none"``), each
+        text value read as its field's type.
+
+        A path into a section that is off turns it on with its defaults first; a section's
+        own path with ``true`` / ``false`` (``"floquet=true"``) turns it on / off.
+        `ConfigError` naming the path for an unknown path or a value of the wrong type
+        (ranges: `check_analysis`)."""
+        items = values.items() if isinstance(values, Mapping) else \
+            [split_assignment(s, "analysis option", "path=value, e.g. floquet.newton=4")
+             for s in values]
+        new: dict[str, Any] = {}
+        for path, value in items:
+            head, dot, name = path.partition(".")
+            if head in _SECTIONS and not dot and head != "identify":  # on / off
+                on = _read(path, value, bool)
+                if not isinstance(on, bool):
+                    raise ConfigError(f"{path}={value!r} is invalid: allowed true | false")
+                cur = new.get(head, getattr(self, head))
+                new[head] = (cur or _SECTIONS[head]()) if on else None
+                continue
+            if dot:
+                kind = _SECTIONS.get(head)
+            else:
+                kind, name = (None if head in _SECTIONS else Analysis), head
+            if kind is None or name not in {f.name for f in dataclasses.fields(kind)}:
+                raise ConfigError(f"analysis option {path!r} is unknown: allowed "
+                                  f"{', '.join(option_paths())}")
+            typed = _read(path, value, _hint(kind, name))
+            if dot:
+                cur = new.get(head, getattr(self, head)) or _SECTIONS[head]()
+                new[head] = dataclasses.replace(cur, **{name: typed})
+            else:
+                new[name] = typed
+        return dataclasses.replace(self, **new)
+
+
+def _article(word: str) -> str:
+    return f"{'an' if word[0].lower() in 'aeiou' else 'a'} {word}"
+
+
+def option_paths() -> list[str]:
+    """Every path `Analysis.with_values` accepts (``order``, ``floquet.newton``, ...)."""
+    out = [f.name for f in dataclasses.fields(Analysis) if f.name not in _SECTIONS]
+    for head, kind in _SECTIONS.items():
+        out += [f"{head}.{f.name}" for f in dataclasses.fields(kind)]
+    return out
+
+
+def _hint(kind: type, name: str) -> Any:
+    return typing.get_type_hints(kind)[name]
+
+
+def _read(path: str, value: Any, hint: Any) -> Any:
+    """``value`` as the type ``hint`` (text parsed with `parse_like`; ``none`` / ``null``
+    for an optional field); a typed value is returned as it is."""
+    if not isinstance(value, str):
+        return value
+    args = typing.get_args(hint) if isinstance(hint, types.UnionType) else (hint,)
+    if type(None) in args and value.strip().lower() in ("none", "null"):
+        return None
+    kind = next(a for a in args if a is not type(None))
+    like = {bool: False, int: 0, float: 0.0, str: ""}.get(kind, ())
+    if typing.get_origin(kind) is tuple:
+        like = ()
+    return parse_like(path, value.strip() if kind is not str else value, like)
+
+
+# the flat names of stores written before the options nested -> (section, field)
+_FLAT = {"floquet_settle": ("floquet", "settle"), "floquet_newton": ("floquet", "newton"),
+         "floquet_start_height": ("floquet", "start_height"),
+         "floquet_steps": ("floquet", "steps"),
+         "floquet_residual_tol": ("floquet", "residual_tol"),
+         "neutral_tol": ("floquet", "neutral_tol"),
+         **{f"exc_{f.name}": ("excitation", f.name) for f in dataclasses.fields(Excitation)},
+         **{f"xid_{f.name}": ("identify", f.name) for f in dataclasses.fields(IdentifyOptions)}}
+
+
+def _nest_flat(d: dict) -> dict:
+    """A flat options dict (``floquet`` / ``excite`` flags, ``exc_*`` fields) -> nested."""
+    on = {"floquet": bool(d.pop("floquet", False)), "excitation": bool(d.pop("excite", False)),
+          "identify": True}
+    sec: dict[str, dict] = {"floquet": {}, "excitation": {}, "identify": {}}
+    for k in list(d):
+        if k in _FLAT:
+            head, name = _FLAT[k]
+            sec[head][name] = d.pop(k)
+    for head, vals in sec.items():
+        d[head] = vals if on[head] else None
+    return d
 
 
 def _is_int(x: object) -> bool:
@@ -126,14 +245,18 @@ def _is_num(x: object) -> bool:
 
 
 def check_analysis(a: Analysis, v: Vehicle | None = None) -> None:
-    """One-line `ConfigError` for an option outside its range (no JAX, no compute).
+    """One-line `ConfigError` for an option outside its range, named by its path
+    (``order``, ``floquet.newton``, ``excitation.periods``, ``identify.max_order``; no JAX,
+    no compute).
 
     With the vehicle ``v``, the identification window must also start before the end of
-    the simulation. The Floquet options are checked when ``a.floquet`` is on (and the
-    start height, against the ground, by `hphjax.sweep.validate`).
+    the simulation. A section is checked when it is on (the Floquet start height, against
+    the ground, by `hphjax.sweep.validate`).
     """
     def need(ok: bool, field: str, allowed: str) -> None:
-        ensure(ok, field, getattr(a, field), allowed)
+        head, _, name = field.partition(".")
+        obj = getattr(a, head) if name else a
+        ensure(ok, field, getattr(obj, name or field), allowed)
 
     need(_is_int(a.order) and 1 <= a.order <= 20, "order", "an integer 1..20")
     need(_is_num(a.t_start) and math.isfinite(a.t_start) and a.t_start >= 0, "t_start",
@@ -152,45 +275,61 @@ def check_analysis(a: Analysis, v: Vehicle | None = None) -> None:
     need(_is_int(a.id_repeats) and 0 <= a.id_repeats <= 1000, "id_repeats",
          "an integer 0..1000")
     need(_is_num(a.id_noise) and 0 <= a.id_noise <= 1, "id_noise", "a fraction in [0, 1]")
-    if a.excite:
-        a.excitation().check()
-        need(_is_int(a.xid_max_order) and 1 <= a.xid_max_order <= 40, "xid_max_order",
-             "an integer 1..40")
-        need(_is_num(a.xid_cv_tol) and 0 <= a.xid_cv_tol <= 10, "xid_cv_tol", "0..10")
-        need(_is_num(a.xid_noise) and 0 <= a.xid_noise <= 1, "xid_noise", "a fraction 0..1")
-        need(_is_int(a.xid_phase) and 0 <= a.xid_phase < a.exc_samples_per_period,
-             "xid_phase", "an integer 0..exc_samples_per_period-1")
-        need(a.exc_records >= 2, "exc_records", "an integer >= 2 (held-out records)")
-        q, m = a.exc_samples_per_period, len(a.exc_channels)
-        l = len(a.excitation().output_names(None))
-        opts = a.identify_options()
-        if a.xid_lifted:
-            need(q % opts.hold_samples == 0, "exc_hold",
-                 f"a divisor of exc_samples_per_period={q} with xid_lifted")
-            need(a.exc_periods >= 3, "exc_periods", ">= 3 with xid_lifted")
-            mL = lifted_inputs(opts, m)
-            need(a.exc_records >= mL + 1, "exc_records",
-                 f">= (samples per period / hold) x channels + 1 = {mL + 1} with xid_lifted")
-            top = min(q * l, (a.exc_periods - 2) * mL) - 1
-            need(a.xid_max_order <= top, "xid_max_order",
-                 f"<= min(samples per period x outputs, (periods - 2) x lifted inputs) - 1 "
-                 f"= {top} with xid_lifted")
-        else:
-            per = 1 if (q == 1 or a.xid_stroboscopic) else q  # samples per period kept
-            s_min = min_record_samples(a.exc_records, m, l, opts)
-            need(a.exc_periods * per >= s_min, "exc_periods",
-                 f">= {-(-s_min // per)} with exc_records={a.exc_records}, {m} channels and "
-                 f"xid_max_order={a.xid_max_order} (the N4SID's Hankel columns)")
-    if not a.floquet:
-        return
-    need(_is_num(a.floquet_settle) and 0 <= a.floquet_settle <= 1e4, "floquet_settle",
-         "0..10000 s")
-    need(_is_int(a.floquet_newton) and 0 <= a.floquet_newton <= 100, "floquet_newton",
-         "an integer 0..100")
-    need(a.floquet_steps is None or (_is_int(a.floquet_steps)
-                                     and 1 <= a.floquet_steps <= MAX_PERIOD_STEPS),
-         "floquet_steps", f"None or an integer 1..{MAX_PERIOD_STEPS} "
+    if a.excitation is not None:
+        _check_excited(a, need)
+    if a.floquet is not None:
+        _check_floquet(a, need)
+
+
+def _check_excited(a: Analysis, need: Any) -> None:
+    exc, idf = a.excitation, a.identify
+    assert exc is not None
+    exc.check()
+    q, m = exc.samples_per_period, len(exc.channels)
+    need(idf.samples_per_period in (IdentifyOptions.samples_per_period, q),
+         "identify.samples_per_period",
+         f"the experiment's excitation.samples_per_period={q} (it is taken from there)")
+    need(idf.hold is None or idf.hold == exc.hold, "identify.hold",
+         f"None or the experiment's excitation.hold={exc.hold!r} (it is taken from there)")
+    need(_is_int(idf.max_order) and 1 <= idf.max_order <= 40, "identify.max_order",
+         "an integer 1..40")
+    need(idf.block_rows is None or (_is_int(idf.block_rows) and idf.block_rows >= 2),
+         "identify.block_rows", "None or an integer >= 2")
+    need(_is_num(idf.cv_tol) and 0 <= idf.cv_tol <= 10, "identify.cv_tol", "0..10")
+    need(_is_num(idf.cv_floor) and 0 <= idf.cv_floor <= 1, "identify.cv_floor", "0..1")
+    need(_is_num(idf.noise) and 0 <= idf.noise <= 1, "identify.noise", "a fraction 0..1")
+    need(_is_int(idf.phase) and 0 <= idf.phase < q, "identify.phase",
+         "an integer 0..excitation.samples_per_period-1")
+    need(exc.records >= 2, "excitation.records", "an integer >= 2 (held-out records)")
+    l = len(exc.output_names(None))
+    opts = a.identify_options()
+    if idf.lifted:
+        need(q % opts.hold_samples == 0, "excitation.hold",
+             f"a divisor of excitation.samples_per_period={q} with identify.lifted")
+        need(exc.periods >= 3, "excitation.periods", ">= 3 with identify.lifted")
+        mL = lifted_inputs(opts, m)
+        need(exc.records >= mL + 1, "excitation.records",
+             f">= (samples per period / hold) x channels + 1 = {mL + 1} with identify.lifted")
+        top = min(q * l, (exc.periods - 2) * mL) - 1
+        need(idf.max_order <= top, "identify.max_order",
+             f"<= min(samples per period x outputs, (periods - 2) x lifted inputs) - 1 "
+             f"= {top} with identify.lifted")
+    else:
+        per = 1 if (q == 1 or idf.stroboscopic) else q  # samples per period kept
+        s_min = min_record_samples(exc.records, m, l, opts)
+        need(exc.periods * per >= s_min, "excitation.periods",
+             f">= {-(-s_min // per)} with excitation.records={exc.records}, {m} channels and "
+             f"identify.max_order={idf.max_order} (the N4SID's Hankel columns)")
+
+
+def _check_floquet(a: Analysis, need: Any) -> None:
+    fo = a.floquet
+    assert fo is not None
+    need(_is_num(fo.settle) and 0 <= fo.settle <= 1e4, "floquet.settle", "0..10000 s")
+    need(_is_int(fo.newton) and 0 <= fo.newton <= 100, "floquet.newton", "an integer 0..100")
+    need(fo.steps is None or (_is_int(fo.steps) and 1 <= fo.steps <= MAX_PERIOD_STEPS),
+         "floquet.steps", f"None or an integer 1..{MAX_PERIOD_STEPS} "
          "(`hphjax.vehicle.config.MAX_PERIOD_STEPS`)")
-    need(_is_num(a.floquet_residual_tol) and 0 < a.floquet_residual_tol < math.inf,
-         "floquet_residual_tol", "a finite tolerance > 0")
-    need(_is_num(a.neutral_tol) and 0 <= a.neutral_tol < 1, "neutral_tol", "[0, 1)")
+    need(_is_num(fo.residual_tol) and 0 < fo.residual_tol < math.inf,
+         "floquet.residual_tol", "a finite tolerance > 0")
+    need(_is_num(fo.neutral_tol) and 0 <= fo.neutral_tol < 1, "floquet.neutral_tol", "[0, 1)")

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import os
 import time
@@ -172,9 +173,20 @@ def _new_manifest(v: Vehicle, sim: rollout.Simulator, grid: Grid, analysis: Anal
     return manifest
 
 
+def _arguments(m: dict) -> dict:
+    """The manifest's key (`_manifest_key`), its analysis options in today's nested form
+    (a store written before the options nested holds them flat: `Analysis.from_dict`)."""
+    key = _manifest_key(m)
+    try:
+        key["analysis"] = json.loads(dumps(Analysis.from_dict(key["analysis"]).to_dict()))
+    except (TypeError, AttributeError, ConfigError):
+        pass  # options of no known form: compared as stored (and then differ)
+    return key
+
+
 def _adopt_manifest(out: Path, old: dict, manifest: dict) -> dict:
     """The stored manifest ``old`` if it has this sweep's arguments; else `ConfigError`."""
-    a, b = _manifest_key(old), _manifest_key(manifest)
+    a, b = _arguments(old), _arguments(manifest)
     diff = [k for k in a if a[k] != b[k]]
     if diff:
         raise ConfigError(f"{out} holds a sweep with different arguments "
@@ -211,7 +223,7 @@ def _open_manifest(out: Path, manifest: dict, manifest_path: Path, pid: int,
     else:
         _wait_for([manifest_path], wait_timeout, "the manifest of process 0")
         old = read_manifest(manifest_path)
-        if _manifest_key(old) != _manifest_key(manifest):
+        if _arguments(old) != _arguments(manifest):
             raise ConfigError(f"process {pid}: the sweep in {out} has different arguments")
     return manifest, resumed
 

@@ -27,9 +27,10 @@ def warn_once(log: logging.Logger, msg: str) -> None:
 def ensure(cond: bool, path: str, value: Any, allowed: str) -> None:
     """Raise `ConfigError` ``{path}={value!r} is invalid: allowed {allowed}`` unless ``cond``.
 
-    ``path`` names the field or flag (``rotors[0].radius``, ``--exc-records``, ``excitation
-    amplitude``), ``allowed`` its range in words (``0..10 m``, ``an integer >= 2``); the value
-    is shown as `repr` (numpy scalars as the Python number), cut to one short line.
+    ``path`` names the field or flag (``rotors[0].radius``, ``--exc-records``,
+    ``excitation.amplitude``), ``allowed`` its range in words (``0..10 m``, ``an integer
+    >= 2``); the value is shown as `repr` (numpy scalars as the Python number), cut to one
+    short line.
     """
     if not cond:
         raise ConfigError(f"{path}={_short(value)} is invalid: allowed {allowed}")
