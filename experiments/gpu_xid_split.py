@@ -57,6 +57,7 @@ def main(out: str, subset: int = 256, npt: int = 64, extra: list[str] | None = N
     from hphjax.analysis import excitation, identification
     from hphjax.io.results import write_json
     from hphjax.model import rollout
+    from hphjax.sweep.grid import apply_values
 
     res: dict = {"device": jax.devices()[0].device_kind, "jax": jax.__version__,
                  "command": "hphjax sweep " + " ".join(S + (extra or []) + g)
@@ -97,7 +98,7 @@ def main(out: str, subset: int = 256, npt: int = 64, extra: list[str] | None = N
     exc = analysis.excitation()
 
     def records(values):
-        d = jax.vmap(lambda v_: sweep._apply_values(sim, ev.base, ev.names, v_))(values)
+        d = jax.vmap(lambda v_: apply_values(sim, ev.base, ev.names, v_))(values)
         return jax.vmap(lambda d_: excitation.excite(sim, d_, exc, ev.steps_exc))(d)
 
     xe = jax.device_put(np.asarray(vals[:step], ev.base.height.dtype), devs[0])

@@ -330,7 +330,7 @@ def direct_study(name: str, args, out: Path) -> dict:
     import jax.numpy as jnp
 
     from hphjax.analysis import excitation, identification, orbit
-    from hphjax.sweep.grid import _apply_values
+    from hphjax.sweep.grid import apply_values
     from hphjax.vehicle import config
 
     spec = STUDIES[name]
@@ -351,7 +351,7 @@ def direct_study(name: str, args, out: Path) -> dict:
     devs = jax.local_devices()
     b = (args.batch or 8) * len(devs)  # --batch cells per device, the batch over the devices
     f, put = shard_batch(jax.vmap(lambda xi: excitation.excite(
-        sim, _apply_values(sim, base, names, xi), exc, N)), devs)
+        sim, apply_values(sim, base, names, xi), exc, N)), devs)
     f = jax.jit(f)
     t0 = time.perf_counter()
     us, ys, t_first = [], [], None
@@ -540,7 +540,7 @@ def checks(args) -> dict:
 
     from hphjax.analysis import excitation, identification, orbit
     from hphjax.model import rollout
-    from hphjax.sweep.grid import _apply_values
+    from hphjax.sweep.grid import apply_values
     from hphjax.vehicle import config
 
     sets = ["ground.enabled=false"] + (["sim.dt=0.01"] if args.smoke else [])
@@ -554,7 +554,7 @@ def checks(args) -> dict:
     out = {}
     t0 = time.perf_counter()
     for dih in (-4.5, 2.0):
-        d = _apply_values(sim, base, ("dihedral_deg",), jnp.array([dih]))
+        d = apply_values(sim, base, ("dihedral_deg",), jnp.array([dih]))
         lin = jax.jit(lambda d: excitation.linearity(sim, d, exc, N))(d)
         out[f"linearity_dihedral_{dih}"] = {k: float(x) for k, x in lin.items()}
     out["linearity_tolerance"] = 1e-2
@@ -566,18 +566,18 @@ def checks(args) -> dict:
         edv = analysis(STUDIES["da_vinci_carrier_z"], False, floquet=False).excitation()
         Ndv = orbit.period_steps(sdv, bdv)
         for z in (-1.0, 1.0):
-            d = _apply_values(sdv, bdv, ("carrier_z_m",), jnp.array([z]))
+            d = apply_values(sdv, bdv, ("carrier_z_m",), jnp.array([z]))
             lin = jax.jit(lambda d: excitation.linearity(sdv, d, edv, Ndv))(d)
             out[f"linearity_da_vinci_carrier_z_{z}"] = {k: float(x) for k, x in lin.items()}
     out["linearity_s"] = time.perf_counter() - t0
 
     def radius(x, order, start):
-        d = _apply_values(sim, base, ("dihedral_deg",), x[None])
+        d = apply_values(sim, base, ("dihedral_deg",), x[None])
         u, y = excitation.excite(sim, d, exc, N, start=start)
         return identification.identified_radius(u, y, T, order, opts)
 
     x0 = jnp.asarray(-2.0)
-    d0 = _apply_values(sim, base, ("dihedral_deg",), x0[None])
+    d0 = apply_values(sim, base, ("dihedral_deg",), x0[None])
     start = jax.lax.stop_gradient(excitation.start_design(sim, d0))
     u, y = jax.jit(lambda d: excitation.excite(sim, d, exc, N, start=start))(d0)
     sel = identification.identify_excited(u, y, T, opts)

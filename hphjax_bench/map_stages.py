@@ -19,7 +19,8 @@ import numpy as np
 from hphjax import sweep
 from hphjax.analysis import linalg, orbit, sysid, sysid_data
 from hphjax.model.api import shard_batch
-from hphjax.sweep.store import _atomic_write_npz
+from hphjax.sweep.files import atomic_write_npz
+from hphjax.sweep.grid import apply_values
 from hphjax_bench.timing import _best_of
 
 if TYPE_CHECKING:
@@ -97,7 +98,7 @@ def _floquet_stages(sim: Simulator, ev: sweep.Evaluator, a: sweep.Analysis
 
     def s_orbit(x: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
         def one(v: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-            d0 = fl_design(sweep._apply_values(sim, ev.base, ev.names, v))
+            d0 = fl_design(apply_values(sim, ev.base, ev.names, v))
             if ev.settle_periods and a.floquet_start_height is not None and \
                     sim.index.carrier_free:
                 d0 = d0.replace(height=jnp.full_like(d0.height, a.floquet_start_height))
@@ -111,7 +112,7 @@ def _floquet_stages(sim: Simulator, ev: sweep.Evaluator, a: sweep.Analysis
         def one(args: tuple[jax.Array, jax.Array, jax.Array, jax.Array]
                 ) -> tuple[jax.Array, jax.Array]:
             v, xs, res, k = args
-            d0 = fl_design(sweep._apply_values(sim, ev.base, ev.names, v))
+            d0 = fl_design(apply_values(sim, ev.base, ev.names, v))
             fl = orbit.floquet_at(sim, d0, xs, ev.steps_fl, residual=res, iterations=k,
                                   orbit_tol=a.floquet_residual_tol,
                                   neutral_tol=a.neutral_tol)
@@ -158,7 +159,7 @@ def _end_to_end(ev: sweep.Evaluator, values: np.ndarray, tmp: Path, rho_staged: 
     r2 = ev.evaluate(values)
     t2 = time.perf_counter()
     t3 = time.perf_counter()
-    _atomic_write_npz(tmp / "e2e.npz", r2)
+    atomic_write_npz(tmp / "e2e.npz", r2)
     t4 = time.perf_counter()
     del r1
     both = np.isfinite(rho_staged) & np.isfinite(r2["rho_id"])
@@ -227,7 +228,7 @@ def map_stages(sim: Simulator, grid_specs: Sequence[str], analysis: sweep.Analys
         return shard_batch(f, devices, always=True)
 
     def s_rollout(x: jax.Array) -> tuple[dict[str, jax.Array], jax.Array, jax.Array]:
-        designs = jax.vmap(lambda v: sweep._apply_values(sim, ev.base, ev.names, v))(x)
+        designs = jax.vmap(lambda v: apply_values(sim, ev.base, ev.names, v))(x)
         trs = jax.vmap(sim.rollout)(designs)
         out, u, y = jax.vmap(ev._reduce)(trs, designs)
         return out, u, y
@@ -268,7 +269,7 @@ def map_stages(sim: Simulator, grid_specs: Sequence[str], analysis: sweep.Analys
         host = {k: np.asarray(v) for k, v in jax.device_get(res).items()}
         _add_wall(stages, "host_transfer", t0)
         t0 = time.perf_counter()
-        _atomic_write_npz(tmp / f"chunk_{s0 // step:05d}.npz", host)
+        atomic_write_npz(tmp / f"chunk_{s0 // step:05d}.npz", host)
         _add_wall(stages, "store", t0)
     for st in stages.values():
         st.pop("c", None)

@@ -25,7 +25,7 @@ from shapes import TINY, cli_sets
 from hphjax import sweep
 from hphjax.analysis import excitation, identification, orbit, stability, sysid, sysid_metrics
 from hphjax.model import api, rollout
-from hphjax.sweep.grid import _apply_values
+from hphjax.sweep.grid import apply_values
 from hphjax.vehicle import config
 
 DT = 0.5
@@ -392,7 +392,7 @@ def _pair_parts(sim, base, raw, N):
     """The raw experiment at -4.5 deg dihedral, amplitude +1, -1 and 0: (input of the +u
     rollout, odd part (y(+u) - y(-u)) / 2, excited minus reference y(u) - y(0), even part
     (y(+u) + y(-u)) / 2 - y(0))."""
-    d = _apply_values(sim, base, ("dihedral_deg",), jnp.array([-4.5]))
+    d = apply_values(sim, base, ("dihedral_deg",), jnp.array([-4.5]))
     f = jax.jit(jax.vmap(lambda s: excitation.excite(sim, d, raw, N, s)))
     u, y = (np.asarray(x) for x in f(jnp.array([1.0, -1.0, 0.0])))
     return u[0], 0.5 * (y[0] - y[1]), y[0] - y[2], 0.5 * (y[0] + y[1]) - y[2]

@@ -30,7 +30,7 @@ from test_sweep import ANALYSIS, CLI_ARGS, ENV, GRID, ROOT, SETS, _assert_same
 
 from hphjax import cli as cli_mod
 from hphjax import sweep
-from hphjax.sweep import store
+from hphjax.sweep import files, store
 from hphjax.vehicle import config
 from hphjax.vehicle.errors import ConfigError
 
@@ -388,11 +388,13 @@ def test_write_tmp_is_exclusive(tmp_path, monkeypatch):
     """The temporary names are fresh (O_EXCL): two writes never share one, a planted
     file at any name is never opened, the final file has the usual permissions."""
     p = tmp_path / "x.npz"
-    names = {store._write_tmp(p, data=b"a").name for _ in range(20)}
+    names = {files._write_tmp(p, data=b"a").name for _ in range(20)}
     assert len(names) == 20 and all(n.startswith("x.npz.") and n.endswith(".tmp")
                                     for n in names)
-    store._atomic_write_npz(p, {"a": np.arange(3)})
-    assert (p.stat().st_mode & 0o777) == (0o666 & ~store._umask())
+    files.atomic_write_npz(p, {"a": np.arange(3)})
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert (p.stat().st_mode & 0o777) == (0o666 & ~umask)
     assert store.create_exclusive(tmp_path / "m.json", b"{}")
     assert not store.create_exclusive(tmp_path / "m.json", b"[]")
     assert (tmp_path / "m.json").read_bytes() == b"{}"

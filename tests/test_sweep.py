@@ -33,6 +33,7 @@ from hphjax import cli as cli_mod
 from hphjax import sweep
 from hphjax.io import plots_sweep
 from hphjax.model import rollout
+from hphjax.sweep.grid import apply_values
 from hphjax.vehicle import config
 from hphjax.vehicle.errors import ConfigError
 
@@ -164,10 +165,10 @@ def test_parameter_map_writes_the_design():
              "carrier_z_m", "mass_scale.1", "pitch_scale", "roll_deg", "pitch_deg", "height_m",
              "vy_m_s", "rpm", "rotor_spacing_m")
     vals = jnp.array([3.0, 3.0, -2.0, 3.0, 0.4, 1.1, 1.05, 5.0, -2.0, 2.5, 0.1, 22.0, 10.0])
-    d = sweep._apply_values(sim, base, names, vals)
+    d = apply_values(sim, base, names, vals)
     with pytest.raises(ConfigError, match="write the same entries of Design.dihedral"):
-        sweep._apply_values(sim, base, ("dihedral_deg", "dihedral_deg.2"),
-                            jnp.array([3.0, -2.0]))
+        apply_values(sim, base, ("dihedral_deg", "dihedral_deg.2"),
+                     jnp.array([3.0, -2.0]))
     np.testing.assert_allclose(d.dihedral, np.radians([3, 3, -2, 3]))
     assert float(d.carrier_z) == pytest.approx(0.4)
     np.testing.assert_allclose(d.mass_scale, [1, 1.1, 1, 1])

@@ -25,7 +25,8 @@ from hphjax.cli.compute import setup_jax
 from hphjax.cli.options import load_vehicle, progress
 from hphjax.cli.sweep import _host_devices, make_grid  # the sweep's --host-devices and --grid
 from hphjax.io.results import check_out_dir, dumps
-from hphjax.sweep.store import _gib, available_memory
+from hphjax.sweep.capacity import format_gib
+from hphjax.sweep.store import available_memory
 from hphjax.vehicle import config
 from hphjax.vehicle.errors import ConfigError
 from hphjax_bench import SUITES, plots, suite
@@ -62,8 +63,8 @@ def check_batch_memory(args: argparse.Namespace, v: Vehicle, devices: Sequence[j
         b = max(sizes)
         if b * per > mem:
             raise ConfigError(f"{flag}={b} is invalid: {b:,} vehicles of {args.steps} steps "
-                              f"need at least {_gib(b * per)} ({per:,} B each), more than "
-                              f"the {_gib(mem)} available: allowed at most "
+                              f"need at least {format_gib(b * per)} ({per:,} B each), more than "
+                              f"the {format_gib(mem)} available: allowed at most "
                               f"{max(1, mem // per):,} here")
 
 

@@ -15,7 +15,8 @@ One subpackage, split by concern:
   numpy arrays + metadata; `to_netcdf`);
 - `hphjax.sweep.run`: `run_sweep` (chunks -> store, resume, multi-process).
 
-Every name is re-exported here: ``from hphjax import sweep; sweep.run_sweep(...)``.
+The user's names (``__all__``) are re-exported here: ``from hphjax import sweep;
+sweep.run_sweep(...)``; the modules' other public helpers are imported from their module.
 
 A sweep evaluates one compiled function over a grid of designs. Each cell is
 
@@ -56,44 +57,17 @@ another cell.
 
 from __future__ import annotations
 
-# the private helpers too: tests and other modules use them as ``sweep._name``
 from hphjax.analysis.verdicts import DIVERGED, FLOQUET_VERDICT, LEFT_BOX, NOT_IDENTIFIED, OK, STATUS
 from hphjax.sweep.dataset import finish, load, load_sweep, to_netcdf
-from hphjax.sweep.evaluate import (  # noqa: F401
-    MIN_BATCH,
-    Evaluator,
-    cell_bytes,
-    default_batch,
-    make_evaluator,
-)
-from hphjax.sweep.grid import (  # noqa: F401
-    PARAMETERS,
-    Axis,
-    Grid,
-    _apply_values,
-    _split_name,
-    make_grid,
-    parse_axis,
-    validate,
-)
+from hphjax.sweep.evaluate import MIN_BATCH, Evaluator, cell_bytes, default_batch, make_evaluator
+from hphjax.sweep.grid import PARAMETERS, Axis, Grid, make_grid, parse_axis, validate
 from hphjax.sweep.options import Analysis, check_analysis
-from hphjax.sweep.run import (  # noqa: F401
-    _localise,
-    _process_info,
-    _run,
-    _wait_for,
-    describe_device,
-    run_sweep,
-)
-from hphjax.sweep.store import (  # noqa: F401
+from hphjax.sweep.run import describe_device, run_sweep
+from hphjax.sweep.store import (
     FORMAT,
     STORE_HASH,
     UNITS,
     SweepResult,
-    _atomic_write_text,
-    _dims_of,
-    _json,
-    _manifest_key,
     check_capacity,
     check_chunk,
     check_out,

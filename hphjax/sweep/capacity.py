@@ -17,7 +17,8 @@ import numpy as np
 from hphjax.vehicle.errors import ConfigError
 
 
-def _gib(b: float) -> str:
+def format_gib(b: float) -> str:
+    """A byte count in GiB for messages, e.g. ``1.50 GiB``."""
     return f"{b / 2**30:,.2f} GiB"
 
 
@@ -93,17 +94,17 @@ def check_capacity(out: Path, n_cells: int, n_params: int, chunk_size: int, fiel
     if step > mem:
         raise ConfigError(
             f"batch is too large: a device step of {step_cells:,} cells (batch x devices) "
-            f"needs {_gib(step)} of working memory ({step_bytes:,} B per cell), more than the "
-            f"{_gib(mem)} available: allowed at most {mem // step_bytes:,} cells per "
-            "step here (lower --batch)")
+            f"needs {format_gib(step)} of working memory ({step_bytes:,} B per cell), more "
+            f"than the {format_gib(mem)} available: allowed at most {mem // step_bytes:,} "
+            "cells per step here (lower --batch)")
     cc = min(chunk_size, n_cells)
     need = 2 * cc * per + step
     if need > mem:
         most = max(0, (mem - step) // (2 * per))
         raise ConfigError(
-            f"chunk_size={chunk_size} is invalid: a chunk of {cc:,} cells needs {_gib(need)} "
+            f"chunk_size={chunk_size} is invalid: a chunk of {cc:,} cells needs {format_gib(need)} "
             f"of memory ({cc:,} x {per:,} B of results, twice, + a step of {step_cells:,} cells "
-            f"x {step_bytes:,} B), more than the {_gib(mem)} available: allowed at most "
+            f"x {step_bytes:,} B), more than the {format_gib(mem)} available: allowed at most "
             f"{most:,} cells per chunk here (lower --chunk or --batch)")
     have = _stored_bytes(out, fields) if Path(out).is_dir() else 0
     disk = max(0, n_cells * per - have)
@@ -111,15 +112,15 @@ def check_capacity(out: Path, n_cells: int, n_params: int, chunk_size: int, fiel
     free = shutil.disk_usage(anc).free
     if disk > free:
         raise ConfigError(
-            f"grid of {n_cells:,} cells is too large: its store needs {_gib(disk)} on disk "
-            f"({n_cells:,} x {per:,} B, uncompressed), more than the {_gib(free)} free in "
+            f"grid of {n_cells:,} cells is too large: its store needs {format_gib(disk)} on disk "
+            f"({n_cells:,} x {per:,} B, uncompressed), more than the {format_gib(free)} free in "
             f"{anc}: allowed at most {(free + have) // per:,} cells here (a smaller grid or "
             "another --out)")
     asm = n_cells * (per + 8 * n_params) + cc * per
     if asm > mem:
         raise ConfigError(
             f"grid of {n_cells:,} cells is too large: loading its results needs "
-            f"{_gib(asm)} of memory ({n_cells:,} x ({per:,} B + {8 * n_params} B of "
-            f"parameters)), more than the {_gib(mem)} available: allowed at most "
+            f"{format_gib(asm)} of memory ({n_cells:,} x ({per:,} B + {8 * n_params} B of "
+            f"parameters)), more than the {format_gib(mem)} available: allowed at most "
             f"{mem // (per + 8 * n_params):,} cells here")
 

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Literal
 
 from hphjax.io.results import CLAIM_TIMEOUT_S
-from hphjax.sweep.files import _HOST_TAG, _pid_of_tmp, claim_path, create_exclusive
+from hphjax.sweep.files import HOST_TAG, claim_path, create_exclusive, temporary_owner
 
 log = logging.getLogger(__name__)
 
@@ -45,8 +45,8 @@ def remove_leftovers(out: Path) -> None:
     milliseconds; those of chunk data go when the chunk is written again)."""
     for folder in (Path(out), Path(out) / "chunks"):
         for t in folder.glob("*.tmp"):
-            who = _pid_of_tmp(t.name)
-            if who is not None and who[0] == _HOST_TAG and not _alive(who[1], None):
+            who = temporary_owner(t.name)
+            if who is not None and who[0] == HOST_TAG and not _alive(who[1], None):
                 try:
                     t.unlink()
                 except OSError:

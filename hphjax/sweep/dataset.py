@@ -23,6 +23,7 @@ import zarr
 from hphjax.io.results import dumps
 from hphjax.sweep import store
 from hphjax.sweep.grid import Grid
+from hphjax.sweep.labels import field_dims
 from hphjax.sweep.store import SweepResult
 from hphjax.vehicle.errors import ConfigError
 
@@ -45,7 +46,7 @@ def _open(out: Path) -> tuple[dict, xr.Dataset, np.ndarray]:
     try:
         g = json.loads(mpath.read_text())
     except (OSError, UnicodeDecodeError, ValueError) as err:
-        raise ConfigError(f"{mpath} is unreadable ({store._why(err)}): {AGAIN}") from None
+        raise ConfigError(f"{mpath} is unreadable ({store.describe_error(err)}): {AGAIN}") from None
     if not isinstance(g, dict) or not isinstance(g.get("attributes"), dict) or \
             "manifest" not in g["attributes"]:
         raise ConfigError(f"{mpath} is not a sweep's {store.MANIFEST} (no manifest): {AGAIN}")
@@ -56,13 +57,13 @@ def _open(out: Path) -> tuple[dict, xr.Dataset, np.ndarray]:
             warnings.simplefilter("ignore")  # no consolidated metadata before the sweep ends
             ds = xr.open_zarr(out, chunks=None)
     except Exception as err:  # an array's metadata missing or broken, ...
-        raise ConfigError(f"{out} is unreadable ({store._why(err)}): {AGAIN}") from None
+        raise ConfigError(f"{out} is unreadable ({store.describe_error(err)}): {AGAIN}") from None
     for name in [*ds.coords, *ds.data_vars]:
         try:
             ds[name].load()
         except Exception as err:  # a bad checksum, a truncated or empty chunk, ...
-            raise ConfigError(f"{out / name} is unreadable ({store._why(err)}): {AGAIN}") \
-                from None
+            raise ConfigError(f"{out / name} is unreadable ({store.describe_error(err)}): "
+                              f"{AGAIN}") from None
     missing = sorted(set(m["fields"]) - set(ds.data_vars))
     if missing:
         raise ConfigError(f"{out}: arrays missing ({', '.join(missing)}): {AGAIN}")
@@ -70,7 +71,7 @@ def _open(out: Path) -> tuple[dict, xr.Dataset, np.ndarray]:
     if not done.all():
         mask = xr.DataArray(done, dims=store.store_dims(m))
         for name, spec in m["fields"].items():
-            ds[name] = ds[name].where(mask, np.asarray(store._fill(spec["dtype"]),
+            ds[name] = ds[name].where(mask, np.asarray(store.fill_value(spec["dtype"]),
                                                        ds[name].dtype))
     return m, ds, done
 
@@ -109,7 +110,7 @@ def load(out: str | Path) -> SweepResult:
         "format": store.FORMAT, "dims": gd, "shape": list(shape), "grid": m["grid"],
         "coords": {name: ("sample" if grid.sampling != "factorial" else name)
                    for name in grid.names},
-        "fields": {k: {"dims": store._dims_of(k, arrays[k].shape[len(shape):], gd),
+        "fields": {k: {"dims": field_dims(k, arrays[k].shape[len(shape):], gd),
                        "unit": store.UNITS.get(k, "")} for k in m["fields"]},
         "status_codes": m["status_codes"], "floquet_verdict_codes": m["floquet_verdict_codes"],
         "status_counts": {name: int(np.sum(arrays["status"] == int(c)))

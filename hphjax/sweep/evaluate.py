@@ -21,7 +21,9 @@ import numpy as np
 from hphjax.analysis import excitation, identification, linalg, orbit, stability, summary, sysid
 from hphjax.analysis.verdicts import DIVERGED, LEFT_BOX, NOT_IDENTIFIED, OK
 from hphjax.model.api import shard_batch
-from hphjax.sweep.grid import Grid, _apply_values, _split_name, validate
+from hphjax.sweep.grid import Grid, validate
+from hphjax.sweep.grid import apply_values as _apply_values
+from hphjax.sweep.grid import split_name as _split_name
 from hphjax.sweep.options import Analysis, check_analysis
 from hphjax.vehicle.errors import ConfigError
 

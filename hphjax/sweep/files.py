@@ -1,7 +1,7 @@
 """Files of the sweep's store: complete temporaries under exclusive names, atomic publishing.
 
 A temporary is created with ``O_CREAT | O_EXCL`` beside its target and named after this
-host and process (`_pid_of_tmp` reads them back: the leftovers of a killed writer are
+host and process (`temporary_owner` reads them back: the leftovers of a killed writer are
 found by `hphjax.sweep.claims.remove_leftovers`); `create_exclusive` publishes a complete
 file only where the name is free. Also the names of a sweep chunk's marker and claim.
 """
@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-_HOST_TAG = hashlib.sha1(socket.gethostname().encode()).hexdigest()[:8]
+HOST_TAG = hashlib.sha1(socket.gethostname().encode()).hexdigest()[:8]
+"""This host in the names of temporaries and claims (a hash of the host name, 8 hex digits)."""
 
 
 def _umask() -> int:
@@ -28,7 +29,7 @@ def _umask() -> int:
 def _write_tmp(path: Path, data: bytes | None = None, arrays: dict | None = None) -> Path:
     """A complete new file beside ``path`` under a fresh, exclusively created name
     (``tempfile.mkstemp``: O_CREAT | O_EXCL, so a planted link is never followed)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f"{path.name}.{_HOST_TAG}-{os.getpid()}.",
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f"{path.name}.{HOST_TAG}-{os.getpid()}.",
                                suffix=".tmp")
     try:
         os.fchmod(fd, 0o666 & ~_umask())  # as an ordinary file, not mkstemp's 0600
@@ -48,12 +49,14 @@ def _write_tmp(path: Path, data: bytes | None = None, arrays: dict | None = None
     return Path(tmp)
 
 
-def _atomic_write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """``np.savez`` to a temporary, renamed into place (`hphjax_bench.map_stages`'s store stage)."""
+def atomic_write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """``np.savez`` to a complete temporary beside ``path``, renamed into place (readers
+    see the old file or the new one, never a part)."""
     os.replace(_write_tmp(Path(path), arrays=arrays), path)
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
+def atomic_write_text(path: Path, text: str) -> None:
+    """``text`` (UTF-8) to a complete temporary beside ``path``, renamed into place."""
     os.replace(_write_tmp(Path(path), data=text.encode()), path)
 
 
@@ -81,8 +84,9 @@ def create_exclusive(path: Path, data: bytes) -> bool:
             pass
 
 
-def _pid_of_tmp(name: str) -> tuple[str, int] | None:
-    """(host tag, pid) of a temporary file named by `_write_tmp`."""
+def temporary_owner(name: str) -> tuple[str, int] | None:
+    """(host tag, pid) of the writer of a temporary file named ``name`` by this module
+    (None: not such a temporary)."""
     parts = name.split(".")
     if len(parts) < 4 or parts[-1] != "tmp" or "-" not in parts[-3]:
         return None
@@ -99,6 +103,7 @@ def claim_path(out: Path, k: int) -> Path:
     return Path(out) / "chunks" / f"chunk_{k:05d}.claim"
 
 
-def _name(k: int) -> str:
+def chunk_name(k: int) -> str:
+    """Sweep chunk ``k`` as named in messages and files: ``chunk_NNNNN``."""
     return f"chunk_{k:05d}"
 

@@ -1,6 +1,6 @@
 """Sweep grids: the named design parameters, their axes, the grid of cells, validation.
 
-`_apply_values` is the one traced piece (numpy everywhere else).
+`apply_values` is the one traced piece (numpy everywhere else).
 """
 
 from __future__ import annotations
@@ -35,7 +35,9 @@ if TYPE_CHECKING:
 PARAMETERS = params_lib.PARAMETERS
 
 
-def _split_name(name: str) -> tuple[str, int | None]:
+def split_name(name: str) -> tuple[str, int | None]:
+    """A grid parameter's name as (parameter, rotor index or None): ``mass_scale.1`` ->
+    ``("mass_scale", 1)``; a one-line `ConfigError` for a malformed or unknown name."""
     m = re.fullmatch(r"([a-z_]+)(?:\.(\d+))?", name)
     if not m:
         raise ConfigError(f"grid parameter {name!r} is invalid: allowed NAME or NAME.ROTOR")
@@ -60,7 +62,7 @@ class Axis:
 
     @property
     def unit(self) -> str:
-        return PARAMETERS[_split_name(self.name)[0]].unit
+        return PARAMETERS[split_name(self.name)[0]].unit
 
 
 # Points of one LO:HI:N axis (80 MB of values); larger grids come from several axes, and
@@ -74,7 +76,7 @@ def parse_axis(text: str) -> Axis:
     allowed = f"allowed {form}"
     name, spec = split_assignment(text, "grid", form)
     spec = spec.strip()
-    _split_name(name)
+    split_name(name)
     try:
         if ":" in spec:
             parts = spec.split(":")
@@ -197,8 +199,8 @@ def validate(grid: Grid, v: Vehicle, analysis: Analysis | None = None) -> None:
                           f"({v.env.ground_z:g}, 1000] m (above the ground plane)")
     mounted = [rotor_parent(v, i) >= 0 for i in range(nr)]
     for a in grid.axes:  # names, rotor indices and rotor kinds, axis by axis
-        if _split_name(a.name)[1] is not None and not 0 <= _split_name(a.name)[1] < nr:
-            raise ConfigError(f"grid {a.name}: rotor {_split_name(a.name)[1]} does not exist "
+        if split_name(a.name)[1] is not None and not 0 <= split_name(a.name)[1] < nr:
+            raise ConfigError(f"grid {a.name}: rotor {split_name(a.name)[1]} does not exist "
                               f"(the vehicle {v.name!r} has rotors 0..{nr - 1})")
         try:
             params_lib.parse_params([a.name], v)
@@ -212,7 +214,7 @@ def validate(grid: Grid, v: Vehicle, analysis: Analysis | None = None) -> None:
     for a, p in zip(grid.axes, sel):
         params_lib.check_values([p], np.asarray(a.values)[:, None], what="grid ")
     for a in grid.axes:
-        base, rotor = _split_name(a.name)
+        base, rotor = split_name(a.name)
         if base == "rpm" and analysis is not None and analysis.floquet \
                 and analysis.floquet_steps is None:
             raise ConfigError("grid rpm with --floquet: the rotor period changes across "
@@ -225,8 +227,8 @@ def validate(grid: Grid, v: Vehicle, analysis: Analysis | None = None) -> None:
                                   "spacing cannot be scaled")
 
 
-def _apply_values(sim: Simulator, base: Design, names: tuple[str, ...], vals: jax.Array
-                  ) -> Design:
+def apply_values(sim: Simulator, base: Design, names: tuple[str, ...], vals: jax.Array
+                 ) -> Design:
     """Design with the swept values written in (traced; ``vals`` (P,) in user units):
     `hphjax.vehicle.params.set_values`, the one setter."""
     return params_lib.set_values(base, params_lib.parse_params(list(names), sim.vehicle), vals)

@@ -86,7 +86,9 @@ DESCRIPTIONS = {
 }
 
 
-def _dims_of(name: str, trailing: tuple[int, ...], grid_dims: list[str]) -> list[str]:
+def field_dims(name: str, trailing: tuple[int, ...], grid_dims: list[str]) -> list[str]:
+    """The dim names of result field ``name`` stored with trailing shape ``trailing``: the
+    grid's dims, then the field's own (``mode``, ``record``, ...; ``NAME_dimJ`` otherwise)."""
     extra = {"eig_id": ["mode"], "floquet_mu": ["multiplier"], "rho_id_repeats": ["repeat"],
              "z_xid": ["mode_xid"], "s_xid": ["mode_xid"], "dominant_xid": ["mode_xid"],
              "s_xid_match": ["mode_xid"], "cv_error_xid": ["order_candidate"],

@@ -34,14 +34,6 @@ class SweepResult:
 
 
 
-def _json(x: object) -> Any:
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    return str(x)
-
-
 def summary(res: SweepResult) -> dict:
     """Short JSON-able summary: dims, status counts, spectral radius ranges, timing."""
     a = res.arrays

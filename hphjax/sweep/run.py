@@ -28,7 +28,6 @@ from hphjax.sweep.store import (
     FORMAT,
     MANIFEST,
     SweepResult,
-    _manifest_key,
     check_capacity,
     check_out,
     chunk_path,
@@ -36,6 +35,7 @@ from hphjax.sweep.store import (
     create_exclusive,
     ensure_arrays,
     group_attrs,
+    manifest_key,
     read_manifest,
     release,
     remove_leftovers,
@@ -174,7 +174,7 @@ def _new_manifest(v: Vehicle, sim: rollout.Simulator, grid: Grid, analysis: Anal
 
 def _adopt_manifest(out: Path, old: dict, manifest: dict) -> dict:
     """The stored manifest ``old`` if it has this sweep's arguments; else `ConfigError`."""
-    a, b = _manifest_key(old), _manifest_key(manifest)
+    a, b = manifest_key(old), manifest_key(manifest)
     diff = [k for k in a if a[k] != b[k]]
     if diff:
         raise ConfigError(f"{out} holds a sweep with different arguments "
@@ -211,7 +211,7 @@ def _open_manifest(out: Path, manifest: dict, manifest_path: Path, pid: int,
     else:
         _wait_for([manifest_path], wait_timeout, "the manifest of process 0")
         old = read_manifest(manifest_path)
-        if _manifest_key(old) != _manifest_key(manifest):
+        if manifest_key(old) != manifest_key(manifest):
             raise ConfigError(f"process {pid}: the sweep in {out} has different arguments")
     return manifest, resumed
 

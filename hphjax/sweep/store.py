@@ -55,12 +55,9 @@ from zarr.codecs import Crc32cCodec, ZstdCodec
 
 from hphjax.io.results import CLAIM_TIMEOUT_S, dumps  # noqa: F401 - CLAIM_TIMEOUT_S: re-exported
 
-# the store's parts (`hphjax.sweep.files`, `claims`, `capacity`, `report`): their names are
-# importable from here as well
+# the store's parts (`hphjax.sweep.files`, `claims`, `capacity`, `report`): their public
+# names are importable from here as well
 from hphjax.sweep.capacity import (  # noqa: F401
-    _existing_ancestor,
-    _gib,
-    _stored_bytes,
     available_memory,
     cell_store_bytes,
     check_capacity,
@@ -68,10 +65,6 @@ from hphjax.sweep.capacity import (  # noqa: F401
 )
 from hphjax.sweep.claims import (  # noqa: F401
     Claim,
-    _alive,
-    _claim_stale,
-    _proc_stat,
-    _read_claim,
     claim_policy,
     release,
     remove_leftovers,
@@ -79,20 +72,15 @@ from hphjax.sweep.claims import (  # noqa: F401
     try_claim,
 )
 from hphjax.sweep.files import (  # noqa: F401
-    _HOST_TAG,
-    _atomic_write_npz,
-    _atomic_write_text,
-    _name,
-    _pid_of_tmp,
-    _umask,
-    _write_tmp,
+    atomic_write_text,
+    chunk_name,
     chunk_path,
     claim_path,
     create_exclusive,
 )
 from hphjax.sweep.grid import Grid
-from hphjax.sweep.labels import DESCRIPTIONS, UNITS, _dims_of, coord_attrs, to_toml
-from hphjax.sweep.report import CELL_TABLE_MAX, SweepResult, _json, cell_table, summary  # noqa: F401
+from hphjax.sweep.labels import DESCRIPTIONS, UNITS, coord_attrs, field_dims, to_toml
+from hphjax.sweep.report import CELL_TABLE_MAX, SweepResult, cell_table, summary  # noqa: F401
 from hphjax.vehicle.errors import ConfigError
 
 log = logging.getLogger(__name__)
@@ -102,13 +90,14 @@ STORE_HASH = "store_hash"  # the group attribute (and every done marker's conten
 MANIFEST = "zarr.json"  # the group's metadata: the manifest is one of its attributes
 
 
-def _why(err: BaseException) -> str:
-    """An exception as one short line."""
+def describe_error(err: BaseException) -> str:
+    """An exception as one short line for messages: ``Type: text`` (the text's whitespace
+    collapsed, at most 160 characters)."""
     text = " ".join(str(err).split())
     return f"{type(err).__name__}: {text[:160]}" if text else type(err).__name__
 
 
-def _manifest_key(m: dict) -> dict:
+def manifest_key(m: dict) -> dict:
     """The entries that define the results, as stored (strict JSON: non-finite -> null)."""
     keys = ("format", "grid", "vehicle", "analysis", "batch", "chunk_size", "n_cells", "dtype")
     return json.loads(dumps({k: m.get(k) for k in keys}))
@@ -116,7 +105,7 @@ def _manifest_key(m: dict) -> dict:
 
 def store_hash(manifest: dict) -> str:
     """SHA-256 of the manifest's key (grid, vehicle, analysis, layout, dtype, format)."""
-    text = json.dumps(_manifest_key(manifest), sort_keys=True, separators=(",", ":"))
+    text = json.dumps(manifest_key(manifest), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -127,8 +116,8 @@ def read_manifest(path: Path) -> dict:
         g = json.loads(Path(path).read_text())
         m = json.loads(g["attributes"]["manifest"])
     except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as err:
-        raise ConfigError(f"{path} is unreadable ({_why(err)}): remove the folder or choose "
-                          "another --out") from None
+        raise ConfigError(f"{path} is unreadable ({describe_error(err)}): remove the folder "
+                          "or choose another --out") from None
     if not isinstance(m, dict) or m.get("format") != FORMAT or \
             not all(k in m for k in ("grid", "n_cells", "chunk_size", "n_chunks", "fields")):
         raise ConfigError(f"{path} is not a {FORMAT} store: remove the folder or choose "
@@ -194,7 +183,9 @@ def _blocks(manifest: dict, k: int) -> list[tuple[tuple[int, ...], int]]:
     return out
 
 
-def _fill(dtype: str) -> float | bool | int:
+def fill_value(dtype: str) -> float | bool | int:
+    """The value of a cell not computed (yet) in an array of ``dtype``: NaN (float,
+    complex), False (bool), -1 (integers)."""
     kind = np.dtype(dtype).kind
     return np.nan if kind in "fc" else False if kind == "b" else -1
 
@@ -222,7 +213,7 @@ def ensure_arrays(out: Path, manifest: dict) -> dict[str, zarr.Array]:
         trailing = tuple(spec["shape"])
         arrays[name] = _open_or_create(
             store, name, shape + trailing, gc + trailing, spec["dtype"],
-            _dims_of(name, trailing, dims), _field_attrs(name, len(trailing), manifest))
+            field_dims(name, trailing, dims), _field_attrs(name, len(trailing), manifest))
     grid = Grid.from_dict(manifest["grid"])
     coords = {n: (np.asarray(c, np.float64), [n] if grid.sampling == "factorial" else ["cell"])
               for n, c in grid.coords().items()}
@@ -259,7 +250,7 @@ def _open_or_create_array(store: zarr.storage.LocalStore, name: str, shape: tupl
         pass
     try:
         return zarr.create_array(store, name=name, shape=shape, chunks=chunks, dtype=dtype,
-                                 fill_value=_fill(dtype), dimension_names=dims,
+                                 fill_value=fill_value(dtype), dimension_names=dims,
                                  attributes=attrs,
                                  compressors=[ZstdCodec(level=1), Crc32cCodec()])
     except zarr.errors.ContainsArrayError:  # another run created it just now
@@ -291,7 +282,7 @@ def write_chunk(out: Path, k: int, manifest: dict, arrays: dict[str, zarr.Array]
         for b, lo in _blocks(manifest, k):
             part = v[lo - lo0:lo - lo0 + per]
             a.blocks[b] = part.reshape(gc + part.shape[1:])
-    _atomic_write_text(chunk_path(out, k), digest)
+    atomic_write_text(chunk_path(out, k), digest)
 
 
 def check_chunk(out: Path, k: int, manifest: dict, digest: str | None = None,
@@ -307,7 +298,7 @@ def check_chunk(out: Path, k: int, manifest: dict, digest: str | None = None,
     try:
         held = p.read_text()
     except (OSError, UnicodeDecodeError) as err:
-        return f"is unreadable ({_why(err)})"
+        return f"is unreadable ({describe_error(err)})"
     if held != (digest or store_hash(manifest)):
         return "belongs to another sweep (its store hash differs from the manifest's)"
     missing = sorted({f.parts[len(Path(out).parts)] for f in chunk_files(out, k, manifest)
@@ -321,7 +312,7 @@ def check_chunk(out: Path, k: int, manifest: dict, digest: str | None = None,
             try:
                 a.blocks[b]
             except Exception as err:  # empty, truncated, bad checksum, ...
-                return f"is unreadable ({name}: {_why(err)})"
+                return f"is unreadable ({name}: {describe_error(err)})"
     return None
 
 
@@ -333,7 +324,7 @@ def usable_chunk(out: Path, k: int, manifest: dict, digest: str | None = None,
     if why is None:
         return True
     if why != "missing":
-        log.info("%s %s: recomputing it", _name(k), why)
+        log.info("%s %s: recomputing it", chunk_name(k), why)
         try:
             chunk_path(out, k).unlink()
         except OSError:
