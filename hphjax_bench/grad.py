@@ -13,7 +13,7 @@ import numpy as np
 
 from hphjax.analysis import orbit
 from hphjax.optimize import gradients
-from hphjax_bench.timing import _best_of
+from hphjax_bench.timing import best_of
 
 if TYPE_CHECKING:
     from hphjax.model.rollout import Simulator
@@ -63,7 +63,7 @@ def grad_cost(sim: Simulator, cells: int = 2, params: str = "dihedral_deg", newt
         t0 = time.perf_counter()
         jax.block_until_ready(c(thetas))
         first = time.perf_counter() - t0
-        best, out = _best_of(c, thetas, repeat=repeat)
+        best, out = best_of(c, thetas, repeat=repeat)
         res[name] = {"run_s": best, "first_run_s": first, "cells_per_s": cells / best, **mem}
         if progress:
             progress(f"grad: {name} first call {first:.2f} s, best of {repeat} {best:.2f} s")

@@ -21,7 +21,7 @@ from hphjax.analysis import linalg, orbit, sysid, sysid_data
 from hphjax.model.api import shard_batch
 from hphjax.sweep.files import atomic_write_npz
 from hphjax.sweep.grid import apply_values
-from hphjax_bench.timing import _best_of
+from hphjax_bench.timing import best_of
 
 if TYPE_CHECKING:
     from hphjax.model.design import Design
@@ -135,7 +135,7 @@ def _stage_timer(stages: dict[str, dict], repeat: int) -> Callable:
             st["c"] = jax.jit(fn).lower(*args).compile()
             st["compile_s"] = time.perf_counter() - t0
             jax.block_until_ready(st["c"](*args))  # warm-up
-        best, out = _best_of(st["c"], *args, repeat=reps)
+        best, out = best_of(st["c"], *args, repeat=reps)
         st["run_s"] += best
         st["calls"] += 1
         return out

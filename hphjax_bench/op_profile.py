@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import jax
 from jax.profiler import ProfileData
 
-from hphjax_bench.timing import _best_of, _round_steps, batch_designs
+from hphjax_bench.timing import batch_designs, best_of, round_steps
 
 if TYPE_CHECKING:
     from hphjax.model.rollout import Simulator
@@ -123,12 +123,12 @@ def step_profile(sim: Simulator, batch: int = 32, steps: int = 200, top: int | N
     ``us_per_vehicle_step`` (traced),
     ``share`` (of the ops' sum), ``calls``, ``sources`` and ``scope`` (`_hlo_sources`),
     and ``by_file``: the shares summed by the first source's file (``other``: none)."""
-    steps = _round_steps(sim, steps)
+    steps = round_steps(sim, steps)
     designs = jax.device_put(batch_designs(sim, batch), jax.local_devices()[0])
     f = jax.jit(lambda d: jax.vmap(lambda x: sim.rollout(x, n_steps=steps))(d).pos[:, -1])
     c = f.lower(designs).compile()
     jax.block_until_ready(c(designs))
-    run_s, _ = _best_of(c, designs, repeat=2)  # untraced (the profiler slows the ops down)
+    run_s, _ = best_of(c, designs, repeat=2)  # untraced (the profiler slows the ops down)
     sources = _hlo_sources(c.as_text())
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()

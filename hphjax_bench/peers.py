@@ -27,7 +27,7 @@ from hphjax_bench.peers_c import (
 from hphjax_bench.peers_numba import NUMBA_LAYOUTS, numba_loads, numba_lockstep_rollout
 from hphjax_bench.peers_numpy import numpy_loads
 from hphjax_bench.throughput import mjx_bare_row, mjx_rollout_row
-from hphjax_bench.timing import _round_steps, batch_designs
+from hphjax_bench.timing import batch_designs, round_steps
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -128,7 +128,7 @@ def peers(sim: Simulator, batch: int = 64, steps: int = 2000, repeat: int = 2,
     ``bare_mjx`` also the diagnostic row ``mjx_no_aero`` (`mjx_bare_row`) and
     ``mjx_loads_fraction`` (1 - its time / the full step's time).
     """
-    steps = _round_steps(sim, steps)
+    steps = round_steps(sim, steps)
     dt = sim.dt
     out: dict = {"batch": batch, "steps": steps, "dt": dt,
                  "load_average_before": os.getloadavg() if hasattr(os, "getloadavg") else None}

@@ -52,7 +52,8 @@ def initial_states(sim: Simulator, designs: Design) -> tuple[np.ndarray, np.ndar
             (np.asarray(integ, float), np.asarray(prev, float)))
 
 
-def _data(m: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray) -> mujoco.MjData:
+def mj_data(m: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray) -> mujoco.MjData:
+    """A fresh `mujoco.MjData` of ``m`` at the state (``qpos``, ``qvel``)."""
     d = mujoco.MjData(m)
     d.qpos[:] = qpos
     d.qvel[:] = qvel
@@ -72,7 +73,7 @@ def naive_rollout(sim: Simulator, loads: NumpyLoads, qpos0: np.ndarray, qvel0: n
     ``qpos_steps`` (n_steps, nq) (the state after each step).
     """
     m = sim.built.mj_model
-    d = _data(m, qpos0, qvel0)
+    d = mj_data(m, qpos0, qvel0)
     state = (np.array(pid0[0], float), np.array(pid0[1], float))
     rec = np.empty((n_steps, m.nq)) if record else None
     kin = gather(d)  # views into MjData: refreshed by every mj_step1
@@ -100,7 +101,7 @@ def lockstep_rollout(sim: Simulator, loads: NumpyLoads, qpos0: np.ndarray, qvel0
     Returns: ``wall_s``, ``steps``, ``batch``, final ``qpos`` (B, nq), ``qvel`` (B, nv).
     """
     m = sim.built.mj_model
-    datas = [_data(m, q, v) for q, v in zip(qpos0, qvel0)]
+    datas = [mj_data(m, q, v) for q, v in zip(qpos0, qvel0)]
     state = (np.array(pid0[0], float), np.array(pid0[1], float))
     step1, step2 = mujoco.mj_step1, mujoco.mj_step2
     t0 = time.perf_counter()
@@ -153,7 +154,7 @@ def lockstep_profile(sim: Simulator, loads: NumpyLoads, qpos0: np.ndarray, qvel0
     kinematics, the numpy loads call, writing the loads + ``mj_step2`` (same loop as
     `lockstep_rollout`, timed by part; the timers add ~1 us per part and step)."""
     m = sim.built.mj_model
-    datas = [_data(m, q, v) for q, v in zip(qpos0, qvel0)]
+    datas = [mj_data(m, q, v) for q, v in zip(qpos0, qvel0)]
     state = (np.array(pid0[0], float), np.array(pid0[1], float))
     t = dict(mj_step1=0.0, gather=0.0, numpy_loads=0.0, scatter_mj_step2=0.0)
     clock = time.perf_counter

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 import mujoco
 import numpy as np
 
-from hphjax_bench.peers_c import _data
+from hphjax_bench.peers_c import mj_data
 from hphjax_bench.peers_numpy import NumpyLoads
 
 if TYPE_CHECKING:
@@ -534,7 +534,7 @@ def numba_lockstep_rollout(sim: Simulator, loads: NumpyLoads, qpos0: np.ndarray,
     B = qpos0.shape[0]
 
     def setup() -> tuple[list[mujoco.MjData], np.ndarray, tuple, tuple[np.ndarray, ...]]:
-        datas = [_data(m, q, v) for q, v in zip(qpos0, qvel0)]
+        datas = [mj_data(m, q, v) for q, v in zip(qpos0, qvel0)]
         ptr = np.array([d._address for d in datas], np.uint64)
         pid = tuple(np.array(x, np.float64, copy=True) for x in pid0)
         return datas, ptr, _views(datas), pid

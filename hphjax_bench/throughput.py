@@ -16,7 +16,7 @@ from hphjax.model._mjx import mjx
 from hphjax.model.api import shard_batch
 from hphjax.vehicle import config
 from hphjax.vehicle.schema import Vehicle
-from hphjax_bench.timing import _round_steps, _timed, batch_designs
+from hphjax_bench.timing import batch_designs, round_steps, timed
 
 if TYPE_CHECKING:
     from hphjax.model.design import Design
@@ -33,7 +33,7 @@ def mjx_rollout_row(sim: rollout.Simulator, batch: int, steps: int, repeat: int 
     devs = list(jax.local_devices()[:1] if devices is None else devices)
     nd = len(devs)
     gb = -(-int(batch) // nd) * nd
-    steps = _round_steps(sim, steps)
+    steps = round_steps(sim, steps)
     designs = batch_designs(sim, gb)
 
     def f(d: Design) -> jax.Array:
@@ -42,7 +42,7 @@ def mjx_rollout_row(sim: rollout.Simulator, batch: int, steps: int, repeat: int 
 
     f, put = shard_batch(f, devs)
     designs = put(designs)
-    c, r, out = _timed(f, designs, repeat=repeat)
+    c, r, out = timed(f, designs, repeat=repeat)
     return {"batch": gb, "devices": nd, "steps": steps, "compile_s": c, "run_s": r,
             "steps_per_s": gb * steps / r, "vehicle_s_per_s": gb * steps * sim.dt / r,
             "per_device_batch": gb // nd, "final_pos": np.asarray(out)}
@@ -70,7 +70,7 @@ def mjx_bare_row(sim: rollout.Simulator, batch: int, steps: int, repeat: int = 2
         return data.qpos[:3]
 
     f, put = shard_batch(jax.vmap(one), devs)
-    c, r, _ = _timed(f, put(designs), repeat=repeat)
+    c, r, _ = timed(f, put(designs), repeat=repeat)
     return {"batch": gb, "devices": nd, "steps": steps, "compile_s": c, "run_s": r,
             "steps_per_s": gb * steps / r, "vehicle_s_per_s": gb * steps * sim.dt / r}
 

@@ -28,7 +28,7 @@ def device_info(devices: Sequence[jax.Device] | None = None) -> dict:
             "jax": jax.__version__, "x64": bool(jax.config.jax_enable_x64)}
 
 
-def _best_of(c: Callable, *args: Any, repeat: int = 2) -> tuple[float, object]:
+def best_of(c: Callable, *args: Any, repeat: int = 2) -> tuple[float, object]:
     """(best wall s, output) of ``repeat`` calls of a compiled ``c(*args)``, each to
     ``block_until_ready`` (no warm-up: the caller's)."""
     best, out = math.inf, None
@@ -39,13 +39,13 @@ def _best_of(c: Callable, *args: Any, repeat: int = 2) -> tuple[float, object]:
     return best, out
 
 
-def _timed(fn: Callable, *args: Any, repeat: int = 2) -> tuple[float, float, object]:
+def timed(fn: Callable, *args: Any, repeat: int = 2) -> tuple[float, float, object]:
     """(compile_s, best run_s, output) of ``jit(fn)(*args)``; one warm-up call."""
     t0 = time.perf_counter()
     c = jax.jit(fn).lower(*args).compile()
     t1 = time.perf_counter()
     jax.block_until_ready(c(*args))
-    best, out = _best_of(c, *args, repeat=repeat)
+    best, out = best_of(c, *args, repeat=repeat)
     return t1 - t0, best, out
 
 
@@ -57,6 +57,7 @@ def batch_designs(sim: Simulator, batch: int, spread_rad: float = 0.05) -> Desig
     return jax.vmap(lambda a: base.replace(attitude=base.attitude.at[0].set(a)))(rolls)
 
 
-def _round_steps(sim: Simulator, steps: int) -> int:
+def round_steps(sim: Simulator, steps: int) -> int:
+    """``steps`` rounded down to a whole number of samples (at least one sample)."""
     every = sim.sample_every
     return max(every, steps // every * every)
