@@ -93,7 +93,7 @@ def _vary(args: argparse.Namespace, v: Vehicle
     try:
         params = params_lib.parse_params(args.vary, v)
         if args.path == "floquet":
-            G._check_floquet_params(params)
+            G.check_floquet_params(params)
     except ValueError as err:
         raise ConfigError(f"--vary: {err}") from None
     if not hasattr(args, "bounds"):

@@ -60,6 +60,7 @@ __all__ = [
     "PARAMS",
     "Param",
     "central_fd",
+    "check_floquet_params",
     "compiled_memory",
     "config_overrides",
     "elasticities",
@@ -163,7 +164,9 @@ def sysid_fn(sim: Simulator, params: Sequence[Param], **kw: Any) -> Callable:
 # --------------------------------------------------------------------------- Floquet path
 
 
-def _check_floquet_params(params: Sequence[Param]) -> None:
+def check_floquet_params(params: Sequence[Param]) -> None:
+    """A one-line `ConfigError` when a parameter of ``params`` changes the rotor period
+    (such as rpm): the Floquet path needs a fixed period; those vary on the identification path."""
     bad = params_lib.period_changing(params)
     if bad:
         raise ConfigError(f"{', '.join(bad)}: the Floquet path needs a fixed period (static "
@@ -204,7 +207,7 @@ def floquet_fn(sim: Simulator, params: Sequence[Param], steps: int, newton_iters
     trim (or from ``x0``, e.g. the previous design's orbit: a warm start), damped Newton.
     """
     params = tuple(params)
-    _check_floquet_params(params)
+    check_floquet_params(params)
 
     def f(theta: jax.Array, base: Design, x0: jax.Array | None = None
           ) -> tuple[dict, jax.Array]:
