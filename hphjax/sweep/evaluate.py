@@ -21,7 +21,7 @@ import numpy as np
 from hphjax.analysis import excitation, identification, linalg, orbit, stability, summary, sysid
 from hphjax.analysis.verdicts import DIVERGED, LEFT_BOX, NOT_IDENTIFIED, OK
 from hphjax.model.api import shard_batch
-from hphjax.sweep.grid import Grid, _apply_values, _split_name, validate
+from hphjax.sweep.grid import Grid, apply_values, split_name, validate
 from hphjax.sweep.options import Analysis, check_analysis
 from hphjax.vehicle.errors import ConfigError
 
@@ -151,7 +151,7 @@ class Evaluator:
 
     # ---- batched stages
     def _local_stage1(self, values: jax.Array) -> dict[str, jax.Array]:
-        designs = jax.vmap(lambda v: _apply_values(self.sim, self.base, self.names, v))(values)
+        designs = jax.vmap(lambda v: apply_values(self.sim, self.base, self.names, v))(values)
         trs = jax.vmap(self.sim.rollout)(designs)
         out, u, y = jax.vmap(self._reduce)(trs, designs)
         if self.fused:
@@ -335,7 +335,7 @@ def make_evaluator(sim: Simulator, grid: Grid, analysis: Analysis = Analysis(),
         settle = int(math.ceil(fo.settle / (steps_fl * sim.dt)))
     steps_exc = None
     if exc is not None:
-        if any(_split_name(n)[0] == "rpm" for n in grid.names):
+        if any(split_name(n)[0] == "rpm" for n in grid.names):
             raise ConfigError("grid rpm with excite: the rotor period (the sample time of "
                               "the excitation) changes across the grid")
         exc.check(sim)

@@ -29,7 +29,6 @@ from hphjax.sweep.store import (
     FORMAT,
     MANIFEST,
     SweepResult,
-    _manifest_key,
     check_capacity,
     check_out,
     chunk_path,
@@ -37,6 +36,7 @@ from hphjax.sweep.store import (
     create_exclusive,
     ensure_arrays,
     group_attrs,
+    manifest_key,
     read_manifest,
     release,
     remove_leftovers,
@@ -174,9 +174,10 @@ def _new_manifest(v: Vehicle, sim: rollout.Simulator, grid: Grid, analysis: Anal
 
 
 def _arguments(m: dict) -> dict:
-    """The manifest's key (`_manifest_key`), its analysis options in today's nested form
-    (a store written before the options nested holds them flat: `Analysis.from_dict`)."""
-    key = _manifest_key(m)
+    """The manifest's key (`hphjax.sweep.store.manifest_key`), its analysis options in
+    today's nested form (a store written before the options nested holds them flat:
+    `Analysis.from_dict`)."""
+    key = manifest_key(m)
     try:
         key["analysis"] = json.loads(dumps(Analysis.from_dict(key["analysis"]).to_dict()))
     except (TypeError, AttributeError, ConfigError):
