@@ -107,6 +107,7 @@ def _target_cl_pitch(v: Vehicle, i: int, x: Any, chord: Any, cla: Any) -> tuple:
     point; ``chord`` / ``cla`` its resolved values, or None for the rotor's own."""
     r = v.rotors[i]
     g = r.geometry
+    assert g is not None and g.target_cl is not None, "called for a rotor with a target_cl"
     n = r.n_elements
     p = f"rotors[{i}]"
     chord = chord or _per_element(r.chord, n, f"{p}.chord")
@@ -180,7 +181,7 @@ def _resolve_rotor(v: Vehicle, i: int) -> Rotor:
     if af:
         new["airfoil"] = dataclasses.replace(r.airfoil, **af)
     out = dataclasses.replace(r, **new)
-    replaced = [k for k in ("chord", "pitch_deg") if k in new]
+    replaced: list[str] = [k for k in ("chord", "pitch_deg") if k in new]
     replaced += [f"airfoil.{k}" for k in af]
     for k in replaced:  # say so where a differing per-element value is replaced
         old = getattr(r.airfoil, k[8:]) if k.startswith("airfoil.") else getattr(r, k)

@@ -196,6 +196,8 @@ def _read_toml(preset: str | None, path: str | Path | None) -> tuple[dict, Path 
             return tomllib.loads(f.read_text()), None, f"preset {preset}"
         except tomllib.TOMLDecodeError as err:
             raise ConfigError(f"preset={preset!r}: TOML syntax error: {err}") from None
+    if path is None:
+        raise ValueError("_read_toml: give a preset or a path")
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"config={str(p)!r} is invalid: allowed an existing TOML file")

@@ -3,16 +3,15 @@ monotone piecewise-cubic Hermite (pchip) or natural cubic spline, in numpy."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
+import numpy.typing as npt
 
 from hphjax.vehicle.schema import GEOMETRY_INTERPOLATION
 
 MAX_STATIONS = 1000  # radial stations of a blade geometry
 
 
-def pchip_interpolate(xs: Sequence[float], ys: Sequence[float], x: Sequence[float]
+def pchip_interpolate(xs: npt.ArrayLike, ys: npt.ArrayLike, x: npt.ArrayLike
                       ) -> np.ndarray:
     """Monotone piecewise-cubic Hermite interpolant (Fritsch & Carlson 1980) at ``x``.
 
@@ -49,7 +48,7 @@ def pchip_interpolate(xs: Sequence[float], ys: Sequence[float], x: Sequence[floa
     return h00 * ys[k] + h10 * h[k] * d[k] + h01 * ys[k + 1] + h11 * h[k] * d[k + 1]
 
 
-def natural_spline_interpolate(xs: Sequence[float], ys: Sequence[float], x: Sequence[float]
+def natural_spline_interpolate(xs: npt.ArrayLike, ys: npt.ArrayLike, x: npt.ArrayLike
                                ) -> np.ndarray:
     """Natural cubic spline (second derivative 0 at both end stations) at ``x``.
 
@@ -71,8 +70,8 @@ def natural_spline_interpolate(xs: Sequence[float], ys: Sequence[float], x: Sequ
             + (ys[k] / hk - M[k] * hk / 6) * a + (ys[k + 1] / hk - M[k + 1] * hk / 6) * b)
 
 
-def interpolate_stations(method: str, xs: Sequence[float], ys: Sequence[float],
-                         x: Sequence[float]) -> tuple[float, ...]:
+def interpolate_stations(method: str, xs: npt.ArrayLike, ys: npt.ArrayLike,
+                         x: npt.ArrayLike) -> tuple[float, ...]:
     """Station values ``ys`` at r/R ``xs`` (m,) interpolated at ``x`` (n,) by ``method``
     (linear | pchip | spline, see `Geometry`). Returns n floats."""
     if method == "linear":

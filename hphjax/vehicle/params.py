@@ -117,7 +117,7 @@ def _rotor_masks(vehicle_or_n: Vehicle | HasVehicle | int | np.integer,
     if isinstance(vehicle_or_n, int | np.integer):
         n = int(vehicle_or_n)
         return n, np.ones(n, bool), np.ones(n, bool)
-    v = getattr(vehicle_or_n, "vehicle", vehicle_or_n)
+    v = vehicle_or_n if isinstance(vehicle_or_n, Vehicle) else vehicle_or_n.vehicle
     n = v.n_rotors
     mounted = np.array([rotor_parent(v, i) < 0 for i in range(n)])
     driven = np.array([bool(getattr(r, "driven", True)) for r in v.rotors])
@@ -260,7 +260,7 @@ def set_values(design: _DesignT, params: Sequence[Param],
     ``rpm`` also scales ``omega0`` (the initial rotor speeds) by the same ratio; the spacing
     scales each target hub's horizontal position to the given distance.
     """
-    new: dict[str, object] = {}
+    new: dict[str, jax.Array] = {}
     for k, p in enumerate(params):
         s = p.spec
         leaf = new.get(s.leaf, getattr(design, s.leaf))

@@ -284,6 +284,7 @@ def _check_airfoil_table(r: Rotor, p: str, eff: list[float], phi: Any, at: str) 
     """Check rotor ``r``'s airfoil table and that its angles of attack fall inside it."""
     af = r.airfoil
     t = af.table
+    assert t is not None, "called for a rotor with an airfoil table"
     ensure(len(t.alpha_deg) >= 2 and list(t.alpha_deg) == sorted(t.alpha_deg),
            f"{p}.airfoil.table.alpha_deg", t.alpha_deg, "at least 2 increasing angles")
     ensure(all(_finite(x) and abs(x) <= 180 for x in t.alpha_deg),
@@ -432,6 +433,8 @@ def _validate_rider(v: Vehicle) -> None:
            "pid | rider")
     r, p = v.rider, v.pilot
     ensure(r.dataset in POWER_DATASETS, "rider.dataset", r.dataset, " | ".join(POWER_DATASETS))
+    lo: float  # the bounds below: ints and floats, printed as written
+    hi: float
     for name, lo, hi, unit in (("power_60s", 50, 3000, "W"), ("peak_power", 100, 5000, "W"),
                                ("gear_ratio", 1e-3, 100, "")):
         val = getattr(r, name)
