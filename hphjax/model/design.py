@@ -142,8 +142,9 @@ def apply(mx: mjx.Model, index: Index, design: Design) -> mjx.Model:
     if index.mass_body is None:  # an Index built before blade models: rigid rotors only
         groups = [(int(b), float(index.hub_mass[i])) for i, b in enumerate(rb)]
     else:
+        assert index.mass_body_hub is not None, "an Index with mass_body has mass_body_hub"
         groups = [(int(b), float(h)) for b, h in zip(index.mass_body, index.mass_body_hub)]
-    bids, masses, ipos, inertia = [], [], [], []
+    ids, masses, ipos, inertia = [], [], [], []
     for b, hub_mass in groups:
         sel = np.nonzero(index.el_body == b)[0]
         rot = index.el_rotor[sel]
@@ -152,11 +153,11 @@ def apply(mx: mjx.Model, index: Index, design: Design) -> mjx.Model:
             jnp.asarray(index.el_mass[sel]) * design.mass_scale[rot],
             jnp.asarray(index.el_local_pos[sel]), jnp.asarray(index.el_local_mat[sel]),
             jnp.asarray(index.el_inertia[sel]) * design.inertia_scale[rot][:, None])
-        bids.append(b)
+        ids.append(b)
         masses.append(m)
         ipos.append(com)
         inertia.append(jnp.diagonal(itensor))
-    bids = np.asarray(bids)
+    bids = np.asarray(ids)
     body_mass = mx.body_mass.at[bids].set(jnp.stack(masses))
     body_ipos = mx.body_ipos.at[bids].set(jnp.stack(ipos))
     body_inertia = mx.body_inertia.at[bids].set(jnp.stack(inertia))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import overload
 
 import jax
 import jax.numpy as jnp
@@ -44,10 +45,23 @@ def element_box_inertia(mass: np.ndarray, chord: np.ndarray, span: np.ndarray) -
                      mass * (chord**2 + span**2) / 12.0], axis=-1)
 
 
+@overload
+def rotor_mass_properties(hub_mass: float, el_mass: np.ndarray, el_pos: np.ndarray,
+                          el_mat: np.ndarray, el_inertia: np.ndarray,
+                          ) -> tuple[float, np.ndarray, np.ndarray]: ...
+
+
+@overload
+def rotor_mass_properties(hub_mass: float | jax.Array, el_mass: jax.Array,
+                          el_pos: jax.Array | np.ndarray, el_mat: jax.Array | np.ndarray,
+                          el_inertia: jax.Array | np.ndarray,
+                          ) -> tuple[jax.Array, jax.Array, jax.Array]: ...
+
+
 def rotor_mass_properties(hub_mass: float | jax.Array, el_mass: jax.Array | np.ndarray,
                           el_pos: jax.Array | np.ndarray, el_mat: jax.Array | np.ndarray,
                           el_inertia: jax.Array | np.ndarray,
-                          ) -> tuple[jax.Array | np.ndarray, jax.Array | np.ndarray,
+                          ) -> tuple[float | jax.Array | np.ndarray, jax.Array | np.ndarray,
                                      jax.Array | np.ndarray]:
     """Body mass, COM and inertia about the COM in the body frame (numpy or jax.numpy).
 
@@ -124,6 +138,7 @@ def elastic_joint_stiffness(r: Rotor, dof: str) -> np.ndarray:
     if given is not None:
         return _per_el(given, n)
     prof = {"flap": el.ei_flap, "lag": el.ei_lag, "feather": el.gj}[dof]
+    assert prof is not None, f"elastic.{dof}: a joint or a section stiffness (validated)"
     ei = _per_el(prof, n)
     dr = (1.0 - r.root_cutout) * r.radius / n
     half = dr / (2.0 * ei)  # compliance of half an element bay, rad/(N m)

@@ -101,10 +101,13 @@ def make(v: Vehicle, index: Index, blade_tips: bool | None = None) -> GroundCont
         force.append(c)
         names.append(f"hub{i}")
     if tips:  # the model's blade tips (r = R on the blade's outermost body)
+        if index.tip_body is None or index.tip_local is None or index.tip_rotor is None:
+            raise ValueError("ground contact at the blade tips: the index has no blade tips "
+                             "(built before blade models)")
         blade = np.zeros(index.n_rotors, dtype=int)
         for b, p, i in zip(index.tip_body, index.tip_local, index.tip_rotor):
             ref.append(int(b))
-            local.append(tuple(float(x) for x in p))
+            local.append((float(p[0]), float(p[1]), float(p[2])))
             force.append(int(b))
             names.append(f"tip{int(i)}_{blade[i]}")
             blade[i] += 1

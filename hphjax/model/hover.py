@@ -194,7 +194,7 @@ def _generalized_forces(sim: SimulatorLike, design: Design, omega: jax.Array,
         # (relaxed by the state's own update with a long step, i.e. d nu/dt -> 0)
         radius = jnp.asarray(idx.radius, d.qvel.dtype)
 
-        def fp(nu: jax.Array, _: None) -> tuple[jax.Array, None]:
+        def fp(nu: jax.Array, _x: None) -> tuple[jax.Array, None]:
             pr = dataclasses.replace(props, inflow_state=nu[idx.el_rotor])
             _, o = aero.aero_loads(mx, idx, pr, sim.opts, d, sim.vehicle.env.ground_z)
             return inflow_dynamic.update(nu, o["inflow_thrust"], o["rotor_vc"], sim.opts.rho,

@@ -69,6 +69,7 @@ def external_loads(sim: LoadsSimulator, mx: mjx.Model, props: ElementProps,
         props = dataclasses.replace(props, inflow_state=nu[idx.el_rotor])
     xa, out = aero.aero_loads(mx, idx, props, sim.opts, d, sim.vehicle.env.ground_z)
     xg = None
+    assert sim.ground is not None, "the simulator's ground is set (Simulator.__post_init__)"
     if sim.ground.enabled:
         xg, gout = ground_contact.ground_loads(mx, sim.ground, d)
         out = {**out, **gout}

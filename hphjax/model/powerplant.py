@@ -21,7 +21,7 @@ presets have none).
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING, Any, NamedTuple, Protocol, Self, TypeVar
+from typing import TYPE_CHECKING, NamedTuple, Protocol, Self, TypeVar
 
 import jax
 import jax.numpy as jnp
@@ -59,7 +59,11 @@ class SimStateLike(Protocol):
     @property
     def rider(self) -> RiderState | None: ...
 
-    def _replace(self, **kw: Any) -> Self: ...
+    # the fields written here (a NamedTuple's _replace takes its field names only)
+    def _replace(self, *, data: mjx.Data = ..., thrust: jax.Array = ...,
+                 aero_torque: jax.Array = ..., drive: jax.Array = ...,
+                 drive_peak: jax.Array = ..., inflow: jax.Array | None = ...,
+                 rider: RiderState | None = ...) -> Self: ...
 
 
 class SimulatorLike(LoadsSimulator, Protocol):
@@ -78,6 +82,8 @@ class SimulatorLike(LoadsSimulator, Protocol):
     def model(self, design: Design) -> tuple[mjx.Model, ElementProps]: ...
 
     def init_state(self, mx: mjx.Model, design: Design) -> SimStateLike: ...
+
+    def __hash__(self) -> int: ...  # a key of `hphjax.model.hover`'s cache of jitted trims
 
 
 _StateT = TypeVar("_StateT", bound=SimStateLike)
@@ -155,6 +161,7 @@ def rider_init(sim: SimulatorLike, st: _StateT, design: Design) -> _StateT:
                           "damping (hinge/elastic blade damping: Euler's implicit damping "
                           "would break the drivetrain constraint)")
     p = design.rider
+    assert sim.pilot is not None, "rider mode: the simulator has a pilot"
     d = st.data
     idx = sim.index
     dt_ = d.qvel.dtype
@@ -180,6 +187,7 @@ def rider_step(sim: SimulatorLike, mx: mjx.Model, props: ElementProps, design: D
     idx = sim.index
     p = design.rider
     rs = st.rider
+    assert rs is not None and sim.pilot is not None, "rider mode: a rider state and a pilot"
     dt = sim.dt
     d = mjx.fwd_position(mx, st.data)
     d = mjx.fwd_velocity(mx, d)
@@ -239,6 +247,7 @@ def rider_observe(st: SimStateLike) -> dict[str, jax.Array]:
     """Sampled rider outputs (scalars per sample): crank speed rad/s, rider power / command /
     envelope W, W' balance J, crank torque N m, energy accounts J (`rider.RiderState`)."""
     rs = st.rider
+    assert rs is not None, "rider mode: the state has a rider"
     return dict(crank_omega=rs.crank_omega, power=rs.power, power_cmd=rs.power_cmd,
                 power_env=rs.power_env, wbal=rs.wbal, torque=rs.torque, e_rider=rs.e_rider,
                 e_loss=rs.e_loss, w_shaft=rs.w_shaft, w_aero=rs.w_aero, w_ground=rs.w_ground)

@@ -20,7 +20,9 @@ def require_float64(what: str, why: str = "", dtype: npt.DTypeLike | None = None
     """A one-line `ConfigError` naming ``what`` (and ``why``) unless JAX runs in float64 and,
     where given, ``dtype`` (of the design's arrays, maybe built before float64 was turned on)
     is float64."""
-    if jax.config.jax_enable_x64 and (dtype is None or np.dtype(dtype) == np.float64):
+    # jax's Config holds its options as dynamic attributes, which its hints do not list
+    x64 = bool(jax.config.jax_enable_x64)  # type: ignore[attr-defined]
+    if x64 and (dtype is None or np.dtype(dtype) == np.float64):
         return
     why = f" ({why})" if why else ""
     raise ConfigError(f"{what} needs float64{why}: call hphjax.configure() (or "

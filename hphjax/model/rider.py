@@ -284,7 +284,8 @@ def _carrier_inertia(v: Vehicle) -> tuple[float, float, float]:
     arms)."""
     c = v.carrier
     if c.inertia is not None:
-        return tuple(float(x) for x in c.inertia)
+        ix, iy, iz = c.inertia
+        return float(ix), float(iy), float(iz)
     hubs = [r.position for r in v.rotors if r.mount == "carrier"]
     arm = float(np.mean([math.hypot(p[0], p[1]) for p in hubs])) if hubs else 0.0
     L = max(arm, 1.0)
@@ -329,7 +330,8 @@ def on_board(v: Vehicle) -> tuple[Vehicle, dict[str, float | list[float]]]:
                                                     float(x.position[2])))
                    if x.mount == "carrier" else x for x in v.rotors)
     carrier = dataclasses.replace(c, mass=m, com_z=float(g[2]),
-                                  inertia=tuple(float(x) for x in inertia))
+                                  inertia=(float(inertia[0]), float(inertia[1]),
+                                           float(inertia[2])))
     return validate(dataclasses.replace(v, carrier=carrier, rotors=rotors)), summary
 
 

@@ -11,6 +11,7 @@ the orbit's tangent coordinates); `quat_from_matrix` is MuJoCo's conversion, num
 from __future__ import annotations
 
 import types
+from typing import overload
 
 import jax
 import jax.numpy as jnp
@@ -22,6 +23,14 @@ import numpy.typing as npt
 def _xp(*xs: object) -> types.ModuleType:
     """``jax.numpy`` if any argument is a jax array (also a tracer), else ``numpy``."""
     return jnp if any(isinstance(x, jax.Array) for x in xs) else np
+
+
+@overload
+def axis_angle_quat(axis: np.ndarray, angle: float | np.ndarray) -> np.ndarray: ...
+
+
+@overload
+def axis_angle_quat(axis: npt.ArrayLike, angle: npt.ArrayLike) -> jax.Array | np.ndarray: ...
 
 
 def axis_angle_quat(axis: npt.ArrayLike, angle: npt.ArrayLike) -> jax.Array | np.ndarray:

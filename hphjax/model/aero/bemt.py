@@ -203,7 +203,7 @@ def element_forces(props: ElementProps, theta: jax.Array, UT: jax.Array, UR: jax
     """
     kg = ground_factor(z_over_r, opts.ground_effect, opts.ge_z_over_r or None,
                        opts.ge_kg or None, opts.ge_min_height_ratio, opts.ge_cb_floor)
-    extra = {}
+    extra: dict[str, jax.Array] = {}
     if opts.inflow in ("local", "tiploss"):
         lam = local_inflow(props, theta, kg, opts)
         vi = lam * omega_r

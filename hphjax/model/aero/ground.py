@@ -45,6 +45,7 @@ How kG enters (`hphjax.vehicle.schema.Aero.ground_effect_mode`):
 from __future__ import annotations
 
 import types
+from typing import overload
 
 import jax
 import jax.numpy as jnp
@@ -55,9 +56,21 @@ MODELS = ("atlas", "cheeseman_bennett", "hayden", "none", "table")
 CB_FLOOR = 0.1  # default floor of the Cheeseman-Bennett kG (config: aero.ge_cb_floor)
 
 
+@overload
+def kg_atlas(z_over_r: float, xp: types.ModuleType = jnp) -> float: ...
+
+
+@overload
+def kg_atlas(z_over_r: jax.Array, xp: types.ModuleType = jnp) -> jax.Array: ...
+
+
+@overload
+def kg_atlas(z_over_r: np.ndarray, xp: types.ModuleType = jnp) -> np.ndarray: ...
+
+
 def kg_atlas(z_over_r: float | jax.Array | np.ndarray,
-             xp: types.ModuleType = jnp) -> jax.Array | np.ndarray:
-    """kG = 1 / (1 + (1 / (4 z/R))^2) (G-A). Any shape."""
+             xp: types.ModuleType = jnp) -> float | jax.Array | np.ndarray:
+    """kG = 1 / (1 + (1 / (4 z/R))^2) (G-A). Any shape (a float for a float)."""
     return 1.0 / (1.0 + (0.25 / z_over_r) ** 2)
 
 
@@ -71,6 +84,19 @@ def kg_hayden(z_over_r: float | jax.Array | np.ndarray,
               xp: types.ModuleType = jnp) -> jax.Array | np.ndarray:
     """kG = min(1, 1 / (0.9926 + 0.0379 (2 / (z/R))^2)) (G-H). Any shape."""
     return xp.minimum(1.0 / (0.9926 + 0.0379 * (2.0 / z_over_r) ** 2), 1.0)
+
+
+@overload
+def ground_factor(z_over_r: float | jax.Array | np.ndarray, model: str,
+                  table_z: npt.ArrayLike | None = None, table_kg: npt.ArrayLike | None = None,
+                  min_ratio: float = 0.02, cb_floor: float = CB_FLOOR) -> jax.Array: ...
+
+
+@overload
+def ground_factor(z_over_r: float | jax.Array | np.ndarray, model: str,
+                  table_z: npt.ArrayLike | None = None, table_kg: npt.ArrayLike | None = None,
+                  min_ratio: float = 0.02, cb_floor: float = CB_FLOOR, *,
+                  xp: types.ModuleType) -> jax.Array | np.ndarray: ...
 
 
 def ground_factor(z_over_r: float | jax.Array | np.ndarray, model: str,
