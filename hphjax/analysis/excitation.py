@@ -58,7 +58,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypedDict
 
 import jax
 import jax.numpy as jnp
@@ -155,17 +155,29 @@ class Excitation:
         need(self.start in ("trim", "orbit"), "start", "trim, orbit")
 
     def output_names(self, sim: Simulator | None) -> list[str]:
-        names = []
+        names: list[str] = []
         for o in self.outputs:
-            names += list(OUTPUTS[o]) if OUTPUTS[o] else \
-                [f"omega{k}" for k in range(sim.index.n_rotors)]
+            group = OUTPUTS[o]
+            if group:
+                names += list(group)
+            elif sim is None:
+                raise ValueError(f"output_names: the {o!r} outputs need the simulator (one "
+                                 "per rotor)")
+            else:
+                names += [f"omega{k}" for k in range(sim.index.n_rotors)]
         return names
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
 
-def channel_scale(sim: Simulator) -> dict[str, float | np.ndarray]:
+class ChannelScale(TypedDict):
+    force: float  # N
+    moment: float  # N m
+    omega: np.ndarray  # (nr,) rad/s
+
+
+def channel_scale(sim: Simulator) -> ChannelScale:
     """Physical size of amplitude 1 per channel kind: W (N), W L (N m), Omega (rad/s each)."""
     v = sim.vehicle
     weight = float(np.sum(sim.built.mj_model.body_mass) * v.env.g)

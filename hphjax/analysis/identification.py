@@ -95,7 +95,8 @@ def active_channels(u: npt.ArrayLike, y: npt.ArrayLike, noise_floor: float = NOI
     u = u - u.mean(0)
     y = y - y.mean(0)
     outs = tuple(int(j) for j in np.flatnonzero(y.std(0) > noise_floor))
-    keep, basis = [], []
+    keep: list[int] = []
+    basis: list[np.ndarray] = []
     for j in np.flatnonzero(u.std(0) > noise_floor):
         c = u[:, j] / np.linalg.norm(u[:, j])
         for b in basis:
@@ -292,7 +293,7 @@ def _stage_order(n: int, i: int, K: int, detrend: Detrend, dt: float,
     spectral radius (one small program per order: compiles stay short)."""
     def fold(fr: sysid._Factor, ur: jax.Array, yr: jax.Array,
              w: jax.Array) -> tuple[jax.Array, jax.Array]:
-        m = sysid.StateSpace(*sysid._finish(fr, n, i), dt=dt)
+        m = sysid._model(fr, n, i, dt)
         ok = sysid.is_valid(m)
         err = jnp.where(ok, sysid_metrics.prediction_error(m, ur, yr, detrend, w), jnp.inf)
         A, err = jax.lax.optimization_barrier((m.A, err))  # eigvals after the lstsq
@@ -302,11 +303,14 @@ def _stage_order(n: int, i: int, K: int, detrend: Detrend, dt: float,
 
     def f(full: sysid._Factor, folds: sysid._Factor, u: jax.Array, y: jax.Array,
           w: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array, jax.Array]:
-        ss = sysid.StateSpace(*sysid._finish(full, n, i), dt=dt)
+        ss = sysid._model(full, n, i, dt)
         z, dom = _padded_modes(ss, K, w)
         # fold r left record r out: its model predicts record r (one copy, in sequence)
         folds, u, y, _ = jax.lax.optimization_barrier((folds, u, y, z))
-        errs, rads = jax.lax.map(lambda a: fold(*a, w), (folds, u, y))
+        def one(a: tuple[sysid._Factor, jax.Array, jax.Array]) -> tuple[jax.Array, jax.Array]:
+            return fold(*a, w)
+
+        errs, rads = jax.lax.map(one, (folds, u, y))
         return z, dom, errs, rads, sysid.is_valid(ss)
 
     return _per_cell(f, batched)

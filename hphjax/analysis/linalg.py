@@ -114,7 +114,8 @@ def _jacobi_core(a: jax.Array) -> tuple[jax.Array, ...]:
     def more(c: tuple[jax.Array, jax.Array, jax.Array, jax.Array]) -> jax.Array:
         return (c[2] > tol) & (c[3] < _JACOBI_MAX_SWEEPS)
 
-    X, J, _, k = jax.lax.while_loop(more, sweep, (X, J, jnp.asarray(jnp.inf, dt), 0))
+    X, J, _, k = jax.lax.while_loop(more, sweep, (X, J, jnp.asarray(jnp.inf, dt),
+                                                  jnp.asarray(0)))
     X, J = X[:, :p], J[:p, :p]
     s = jnp.sqrt(jnp.sum(X * X, axis=0))
     order = jnp.argsort(-s)
@@ -153,8 +154,9 @@ def _svd(a: jax.Array) -> tuple[jax.Array, jax.Array]:
     other platforms for matrices of at most 32 x 32 (XLA's CUDA lowering batches those in
     one gesvdj call); the batched one-sided Jacobi SVD (`_svd_jacobi`) for larger ones off
     the CPU."""
-    def lapack(x: jax.Array) -> tuple[jax.Array, ...]:
-        return tuple(jnp.linalg.svd(x, full_matrices=False)[:2])
+    def lapack(x: jax.Array) -> tuple[jax.Array, jax.Array]:
+        u, s, _ = jnp.linalg.svd(x, full_matrices=False)
+        return u, s
 
     if max(a.shape[-2:]) <= 32:
         return lapack(a)

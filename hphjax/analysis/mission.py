@@ -141,7 +141,7 @@ def evaluate(traj: TrajectoryFields, rules: PrizeRules = PrizeRules(),
     """
     t = traj.time
     dt = t[1] - t[0]
-    c = rules.cockpit_below_hub
+    c: float | jax.Array | None = rules.cockpit_below_hub
     if c is None:
         c = 0.0 if below_hub is None else below_hub
     p = cockpit_point(traj.pos, traj.euler, jnp.asarray(c, traj.pos.dtype))
@@ -183,8 +183,8 @@ def evaluate(traj: TrajectoryFields, rules: PrizeRules = PrizeRules(),
                                          rules.tau_h)) / 1.0]
     if rider is not None:
         sm.append((budget - used) / rider.wprime)
-    sm = jnp.stack(sm)
-    out["smooth_margin"] = jnp.where(finite, -0.05 * jax.nn.logsumexp(-sm / 0.05), -10.0)
+    smv = jnp.stack(sm)
+    out["smooth_margin"] = jnp.where(finite, -0.05 * jax.nn.logsumexp(-smv / 0.05), -10.0)
     return out
 
 
@@ -216,6 +216,9 @@ def energy_balance(sim: Simulator, design: Design, traj: Trajectory) -> dict[str
     from `mechanical_energy` of the sampled states; dKE_crank = 1/2 I_c (w_c^2 - w_c0^2). Also
     the two halves: crank side E_rider - E_loss - dKE_crank - W_shaft and body side
     W_shaft - (W_air + W_ground,diss + dKE + dPE)."""
+    if traj.rider is None:
+        raise ValueError("energy_balance needs a rider-mode trajectory (powerplant.mode = "
+                         "'rider': the step's energy accounts)")
     r = {k: np.asarray(v) for k, v in traj.rider.items()}
     ke, pe = (np.asarray(x) for x in jax.jit(lambda q, v: mechanical_energy(sim, design, q, v))(
         traj.qpos, traj.qvel))

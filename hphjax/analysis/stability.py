@@ -160,7 +160,8 @@ def mode_table(
         else:
             damping = -s.real / omega if 0 < omega < math.inf else math.nan  # z = 1: 0/0
         t2 = math.log(2.0) / abs(s.real) if s.real != 0 else math.inf
-        j = int(np.argmax(np.abs(C @ vecs[:, k]))) if C is not None else None
+        j = (int(np.argmax(np.abs(C @ vecs[:, k]))) if C is not None and vecs is not None
+             else None)
         rows.append(
             {
                 "z": z,
@@ -225,9 +226,10 @@ def modes_matched(s_id: np.ndarray, s_exact: np.ndarray | None = None,
             continue
         s = complex(s_id[k])
         wn = abs(s)
-        row = {"s_per_s": s, "growth_per_s": s.real, "freq_hz": abs(s.imag) / (2 * math.pi),
-               "omega_n": wn, "damping_ratio": -s.real / wn if wn > 0 else math.nan,
-               "stable": s.real < 0}
+        row: dict[str, Any] = {
+            "s_per_s": s, "growth_per_s": s.real, "freq_hz": abs(s.imag) / (2 * math.pi),
+            "omega_n": wn, "damping_ratio": -s.real / wn if wn > 0 else math.nan,
+            "stable": s.real < 0}
         if dominant is not None:
             j = int(np.asarray(dominant)[k])
             row["dominant_output"] = (output_names[j] if output_names is not None and j >= 0

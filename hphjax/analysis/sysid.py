@@ -414,6 +414,12 @@ def _finish(f: _Factor, n: int, i: int) -> tuple[jax.Array, ...]:
     return tuple(jnp.where(ok, x, jnp.nan) for x in (A, B, C, D, f.s))
 
 
+def _model(f: _Factor, n: int, i: int, dt: float) -> StateSpace:
+    """The `StateSpace` of order n (`_finish`) with sample time ``dt``."""
+    A, B, C, D, s = _finish(f, n, i)
+    return StateSpace(A, B, C, D, s, dt=dt)
+
+
 def _choose_order(s: np.ndarray, max_order: int) -> int:
     """Largest log-gap rule on the singular values s (l i,); see ``select_order``."""
     s = np.asarray(s, dtype=np.float64)
@@ -529,7 +535,7 @@ def n4sid(
     f = _factor(u, y, i, detrend, scale)
     if order is None:
         order = _choose_order(np.asarray(f.s), max_order)
-    return StateSpace(*_finish(f, order, i), dt=float(dt))
+    return _model(f, order, i, float(dt))
 
 
 # --------------------------------------------------------------------------------------
@@ -569,4 +575,4 @@ def n4sid_orders(
     if not _is_traced(u, y):
         _check_concrete(u, y, detrend)
     f = _factor(u, y, i, detrend, scale)
-    return [StateSpace(*_finish(f, n, i), dt=float(dt)) for n in orders]
+    return [_model(f, n, i, float(dt)) for n in orders]
