@@ -306,7 +306,7 @@ def sensitivity(sim: Simulator, base: Design, params: Sequence[Param], path: str
         out, jac, x = f(theta, base, trim_start_fn(sim, params)(theta, base))
         starts = cluster_starts(np.asarray(out["abs_z"]))[:n_modes]
         labels = mode_labels(sim, np.asarray(out["monodromy"]), starts)
-        extra = {"residual": float(out["residual"]), "period_steps": steps}
+        extra: dict[str, Any] = {"residual": float(out["residual"]), "period_steps": steps}
     elif path == "sysid":
         kw = dict(sysid_kw or {})
         if "inputs" not in kw:
@@ -407,7 +407,7 @@ def compiled_memory(fn: Callable, *args: Any) -> dict:
     compiled = lowered.compile()
     t1 = time.perf_counter()
     ma = compiled.memory_analysis()
-    out = {"compile_s": t1 - t0}
+    out: dict[str, Any] = {"compile_s": t1 - t0}
     for k in ("temp_size_in_bytes", "argument_size_in_bytes", "output_size_in_bytes",
               "generated_code_size_in_bytes", "alias_size_in_bytes"):
         out[k] = int(getattr(ma, k, -1)) if ma is not None else -1

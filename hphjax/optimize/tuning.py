@@ -209,6 +209,7 @@ def tune(sim: Simulator, base: Design, params: Sequence[G.Param], *,
                 n_fun += n_calls - 1
                 if ok:
                     break
+        assert jac is not None, "evaluate without values_only gives the Jacobian"
         loss, grad, g = _loss(out, jac, objective, constraints, penalty, margin)
         feasible = all(v <= 1e-9 for v in g.values())
         row = {"iter": it, "theta": theta.tolist(), "loss": loss,
@@ -274,7 +275,7 @@ def _evaluator(sim: Simulator, base: Design, params: Sequence[G.Param], path: st
             th = jnp.asarray(theta)
             # warm: Newton from the previous iterate's orbit; cold: from this design's trim
             # (computed apart, so that both starts run the same compiled program)
-            starts = [] if x_prev is None else [x_prev]
+            starts: list[jax.Array | None] = [] if x_prev is None else [x_prev]
             starts.append(None)
             calls = 0
             for x0 in starts:
@@ -305,8 +306,8 @@ def _evaluator(sim: Simulator, base: Design, params: Sequence[G.Param], path: st
     vj = jax.jit(lambda th: G.value_and_jacfwd(lambda t: f(t, base), th))
     vf = jax.jit(lambda th: f(th, base))
 
-    def run(theta: np.ndarray, x_prev: jax.Array | None, values_only: bool = False
-            ) -> tuple[dict, dict | None, None, int, bool]:
+    def run_sysid(theta: np.ndarray, x_prev: jax.Array | None, values_only: bool = False
+                  ) -> tuple[dict, dict | None, None, int, bool]:
         th = jnp.asarray(theta)
         if values_only:
             out, jac = vf(th), None
@@ -315,7 +316,7 @@ def _evaluator(sim: Simulator, base: Design, params: Sequence[G.Param], path: st
         ok = bool(np.isfinite(float(out["radius"])))
         return out, jac, None, 1, ok
 
-    return run
+    return run_sysid
 
 
 # --------------------------------------------------------------------------- grid
