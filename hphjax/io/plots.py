@@ -22,7 +22,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from PIL import Image  # noqa: E402
+from PIL import Image, PngImagePlugin  # noqa: E402
 
 from hphjax.io.report_text import MU_FLOOR  # noqa: E402,F401  (|mu| not drawn)
 from hphjax.io.results import to_jsonable  # noqa: E402
@@ -39,7 +39,13 @@ MIN_SPAN = {"m": 1e-3, "m/s": 1e-3, "deg": 1e-3, "rad/s": 1e-4, "RPM": 1e-2, "N 
 PLOTTED_KEY = "hphjax:plotted"
 
 
-class PlotPath(type(Path())):
+if TYPE_CHECKING:
+    _ConcretePath = Path
+else:
+    _ConcretePath = type(Path())  # PosixPath or WindowsPath: Path itself is not subclassed
+
+
+class PlotPath(_ConcretePath):
     """Path of a written figure; ``plotted``: the numbers it shows (JSON-able dict)."""
 
     plotted: dict
@@ -48,10 +54,12 @@ class PlotPath(type(Path())):
 def read_plotted(path: Path | str) -> dict:
     """The ``plotted`` dict stored in a PNG written by this module."""
     with Image.open(path) as im:
+        if not isinstance(im, PngImagePlugin.PngImageFile):
+            raise ValueError(f"{path}: not a PNG (plotted numbers are stored in PNG text)")
         return json.loads(im.text.get(PLOTTED_KEY, "{}"))
 
 
-def save(fig: Figure, path: Path, plotted: dict | None = None) -> PlotPath:
+def save(fig: Figure, path: Path | str, plotted: dict | None = None) -> PlotPath:
     path = PlotPath(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.plotted = dict(plotted or {})
@@ -65,7 +73,7 @@ def save(fig: Figure, path: Path, plotted: dict | None = None) -> PlotPath:
 def _ydata(ax: Axes) -> np.ndarray:
     """All finite y values of the lines drawn on ``ax``."""
     ys = [np.asarray(ln.get_ydata(), float).ravel() for ln in ax.get_lines()
-          if not ln.get_label().startswith("_")]
+          if not str(ln.get_label()).startswith("_")]
     y = np.concatenate(ys) if ys else np.zeros(0)
     return y[np.isfinite(y)]
 
@@ -78,7 +86,7 @@ def floor_span(ax: Axes, unit: str, min_span: float | None = None, axis: str = "
     True (and writes "motion below ... " on the panel) when every line is below it.
     """
     span = MIN_SPAN.get(unit, 0.0) if min_span is None else min_span
-    lines = [ln for ln in ax.get_lines() if not ln.get_label().startswith("_")]
+    lines = [ln for ln in ax.get_lines() if not str(ln.get_label()).startswith("_")]
     for ln in lines:
         y = np.asarray(ln.get_ydata(), float)
         y = y[np.isfinite(y)]
@@ -197,11 +205,13 @@ def zplane(eigs: dict[str, np.ndarray], path: Path, title: str = "", *,
     ``plotted``: ``spectral_radius`` per label (max |z| drawn; for the Floquet set max |mu|
     per period, from the drawn points) and ``dropped`` (count below the floor) per label.
     """
-    sets = []  # (label, z drawn per sample, n dropped, radius as claimed)
+    # (label, z drawn per sample, n dropped, radius as claimed)
+    sets: list[tuple[str, np.ndarray, int, float | None]] = []
     for lab, z in eigs.items():
         z = np.asarray(z, complex).ravel()
         keep = np.abs(z) >= mu_floor
         sets.append((lab, z[keep], int(np.sum(~keep)), None))
+    period: float | None  # the Floquet period; per set below (None: eigenvalues per sample)
     if floquet is not None:
         mu, period = np.asarray(floquet[0], complex).ravel(), float(floquet[1])
         if dt_sample is None:
@@ -224,6 +234,7 @@ def zplane(eigs: dict[str, np.ndarray], path: Path, title: str = "", *,
                 if period is None:
                     claim = f"max |z| = {r:.5f} {unit}"
                 else:
+                    assert dt_sample is not None  # checked with floquet above
                     r = r ** (period / dt_sample)
                     claim = (f"max |mu| = {r:.5f} per period T = {period:.3g} s, "
                              f"drawn as |mu|^(dt/T)")

@@ -9,14 +9,14 @@ chosen cells.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.colors import TwoSlopeNorm  # noqa: E402
+from matplotlib.colors import Normalize, TwoSlopeNorm  # noqa: E402
 
 from hphjax.io.plots import MIN_SPAN, MU_FLOOR, PlotPath  # noqa: E402
 from hphjax.io.plots import save as _save  # noqa: E402
@@ -47,10 +47,10 @@ def colorbar_ticks(vmin: float, vmax: float, center: float = 1.0, per_side: int 
 def _colorbar(fig: Figure, mappable: ScalarMappable, ax: Axes, label: str) -> Colorbar:
     norm = mappable.norm
     cb = fig.colorbar(mappable, ax=ax, label=label)
-    if norm is not None and norm.vmin is not None and norm.vmax is not None:
+    if isinstance(norm, Normalize) and norm.vmin is not None and norm.vmax is not None:
         ticks, fmt = colorbar_ticks(float(norm.vmin), float(norm.vmax),
                                     float(getattr(norm, "vcenter", 1.0)))
-        cb.set_ticks(ticks)
+        cb.set_ticks(ticks.tolist())
         cb.set_ticklabels([fmt.format(x=t) for t in ticks])
     return cb
 
@@ -98,6 +98,8 @@ def eigen_curves(x: np.ndarray, eig_id: np.ndarray, path: Path, *, xlabel: str =
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     if mu_fl is not None:
+        if dt_sample is None or period is None:
+            raise ValueError("eigen_curves: mu_fl needs dt_sample and period")
         ratio = dt_sample / period
         absmu = np.abs(np.asarray(mu_fl))
         ax = axs[0, 1]
@@ -133,8 +135,9 @@ def eigen_curves(x: np.ndarray, eig_id: np.ndarray, path: Path, *, xlabel: str =
         ax.legend(fontsize=8)
     fig.suptitle(title or "eigenvalue magnitude")
     with np.errstate(invalid="ignore"):
-        plotted = {"rho_id_range": [float(np.nanmin(absz)), float(np.nanmax(absz))]
-                   if np.isfinite(absz).any() else None}
+        plotted: dict[str, Any] = {
+            "rho_id_range": [float(np.nanmin(absz)), float(np.nanmax(absz))]
+            if np.isfinite(absz).any() else None}
         if mu_fl is not None:
             plotted["rho_fl_range"] = ([float(np.nanmin(np.nanmax(absmu, axis=1))),
                                         float(np.nanmax(absmu))]
@@ -236,8 +239,9 @@ def thumbnails(time: np.ndarray, pos: np.ndarray, euler: np.ndarray, labels: lis
 def _thumb_floor(ax: Axes, unit: str, pos: tuple[float, float]) -> None:
     """`hphjax.io.plots.floor_span` with a short note (thumbnails are small)."""
     span = MIN_SPAN[unit]
-    lines = [ln for ln in ax.get_lines() if not ln.get_label().startswith("_")]
-    y = np.concatenate([np.asarray(ln.get_ydata(), float) for ln in lines]) if lines else []
+    lines = [ln for ln in ax.get_lines() if not str(ln.get_label()).startswith("_")]
+    y = (np.concatenate([np.asarray(ln.get_ydata(), float) for ln in lines]) if lines
+         else np.zeros(0))
     y = np.asarray(y)[np.isfinite(y)]
     if y.size and np.ptp(y) < span:
         c = 0.5 * (y.min() + y.max())
@@ -309,7 +313,7 @@ def plot_sweep(out: Path, arrays: dict[str, np.ndarray], meta: dict,
                 cbar_label=f"max |mu| per period ({period:.3g} s)"))
     if "thumb_pos" in arrays and "coord:thumb_time" in arrays:
         chosen = cells is not None
-        cells = cells if chosen else _spread_cells(shape)
+        cells = cells if cells is not None else _spread_cells(shape)
         n_all = int(np.prod(shape))
         left = sorted(set(range(n_all)) - set(cells))
         note = (f"cells {', '.join(map(str, cells))} of 0..{n_all - 1} (flat index)"

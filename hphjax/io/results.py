@@ -45,7 +45,8 @@ def save(path: Path, arrays: dict[str, np.ndarray], meta: dict) -> Path:
     """Write ``path.npz`` (arrays) and ``path.json`` (meta + array shapes + versions)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(path.with_suffix(".npz"), **arrays)
+    # numpy's hint types **kwds and allow_pickle apart; mypy cannot tell the keys from it
+    np.savez(path.with_suffix(".npz"), **arrays)  # type: ignore[arg-type]
     info = {**meta, "arrays": {k: list(np.shape(v)) for k, v in arrays.items()},
             "versions": versions(), "git_revision": git_revision()}
     write_json(path.with_suffix(".json"), info, indent=2)
