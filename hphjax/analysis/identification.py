@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import jax
@@ -44,7 +44,7 @@ NOISE_FLOOR = 1e-9
 DUPLICATE_RTOL = 1e-6
 
 
-def thesis_io(tr: Trajectory | dict[str, np.ndarray | jax.Array],
+def thesis_io(tr: Trajectory | Mapping[str, np.ndarray | jax.Array],
               window: slice | tuple[int, int] | None = None,
               inputs: Sequence[int] | np.ndarray | None = None,
               outputs: Sequence[int] | np.ndarray | None = None,
@@ -63,7 +63,7 @@ def thesis_io(tr: Trajectory | dict[str, np.ndarray | jax.Array],
     has zero derivative, the others pass through unchanged).
     """
     def get(k: str) -> np.ndarray | jax.Array:
-        return tr[k] if isinstance(tr, dict) else getattr(tr, k)
+        return tr[k] if isinstance(tr, Mapping) else getattr(tr, k)
     u = jnp.asarray(get("torque"))
     y = jnp.concatenate([jnp.asarray(get("vel")), jnp.asarray(get("pos")),
                          jnp.asarray(get("rates"))], axis=-1)
