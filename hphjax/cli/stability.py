@@ -165,8 +165,8 @@ def excited(sim: rollout.Simulator, design: Design, args: argparse.Namespace,
              " ...")
     t0 = time.perf_counter()
     u, y = jax.jit(lambda d: excitation.excite(sim, d, exc, steps))(design)
-    r = identify.identify_excited(u, y, steps // exc.samples_per_period * sim.dt, opts)
-    r = {k: np.asarray(x) for k, x in r.items()}
+    r = {k: np.asarray(x) for k, x in identify.identify_excited(
+        u, y, steps // exc.samples_per_period * sim.dt, opts).items()}
     progress(f"identified in {time.perf_counter() - t0:.1f} s (compile included)")
     s_fl = None
     if floquet_mu is not None:

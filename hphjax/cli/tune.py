@@ -154,6 +154,7 @@ def check_start_orbit(summary: dict, start: dict, path: str) -> None:
 
 def cmd_tune(args: argparse.Namespace) -> dict:
     v, sim, params, bounds = _setup(args)
+    assert bounds is not None  # (the tune command has --bounds: `_vary` resolves them)
     cons = tune.Constraints(min_hover_height=args.min_height, max_power=args.power_budget)
     base = sim.default_design()
     names = [p.name for p in params]

@@ -170,12 +170,13 @@ def try_claim(out: Path, k: int) -> tuple[Claim | None, str]:
     path = claim_path(out, k)
     me = _proc_stat(os.getpid())
     for _ in range(4):
-        info = {"pid": os.getpid(), "host": socket.gethostname(), "token": secrets.token_hex(8),
+        token = secrets.token_hex(8)
+        info = {"pid": os.getpid(), "host": socket.gethostname(), "token": token,
                 "start": me[19] if me is not None and len(me) > 19 else None,
                 "time": time.time()}
         if create_exclusive(path, json.dumps(info).encode()):
-            _HELD.add(info["token"])
-            return Claim(path, info["token"]), ""
+            _HELD.add(token)
+            return Claim(path, token), ""
         held = _read_claim(path)
         if held == "missing":
             continue  # released meanwhile

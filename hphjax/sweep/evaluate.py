@@ -162,9 +162,9 @@ class Evaluator:
             bmap = jax.vmap if self.fused else (lambda f: lambda x: jax.lax.map(f, x))
             out.update(bmap(self._floquet)(designs))
         if self.analysis.excitation is not None:
-            exc = self.analysis.excitation
-            xu, xy = jax.vmap(lambda d: excitation.excite(self.sim, d, exc,
-                                                          self.steps_exc))(designs)
+            exc, steps = self.analysis.excitation, self.steps_exc
+            assert steps is not None  # (make_evaluator sets it with the excitation)
+            xu, xy = jax.vmap(lambda d: excitation.excite(self.sim, d, exc, steps))(designs)
             out.update(exc_u=xu, exc_y=xy)
         return out
 
@@ -181,9 +181,9 @@ class Evaluator:
         ``out``: ``exc_u``, ``exc_y``; ``floquet_mu`` for the mode matching)."""
         res = identification.identify_excited(out["exc_u"], out["exc_y"], self.dt_exc,
                                               self.analysis.identify_options())
-        res = {k: np.asarray(v) for k, v in res.items()}
-        r = {_xid(k): v for k, v in res.items()}
+        r = {_xid(k): np.asarray(v) for k, v in res.items()}
         if "floquet_mu" in out:
+            assert self.steps_fl is not None  # (the Floquet stage ran)
             T = self.steps_fl * self.sim.dt
             with np.errstate(all="ignore"):
                 s_fl = np.log(out["floquet_mu"].astype(complex)) / T
@@ -237,8 +237,8 @@ class Evaluator:
         parts = []
         for s in range(0, n_pad, step):
             stage1 = self.stage1()
-            out = stage1(self._compiled["put"](np.asarray(vals[s:s + step], dtype)))
-            out = {k: np.asarray(v) for k, v in out.items()}
+            dev_out = stage1(self._compiled["put"](np.asarray(vals[s:s + step], dtype)))
+            out = {k: np.asarray(v) for k, v in dev_out.items()}
             if not self.fused:
                 u, y = out.pop("u"), out.pop("y")
                 dev = self.devices[0]

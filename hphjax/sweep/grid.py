@@ -142,7 +142,12 @@ class Grid:
     def shape(self) -> tuple[int, ...]:
         if self.sampling == "factorial":
             return tuple(len(a.values) for a in self.axes)
-        return (int(self.n_samples),)
+        return (self._n_samples(),)
+
+    def _n_samples(self) -> int:
+        if self.n_samples is None:  # (refused by __post_init__)
+            raise ConfigError(f"sampling={self.sampling!r} needs --samples N (N >= 1)")
+        return int(self.n_samples)
 
     @property
     def n_cells(self) -> int:
@@ -154,7 +159,7 @@ class Grid:
             mesh = np.meshgrid(*[np.asarray(a.values) for a in self.axes], indexing="ij")
             return np.stack([m.ravel() for m in mesh], axis=1)
         rng = np.random.default_rng(self.seed)
-        n, p = int(self.n_samples), len(self.axes)
+        n, p = self._n_samples(), len(self.axes)
         if self.sampling == "random":
             q = rng.random((n, p))
         else:  # Latin hypercube: one point per stratum in every dimension
@@ -200,8 +205,9 @@ def validate(grid: Grid, v: Vehicle, analysis: Analysis | None = None) -> None:
                           f"({v.env.ground_z:g}, 1000] m (above the ground plane)")
     mounted = [rotor_parent(v, i) >= 0 for i in range(nr)]
     for a in grid.axes:  # names, rotor indices and rotor kinds, axis by axis
-        if split_name(a.name)[1] is not None and not 0 <= split_name(a.name)[1] < nr:
-            raise ConfigError(f"grid {a.name}: rotor {split_name(a.name)[1]} does not exist "
+        rotor = split_name(a.name)[1]
+        if rotor is not None and not 0 <= rotor < nr:
+            raise ConfigError(f"grid {a.name}: rotor {rotor} does not exist "
                               f"(the vehicle {v.name!r} has rotors 0..{nr - 1})")
         try:
             params_lib.parse_params([a.name], v)

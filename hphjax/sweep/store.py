@@ -240,7 +240,7 @@ def _open_or_create_array(store: zarr.storage.LocalStore, name: str, shape: tupl
     try:
         a = zarr.open_array(store, path=name, mode="r+")
         if a.shape == tuple(shape) and str(a.dtype) == dtype and \
-                tuple(a.metadata.dimension_names or ()) == tuple(dims) and \
+                tuple(getattr(a.metadata, "dimension_names", None) or ()) == tuple(dims) and \
                 a.chunks == tuple(chunks):
             return a
         raise ConfigError(f"{Path(str(store.root)) / name} is an array of another layout "
