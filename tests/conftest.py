@@ -1,4 +1,4 @@
-"""Test configuration: float64, CPU, strict dtype promotion, persistent compile cache.
+"""Test configuration: float64, CPU, persistent compile cache.
 
 ``HPHJAX_COMPILE_REPORT=DIR pytest ...`` writes, per worker, ``DIR/compile_<worker>.json``:
 for every test the seconds JAX spent tracing, lowering and compiling (backend), and the
