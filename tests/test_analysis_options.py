@@ -8,9 +8,10 @@ import json
 
 import pytest
 
-from hphjax import sweep
+from hphjax import cli, sweep
 from hphjax.analysis.excitation import Excitation
 from hphjax.analysis.identification import IdentifyOptions
+from hphjax.cli.sweep import analysis_from_args
 from hphjax.sweep import run as run_lib
 from hphjax.vehicle.errors import ConfigError
 
@@ -149,3 +150,20 @@ def test_options_of_a_section_that_is_off_are_not_checked():
     sweep.check_analysis(sweep.Analysis())  # the defaults pass
     a = sweep.Analysis(identify=IdentifyOptions(max_order=0))  # no excitation: not used
     sweep.check_analysis(a)
+
+
+def test_the_sweep_commands_flags_and_analysis_paths_build_the_same_options():
+    """``hphjax sweep``: the named flags and ``--analysis PATH=VALUE`` (applied after them)
+    give the `Analysis` that the Python API builds (nothing computed)."""
+    argv = ["sweep", "--grid", "dihedral_deg=0,1", "--out", "x", "--order", "4", "--floquet",
+            "--floquet-newton", "5", "--excite", "--exc-records", "6",
+            "--analysis", "excitation.channels=mx,my", "--analysis", "identify.cv_tol=0.01",
+            "--analysis", "floquet.residual_tol=1e-8"]
+    got = analysis_from_args(cli.build_parser().parse_args(argv))
+    want = sweep.Analysis(order=4,
+                          floquet=sweep.FloquetOptions(newton=5, residual_tol=1e-8),
+                          excitation=Excitation(records=6, channels=("mx", "my")),
+                          identify=IdentifyOptions(cv_tol=0.01))
+    assert got == want
+    plain = analysis_from_args(cli.build_parser().parse_args(argv[:5]))
+    assert plain == sweep.Analysis()

@@ -39,6 +39,7 @@ from hphjax.io.progress import ProgressBar
 from hphjax.io.results import check_out_dir
 from hphjax.model.api import split_host_devices
 from hphjax.sweep import MIN_BATCH, store
+from hphjax.vehicle.assignments import split_assignment
 from hphjax.vehicle.checks import ensure as need
 from hphjax.vehicle.errors import ConfigError
 
@@ -69,7 +70,18 @@ def analysis_from_args(args: argparse.Namespace) -> sweep.Analysis:
                        "floquet.steps": args.floquet_steps,
                        "floquet.newton": args.floquet_newton,
                        "floquet.start_height": args.floquet_start_height})
-    return sweep.Analysis().with_values(values)
+    an = sweep.Analysis().with_values(values)
+    try:
+        return an.with_values(getattr(args, "analysis", []))
+    except ConfigError as err:
+        raise ConfigError(f"--analysis: {err}") from None
+
+
+def _flags(args: argparse.Namespace) -> dict[str, str]:
+    """The flag that set each option path (`_FLAGS`; ``--analysis`` for its paths)."""
+    given = {split_assignment(s, "--analysis", "PATH=VALUE")[0]
+             for s in getattr(args, "analysis", [])}
+    return {**_FLAGS, **dict.fromkeys(given, "--analysis")}
 
 
 _FLAGS = {"order": "--order", "t_start": "--t-start", "t_stop": "--t-stop",
@@ -129,7 +141,7 @@ def cmd_sweep(args: argparse.Namespace) -> dict:
     try:
         sweep.check_analysis(analysis, v)
     except ConfigError as err:  # name the flag too
-        raise flag_error(err, _FLAGS) from None
+        raise flag_error(err, _flags(args)) from None
     sweep.validate(grid, v, analysis)  # one-line error before JAX starts
     _host_devices(args.host_devices)
     # a multi-process sweep starts the backend in jax.distributed.initialize

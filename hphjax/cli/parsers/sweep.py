@@ -66,6 +66,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "not depend on it; from 0.65 m the spin-up drop can pass through the "
                         "ground plane when ground contact is off)")
     add_excitation_args(s)
+    s.add_argument("--analysis", action="append", default=[], metavar="PATH=VALUE",
+                   help="set any option of the per-cell analysis (hphjax.sweep.Analysis) by "
+                        "its path, after the flags above, e.g. floquet.residual_tol=1e-8, "
+                        "excitation.channels=mx,my or identify.cv_tol=0.01 (setting an option "
+                        "of floquet / excitation turns that analysis on)")
     s.add_argument("--id-repeats", type=int, default=0,
                    help="re-identify each cell R times with 1e-12 relative data noise "
                         "(rho_id_spread: how much of the identified radius is round-off)")
