@@ -13,6 +13,7 @@ from hphjax.analysis.excitation import Excitation
 from hphjax.analysis.identification import IdentifyOptions
 from hphjax.cli.sweep import analysis_from_args
 from hphjax.sweep import run as run_lib
+from hphjax.vehicle import config
 from hphjax.vehicle.errors import ConfigError
 
 # the flat options dict a store held before the options nested (every field at its default,
@@ -167,3 +168,22 @@ def test_the_sweep_commands_flags_and_analysis_paths_build_the_same_options():
     assert got == want
     plain = analysis_from_args(cli.build_parser().parse_args(argv[:5]))
     assert plain == sweep.Analysis()
+
+
+def test_rotor_speed_outputs_count_one_per_rotor_of_the_vehicle():
+    """``excitation.outputs`` with ``omega`` (one output per rotor): the record-length check
+    counts the vehicle's rotors (4 on the Gamera); without the vehicle that check waits for
+    it (the sweep checks again with its vehicle). The bound is N4SID's with one record held
+    out: ``(records - 1) x (periods - 2 i + 1) >= (m + l) 2 i`` Hankel columns with
+    i = max(3, ceil(max_order / l) + 1) block rows, written out here for m = 4 channels and
+    max_order = 12."""
+    gamera = config.load_vehicle(preset="gamera")
+    a = sweep.Analysis().with_values(["excitation.outputs=omega", "excitation.periods=20"])
+    sweep.check_analysis(a)  # no vehicle: the speeds' count is unknown, the check waits
+    l, m, r = 4, 4, 4  # 4 rotor speeds; 4 channels; 4 records
+    i = max(3, -(-12 // l) + 1)
+    s_min = min(s for s in range(2 * i, 10_000) if (r - 1) * (s - 2 * i + 1) >= (m + l) * 2 * i)
+    with pytest.raises(ConfigError, match=rf"^excitation\.periods=20 is invalid: allowed "
+                                          rf">= {s_min} "):
+        sweep.check_analysis(a, gamera)
+    sweep.check_analysis(a.with_values([f"excitation.periods={s_min}"]), gamera)

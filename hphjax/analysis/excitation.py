@@ -107,7 +107,7 @@ class Excitation:
 
     channels: tuple[str, ...] = ("fz", "mx", "my", "mz")
     signal: str = "prbs"
-    amplitude: float = 1e-8  # = Analysis.exc_amplitude, stability --exc-amplitude: at 1e-5
+    amplitude: float = 1e-8  # = stability --exc-amplitude: at 1e-5
     # the Gamera's heave, quadratic in roll and pitch, adds a mode at twice the growth rate
     periods: int = 30
     records: int = 4

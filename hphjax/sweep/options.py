@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hphjax.analysis.excitation import Excitation
+from hphjax.analysis.excitation import OUTPUTS, Excitation
 from hphjax.analysis.identification import IdentifyOptions, lifted_inputs, min_record_samples
 from hphjax.analysis.orbit import NEUTRAL_TOL, ORBIT_TOL
 from hphjax.vehicle.assignments import parse_like, split_assignment
@@ -276,12 +276,12 @@ def check_analysis(a: Analysis, v: Vehicle | None = None) -> None:
          "an integer 0..1000")
     need(_is_num(a.id_noise) and 0 <= a.id_noise <= 1, "id_noise", "a fraction in [0, 1]")
     if a.excitation is not None:
-        _check_excited(a, need)
+        _check_excited(a, need, v)
     if a.floquet is not None:
         _check_floquet(a, need)
 
 
-def _check_excited(a: Analysis, need: Any) -> None:
+def _check_excited(a: Analysis, need: Any, v: Vehicle | None) -> None:
     exc, idf = a.excitation, a.identify
     assert exc is not None
     exc.check()
@@ -301,7 +301,15 @@ def _check_excited(a: Analysis, need: Any) -> None:
     need(_is_int(idf.phase) and 0 <= idf.phase < q, "identify.phase",
          "an integer 0..excitation.samples_per_period-1")
     need(exc.records >= 2, "excitation.records", "an integer >= 2 (held-out records)")
-    l = len(exc.output_names(None))
+    l = 0  # outputs per sample: a rotor-speed output is one per rotor of the vehicle
+    for o in exc.outputs:
+        group = OUTPUTS[o]
+        if group is not None:
+            l += len(group)
+        elif v is None:
+            return  # the record-length checks wait for the vehicle (`make_evaluator`)
+        else:
+            l += v.n_rotors
     opts = a.identify_options()
     if idf.lifted:
         need(q % opts.hold_samples == 0, "excitation.hold",
