@@ -27,13 +27,14 @@ def settle_time(t: np.ndarray, y: np.ndarray, rel: float = 0.02, abs_tol: float 
 
 
 def figures_of_merit(tr: Mapping[str, Any], tail: float = 0.1,
-                     xp: types.ModuleType = np) -> dict[str, Any]:
+                     xp: types.ModuleType = np, n_tail: int | None = None) -> dict[str, Any]:
     """The figures of merit of one time response, () each.
 
     ``tr``: ``time`` (S,) s, ``pos`` / ``vel`` / ``euler`` / ``rates`` (S, 3) (m, m/s, rad,
     rad/s), ``thrust`` / ``power`` / ``torque_peak`` / ``omega`` (S, nr) (N, W, N m, rad/s),
     e.g. a `Trajectory`'s fields. ``tail``: the fraction of the samples at the end that
-    the steady values average. ``xp``: ``numpy`` or ``jax.numpy`` (traced).
+    the steady values average (``n_tail``: that many samples instead). ``xp``: ``numpy``
+    or ``jax.numpy`` (traced).
 
     Returns steady_thrust_N (all rotors), steady_power_W (shaft power, all rotors),
     steady_height_m, min_height_m, max_height_m, max_drift_m (horizontal, from the start),
@@ -41,7 +42,7 @@ def figures_of_merit(tr: Mapping[str, Any], tail: float = 0.1,
     max_rate_rad_s, peak_torque_Nm (the largest drive torque at any step), steady_rpm
     (mean over the rotors).
     """
-    n = max(1, int(tr["time"].shape[0] * tail))
+    n = max(1, int(tr["time"].shape[0] * tail)) if n_tail is None else int(n_tail)
     pos, vel = tr["pos"], tr["vel"]
     drift = xp.linalg.norm(pos[:, :2] - pos[0, :2], axis=1)
     return dict(

@@ -44,7 +44,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hphjax.analysis import identification, stability
+from hphjax.analysis import identification, stability, summary
 from hphjax.analysis import orbit as orbit_lib
 from hphjax.analysis import sysid as sysid_lib
 from hphjax.model.design import Design
@@ -131,8 +131,9 @@ def sysid_metrics(sim: Simulator, design: Design, n_steps: int | None = None,
     """Identification-path outputs of one design (pure; jit / vmap / grad).
 
     Simulate ``n_steps`` from the design's initial state, identify an order-``order`` model
-    from the samples after ``spinup_s``; thrust, power and hover height are means over
-    the last ``tail_s`` seconds. The data are `hphjax.analysis.identification.thesis_io`'s
+    from the samples after ``spinup_s``; thrust, power and hover height are the steady
+    figures of merit over the last ``tail_s`` seconds
+    (`hphjax.analysis.summary.figures_of_merit`). The data are `hphjax.analysis.identification.thesis_io`'s
     (round-off output channels zeroed); ``inputs`` / ``outputs``: static channel subsets
     (default all, as the thesis; see `hphjax.analysis.identification.active_channels`).
     """
@@ -144,9 +145,11 @@ def sysid_metrics(sim: Simulator, design: Design, n_steps: int | None = None,
     ss = sysid_lib.n4sid(u, y, order, block_rows=block_rows, dt=every * sim.dt)
     out = _radius_outputs(jnp.linalg.eigvals(ss.A), temperature)
     n_tail = max(1, int(round(tail_s / (every * sim.dt))))
-    out.update(thrust=jnp.mean(jnp.sum(tr.thrust[-n_tail:], axis=1)),
-               power=jnp.mean(jnp.sum(tr.power[-n_tail:], axis=1)),
-               hover_z=jnp.mean(tr.pos[-n_tail:, 2]), weight=_weight(sim, design),
+    fom = summary.figures_of_merit(
+        {k: getattr(tr, k) for k in ("time", "pos", "vel", "euler", "rates", "thrust", "power",
+                                     "torque_peak", "omega")}, n_tail=n_tail, xp=jnp)
+    out.update(thrust=fom["steady_thrust_N"], power=fom["steady_power_W"],
+               hover_z=fom["steady_height_m"], weight=_weight(sim, design),
                singular_values=ss.singular_values)
     return out
 
