@@ -134,8 +134,9 @@ def sysid_metrics(sim: Simulator, design: Design, n_steps: int | None = None,
     from the samples after ``spinup_s``; thrust, power and hover height are the steady
     figures of merit over the last ``tail_s`` seconds
     (`hphjax.analysis.summary.figures_of_merit`). The data are
-    `hphjax.analysis.identification.thesis_io`'s (round-off output channels zeroed); ``inputs`` / ``outputs``: static channel subsets
-    (default all, as the thesis; see `hphjax.analysis.identification.active_channels`).
+    `hphjax.analysis.identification.thesis_io`'s (round-off output channels zeroed);
+    ``inputs`` / ``outputs``: static channel subsets (default all, as the thesis; see
+    `hphjax.analysis.identification.active_channels`).
     """
     n_steps = sim.n_steps if n_steps is None else n_steps
     every = sim.sample_every if sample_every is None else sample_every
