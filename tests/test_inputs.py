@@ -301,7 +301,8 @@ DEPENDENT = {
     "root_cutout": ("hinge.offset", "pitch_deg"),
     "powerplant.rpm": ("rotors.pitch_deg", "rotors.rpm"),
     "sim.dt": ("sim.duration", "sim.sample_dt"), "sim.duration": ("sim.sample_dt",),
-    "sim.sample_dt": ("sim.duration",),  # the duration must hold whole samples
+    # the duration must hold whole samples, and a sample whole steps
+    "sim.sample_dt": ("sim.duration", "sim.dt"),
     "rider.cadence_max_rpm": ("rider.cadence_rpm",),
     # blade geometry: laws resolved onto the per-element chord and pitch, which
     # are then checked as if given per element (the stall check at the design inflow)
@@ -363,7 +364,9 @@ def _names_field(msg: str, path: str) -> bool:
     return re.match(pat, msg) is not None
 
 
-@settings(max_examples=300, deadline=None, database=None,
+# the property tests draw the same examples on every run (derandomize: a failure
+# reproduces, CI is deterministic); the @example lines pin the cases earlier draws found
+@settings(max_examples=300, deadline=None, database=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(preset=st.sampled_from(["gamera", "gamera", "da_vinci_iii", "coaxial"]),
        field=st.sampled_from(FIELDS), value=values)
@@ -407,13 +410,15 @@ MASS_SIZE = [(p, t) for p, t in FIELDS if p.split(".")[-1] in (
     "height")]
 
 
-@settings(max_examples=150, deadline=None, database=None,
+@settings(max_examples=150, deadline=None, database=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(preset=st.sampled_from(["gamera", "da_vinci_iii", "test_stand"]),
        blade=st.sampled_from(["rigid", "hinge", "elastic"]),
        sets=st.lists(st.tuples(st.sampled_from(MASS_SIZE), EXTREME), min_size=2, max_size=5))
 @example(preset="gamera", blade="rigid",  # a sample period that does not divide the duration
          sets=[(_field("carrier.mass"), 0.001), (_field("sim.sample_dt"), 16)])
+@example(preset="gamera", blade="rigid",  # a sample period that is no whole number of steps
+         sets=[(_field("carrier.mass"), 0.001), (_field("sim.sample_dt"), 0.999)])
 def test_extreme_combinations_of_sizes_and_masses_compile_or_are_refused(preset, blade, sets):
     """Several masses, sizes and stiffnesses at once near their bounds, for every blade model:
     what validation accepts MuJoCo compiles (mjMINVAL, A + B >= C), or the ConfigError names
@@ -640,7 +645,7 @@ FLAG_VALUES = st.one_of(st.sampled_from(["nan", "inf", "-inf", "0", "-1", "1e308
                         st.floats(-1e4, 1e4).map(repr))
 
 
-@settings(max_examples=200, deadline=None, database=None)
+@settings(max_examples=200, deadline=None, database=None, derandomize=True)
 @given(command=st.sampled_from(sorted(FLAG_CHECKS)), data=st.data())
 def test_numeric_flags_are_range_checked_by_name(command, data):
     """Random values for the numeric flags of render / tune / sensitivity: the flag check
