@@ -1,4 +1,6 @@
-"""Test configuration: float64, CPU, persistent compile cache.
+"""Test configuration: float64, CPU, fast-compile XLA flags, persistent compile cache.
+
+``HPHJAX_TEST_XLA_DEFAULTS=1 pytest ...`` compiles with XLA's default optimisation instead.
 
 ``HPHJAX_COMPILE_REPORT=DIR pytest ...`` writes, per worker, ``DIR/compile_<worker>.json``:
 for every test the seconds JAX spent tracing, lowering and compiling (backend), and the
@@ -16,6 +18,16 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # single-threaded); XLA's own CPU threads are unaffected
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MUJOCO_GL", "egl")
+# The tests' programs are small and run briefly, so XLA's compile time is most of the
+# suite's time: compile without LLVM's optimisation passes and with XLA's classic loop
+# emitters (half the compile seconds; the same IEEE float64 arithmetic, no fast-math). The
+# CLI subprocesses the tests start inherit the flags, so they share the compile cache.
+_FAST_COMPILE = ("--xla_backend_optimization_level=0", "--xla_cpu_use_fusion_emitters=false")
+if os.environ.get("HPHJAX_TEST_XLA_DEFAULTS") != "1":
+    os.environ["XLA_FLAGS"] = " ".join(
+        [os.environ.get("XLA_FLAGS", "")]
+        + [f for f in _FAST_COMPILE if f.split("=")[0] not in os.environ.get("XLA_FLAGS", "")]
+    ).strip()
 
 import jax  # noqa: E402
 

@@ -349,7 +349,6 @@ def test_sweep_excited_identification_does_not_depend_on_sharding(excited_sweep,
     exactly."""
     root = Path(__file__).resolve().parents[1]
     env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(root)}
-    env.pop("XLA_FLAGS", None)
     out = tmp_path / "sharded"
     args = ["--preset", "gamera", *cli_sets(EXCITED_SETS), "--grid", "dihedral_deg=-1:1:3",
             "--t-start", "1", "--thumbs", "0", "--excite", "--batch", "2", "--host-devices",

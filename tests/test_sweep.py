@@ -39,7 +39,6 @@ from hphjax.vehicle.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT)}
-ENV.pop("XLA_FLAGS", None)
 
 FLOQUET_SETS = [*TINY, "sim.duration=8"]  # level start
 SETS = [*FLOQUET_SETS, "initial.roll_deg=5"]
