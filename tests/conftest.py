@@ -19,15 +19,14 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MUJOCO_GL", "egl")
 # The tests' programs are small and run briefly, so XLA's compile time is most of the
-# suite's time: compile without LLVM's optimisation passes and with XLA's classic loop
-# emitters (half the compile seconds; the same IEEE float64 arithmetic, no fast-math). The
-# CLI subprocesses the tests start inherit the flags, so they share the compile cache.
-_FAST_COMPILE = ("--xla_backend_optimization_level=0", "--xla_cpu_use_fusion_emitters=false")
-if os.environ.get("HPHJAX_TEST_XLA_DEFAULTS") != "1":
-    os.environ["XLA_FLAGS"] = " ".join(
-        [os.environ.get("XLA_FLAGS", "")]
-        + [f for f in _FAST_COMPILE if f.split("=")[0] not in os.environ.get("XLA_FLAGS", "")]
-    ).strip()
+# suite's time: compile without LLVM's optimisation passes (a third fewer compile seconds;
+# the same IEEE float64 arithmetic, no fast-math, and still the same bits whatever the
+# sweep's device count). The CLI subprocesses the tests start inherit the flag, so they
+# share the compile cache.
+_FAST_COMPILE = "--xla_backend_optimization_level=0"
+if os.environ.get("HPHJAX_TEST_XLA_DEFAULTS") != "1" and \
+        "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_FAST_COMPILE}".strip()
 
 import jax  # noqa: E402
 
