@@ -24,7 +24,6 @@ from hphjax.sweep.grid import apply_values
 from hphjax_bench.timing import best_of
 
 if TYPE_CHECKING:
-    from hphjax.model.design import Design
     from hphjax.model.rollout import Simulator
 
 
@@ -88,22 +87,13 @@ def _floquet_stages(sim: Simulator, ev: sweep.Evaluator, a: sweep.Analysis
                     ) -> tuple[Callable, Callable]:
     """The Floquet stages over a batch of cell values: ``(orbit_solve, monodromy)``."""
 
-    def fl_design(design: Design) -> Design:
-        return design.replace(attitude=jnp.zeros_like(design.attitude),
-                              velocity=jnp.zeros_like(design.velocity),
-                              rates=jnp.zeros_like(design.rates))
-
     fo = a.floquet
     assert fo is not None
     fl_opts = orbit.Options(settle_periods=ev.settle_periods, max_iter=fo.newton)
-    start = "initial" if ev.settle_periods else "trim"
 
     def s_orbit(x: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
         def one(v: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-            d0 = fl_design(apply_values(sim, ev.base, ev.names, v))
-            if ev.settle_periods and fo.start_height is not None and \
-                    sim.index.carrier_free:
-                d0 = d0.replace(height=jnp.full_like(d0.height, fo.start_height))
+            d0, start = ev.floquet_start(apply_values(sim, ev.base, ev.names, v))
             xs, res, k = orbit.solve(sim, d0, ev.steps_fl, orbit.start_state(sim, d0, start),
                                      fl_opts)
             return xs, res, k
@@ -114,7 +104,7 @@ def _floquet_stages(sim: Simulator, ev: sweep.Evaluator, a: sweep.Analysis
         def one(args: tuple[jax.Array, jax.Array, jax.Array, jax.Array]
                 ) -> tuple[jax.Array, jax.Array]:
             v, xs, res, k = args
-            d0 = fl_design(apply_values(sim, ev.base, ev.names, v))
+            d0, _ = ev.floquet_start(apply_values(sim, ev.base, ev.names, v))
             fl = orbit.floquet_at(sim, d0, xs, ev.steps_fl, residual=res, iterations=k,
                                   orbit_tol=fo.residual_tol,
                                   neutral_tol=fo.neutral_tol)

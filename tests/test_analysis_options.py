@@ -74,6 +74,11 @@ def test_with_values_one_line_errors_name_the_path(item, needle):
     assert needle in str(e.value) and "\n" not in str(e.value)
 
 
+def test_a_section_switched_by_a_typed_value_other_than_a_bool_is_refused():
+    with pytest.raises(ConfigError, match=r"^floquet=3 is invalid: allowed true \| false$"):
+        sweep.Analysis().with_values({"floquet": 3})
+
+
 def test_a_section_given_a_bool_is_refused_with_the_form_to_use():
     with pytest.raises(ConfigError, match=r"^floquet=True is invalid: allowed a "
                                           r"FloquetOptions or None \(off\), e\.g\. "

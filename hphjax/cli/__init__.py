@@ -139,7 +139,7 @@ class StderrHandler(logging.Handler):
 def _on_sigint(signum: int, frame: FrameType | None) -> None:
     # JAX's gc callbacks and C callbacks print and drop a KeyboardInterrupt raised inside
     # them: the event keeps it, and `main` answers 130 at the latest when the command ends
-    options._interrupted.set()
+    options.interrupted.set()
     raise KeyboardInterrupt
 
 
@@ -205,7 +205,7 @@ def _stderr_logging() -> Iterator[None]:
 
 def main(argv: list[str] | None = None) -> int:
     """Run one command; returns the exit status (the table in this module's docstring)."""
-    options._interrupted.clear()
+    options.interrupted.clear()
     # called from Python code: SIGINT is a KeyboardInterrupt (also where the process started
     # with SIGINT ignored, a background job); as the CLI process, see `interrupt`
     own_handler = not interrupt.LAUNCHED and \
@@ -260,12 +260,12 @@ def _run(argv: list[str] | None) -> int:
         log.error("%s", err)
         return EXIT_BAD_INPUT
     except Outcome as o:
-        if options._interrupted.is_set():
+        if options.interrupted.is_set():
             raise KeyboardInterrupt from None
         _print(o.result, as_json, args.command)
         log.error("%s", o)
         return o.code
-    if options._interrupted.is_set():
+    if options.interrupted.is_set():
         raise KeyboardInterrupt
     _print(result, as_json, args.command)
     return EXIT_OK

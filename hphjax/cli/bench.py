@@ -23,8 +23,9 @@ import jax
 from hphjax import sweep
 from hphjax.cli.compute import setup_jax
 from hphjax.cli.options import load_vehicle, progress
-from hphjax.cli.sweep import _host_devices, make_grid  # the sweep's --host-devices and --grid
+from hphjax.cli.sweep import make_grid  # the sweep's --grid
 from hphjax.io.results import check_out_dir, dumps
+from hphjax.model.api import split_host_devices
 from hphjax.sweep.capacity import format_gib
 from hphjax.sweep.store import available_memory
 from hphjax.vehicle import config
@@ -119,7 +120,7 @@ def cmd_bench(args: argparse.Namespace) -> dict:
     mv = None
     if args.map_set:
         mv = config.vehicle_from_dict(config.apply_overrides(config.to_dict(v), args.map_set))
-    _host_devices(args.host_devices if args.sharded else 1)
+    split_host_devices(args.host_devices if args.sharded else 1)
     setup_jax(not args.float32)
     devs = jax.local_devices() if args.sharded else jax.local_devices()[:1]
     check_batch_memory(args, v, devs)

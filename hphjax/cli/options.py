@@ -64,13 +64,13 @@ def progress(msg: str) -> None:
     log.info("%s", msg)
 
 
-_interrupted = threading.Event()  # set by `hphjax.cli`'s SIGINT handler, even where its
+interrupted = threading.Event()  # set by `hphjax.cli`'s SIGINT handler, even where its
 # exception was lost
 
 
 def check_interrupt() -> None:
     """Raise `KeyboardInterrupt` if a Ctrl-C came whose exception was swallowed."""
-    if _interrupted.is_set():
+    if interrupted.is_set():
         raise KeyboardInterrupt
 
 

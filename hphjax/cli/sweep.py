@@ -48,11 +48,6 @@ if TYPE_CHECKING:
     from typing import Any
 
 
-def _host_devices(n: int | None) -> None:
-    """Split the CPU into ``n`` XLA devices (before the backend starts; None: one per core)."""
-    split_host_devices(n)
-
-
 def _distributed(args: argparse.Namespace) -> None:
     if getattr(args, "coordinator", None):
         jax.distributed.initialize(coordinator_address=args.coordinator,
@@ -143,7 +138,7 @@ def cmd_sweep(args: argparse.Namespace) -> dict:
     except ConfigError as err:  # name the flag too
         raise flag_error(err, _flags(args)) from None
     sweep.validate(grid, v, analysis)  # one-line error before JAX starts
-    _host_devices(args.host_devices)
+    split_host_devices(args.host_devices)
     # a multi-process sweep starts the backend in jax.distributed.initialize
     setup_jax(not args.float32, start_backend=not getattr(args, "coordinator", None))
     _distributed(args)

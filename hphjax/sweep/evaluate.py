@@ -22,7 +22,7 @@ from hphjax.analysis import excitation, identification, linalg, orbit, stability
 from hphjax.analysis.verdicts import DIVERGED, LEFT_BOX, NOT_IDENTIFIED, OK
 from hphjax.model.api import shard_batch
 from hphjax.sweep.grid import Grid, apply_values, split_name, validate
-from hphjax.sweep.options import Analysis, check_analysis
+from hphjax.sweep.options import Analysis
 from hphjax.vehicle.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -129,18 +129,28 @@ class Evaluator:
             out.update(rho_id_repeats=reps, rho_id_spread=jnp.max(allr) - jnp.min(allr))
         return out
 
-    def _floquet(self, design: Design) -> dict[str, jax.Array]:
+    def floquet_start(self, design: Design) -> tuple[Design, str]:
+        """A cell's design for the Floquet stage and the orbit's start (``"trim"``, or
+        ``"initial"`` with settle periods): the initial attitude, velocity and rates zeroed
+        (the periodic orbit is that of the level vehicle), and with settle periods the
+        carrier height set to ``floquet.start_height`` where given (free carriers)."""
         fo = self.analysis.floquet
-        assert fo is not None
+        if fo is None:
+            raise ValueError("floquet_start: this sweep has no Floquet stage")
         d0 = design.replace(attitude=jnp.zeros_like(design.attitude),
                             velocity=jnp.zeros_like(design.velocity),
                             rates=jnp.zeros_like(design.rates))
-        start = "trim"
-        if self.settle_periods:
-            start = "initial"
-            if fo.start_height is not None and self.sim.index.carrier_free:
-                # (a test stand's height is a design value of its own: left as it is)
-                d0 = d0.replace(height=jnp.full_like(design.height, fo.start_height))
+        if not self.settle_periods:
+            return d0, "trim"
+        if fo.start_height is not None and self.sim.index.carrier_free:
+            # (a test stand's height is a design value of its own: left as it is)
+            d0 = d0.replace(height=jnp.full_like(design.height, fo.start_height))
+        return d0, "initial"
+
+    def _floquet(self, design: Design) -> dict[str, jax.Array]:
+        fo = self.analysis.floquet
+        assert fo is not None
+        d0, start = self.floquet_start(design)
         fl = orbit.floquet(self.sim, d0, steps=self.steps_fl, start=start,
                            settle_periods=self.settle_periods, max_iter=fo.newton,
                            orbit_tol=fo.residual_tol, neutral_tol=fo.neutral_tol)
@@ -301,7 +311,6 @@ def make_evaluator(sim: Simulator, grid: Grid, analysis: Analysis = Analysis(),
                    fused: bool | None = None) -> Evaluator:
     """Build the sweep's compiled pieces for a simulator (validates the grid first)."""
     v = sim.vehicle
-    check_analysis(analysis, v)
     validate(grid, v, analysis)
     devices = tuple(jax.local_devices() if devices is None else devices)
     cpu = devices[0].platform == "cpu"

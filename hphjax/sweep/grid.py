@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from hphjax.sweep.options import check_analysis
 from hphjax.vehicle import params as params_lib
 from hphjax.vehicle.assignments import split_assignment
 from hphjax.vehicle.derived import rotor_parent
@@ -195,14 +196,13 @@ def make_grid(specs: Sequence[str | Axis], sampling: str = "factorial",
 
 
 def validate(grid: Grid, v: Vehicle, analysis: Analysis | None = None) -> None:
-    """Check every grid value against its parameter's range and the vehicle; one-line
-    `ConfigError` naming the parameter and the range. No JAX, no compute."""
+    """Check every grid value against its parameter's range and the vehicle, and the
+    ``analysis`` options (`hphjax.sweep.check_analysis`) with it; one-line `ConfigError`
+    naming the parameter or option path and the range. No JAX, no compute."""
     nr = v.n_rotors
     fo = None if analysis is None else analysis.floquet
-    h0 = None if fo is None else fo.start_height
-    if h0 is not None and not (v.env.ground_z < h0 <= 1000.0 and math.isfinite(h0)):
-        raise ConfigError(f"floquet.start_height={h0:g} is invalid: allowed "
-                          f"({v.env.ground_z:g}, 1000] m (above the ground plane)")
+    if analysis is not None:
+        check_analysis(analysis, v)
     mounted = [rotor_parent(v, i) >= 0 for i in range(nr)]
     for a in grid.axes:  # names, rotor indices and rotor kinds, axis by axis
         rotor = split_name(a.name)[1]

@@ -250,8 +250,8 @@ def check_analysis(a: Analysis, v: Vehicle | None = None) -> None:
     no compute).
 
     With the vehicle ``v``, the identification window must also start before the end of
-    the simulation. A section is checked when it is on (the Floquet start height, against
-    the ground, by `hphjax.sweep.validate`).
+    the simulation, and the Floquet start height lie above the ground. A section is checked
+    when it is on. `hphjax.sweep.validate` runs this check with the grid's.
     """
     def need(ok: bool, field: str, allowed: str) -> None:
         head, _, name = field.partition(".")
@@ -278,7 +278,7 @@ def check_analysis(a: Analysis, v: Vehicle | None = None) -> None:
     if a.excitation is not None:
         _check_excited(a, need, v)
     if a.floquet is not None:
-        _check_floquet(a, need)
+        _check_floquet(a, need, v)
 
 
 def _check_excited(a: Analysis, need: Any, v: Vehicle | None) -> None:
@@ -330,7 +330,7 @@ def _check_excited(a: Analysis, need: Any, v: Vehicle | None) -> None:
              f"identify.max_order={idf.max_order} (the N4SID's Hankel columns)")
 
 
-def _check_floquet(a: Analysis, need: Any) -> None:
+def _check_floquet(a: Analysis, need: Any, v: Vehicle | None) -> None:
     fo = a.floquet
     assert fo is not None
     need(_is_num(fo.settle) and 0 <= fo.settle <= 1e4, "floquet.settle", "0..10000 s")
@@ -341,3 +341,7 @@ def _check_floquet(a: Analysis, need: Any) -> None:
     need(_is_num(fo.residual_tol) and 0 < fo.residual_tol < math.inf,
          "floquet.residual_tol", "a finite tolerance > 0")
     need(_is_num(fo.neutral_tol) and 0 <= fo.neutral_tol < 1, "floquet.neutral_tol", "[0, 1)")
+    h0, lo = fo.start_height, -math.inf if v is None else v.env.ground_z
+    need(h0 is None or (_is_num(h0) and lo < h0 <= 1000.0), "floquet.start_height",
+         ("a finite height <= 1000 m" if v is None else f"({lo:g}, 1000] m")
+         + " (above the ground plane), or None (the design's height)")

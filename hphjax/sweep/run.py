@@ -24,7 +24,7 @@ from hphjax.model.precision import require_float64
 from hphjax.sweep.dataset import finish
 from hphjax.sweep.evaluate import MIN_BATCH, cell_bytes, default_batch, make_evaluator
 from hphjax.sweep.grid import Grid, validate
-from hphjax.sweep.options import Analysis, check_analysis
+from hphjax.sweep.options import Analysis
 from hphjax.sweep.store import (
     FORMAT,
     MANIFEST,
@@ -103,7 +103,6 @@ def run_sweep(v: Vehicle, grid: Grid, out: str | Path,
         disk or memory, an inconsistent store, ... (one line).
     """
     out = Path(out)
-    check_analysis(analysis, v)
     _check_layout(batch, chunk_size)
     validate(grid, v, analysis)  # before any compute or file
     require_float64("run_sweep", "the N4SID identification of every cell")
