@@ -56,8 +56,8 @@ def no_compute(monkeypatch):
     for mod in (cli, hphjax.cli.core, hphjax.cli.stability, hphjax.cli.sweep, hphjax.cli.trim,
                 hphjax.cli.tune, hphjax.cli.bench, hphjax.cli.mission):
         monkeypatch.setattr(mod, "setup_jax", _stop)
-    monkeypatch.setattr(hphjax.cli.sweep, "_host_devices", _stop)
-    monkeypatch.setattr(hphjax.cli.bench, "_host_devices", _stop)
+    monkeypatch.setattr(hphjax.cli.sweep, "split_host_devices", _stop)
+    monkeypatch.setattr(hphjax.cli.bench, "split_host_devices", _stop)
     monkeypatch.setattr(hphjax.cli.render, "render_model", _stop)
 
 

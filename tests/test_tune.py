@@ -8,7 +8,10 @@ The unstable start is TINY with every rotor at -2 deg dihedral (max |mu| 1.153),
 every iterate converged and feasible) and what the CLI writes. A dihedral is a design value,
 so the CLI's programs are those of TINY itself, compiled before on this file's worker (the
 trim start and the gradient by test_gradients.py's ``fq`` fixture, the values by the grid
-test here), so that the CLI can load them from the persistent compilation cache.
+test here). The CLI runs in a process of its own, as a user runs it, and loads them from the
+persistent compilation cache: a fresh process traces a program as the fixture did, while a
+second trace of it in one process may lower to other text (JAX's function deduplication
+depends on its trace caches), which is another cache key.
 
 Constraints at TINY's own hover: TINY trims at 3.406 m (the thesis size at 3.686 m), so the
 required hover height is 2.8 m, 18 % below the trim as the 3 m prize height is at the thesis
@@ -18,6 +21,10 @@ binds at TINY from the fourth iterate on). TINY's trim power is 480 W (the thesi
 """
 
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,6 +38,7 @@ from hphjax.vehicle import config
 # runs after test_gradients.py on its worker, whose ``fq`` fixture compiled the programs the
 # tuner runs (conftest.py)
 XDIST_GROUP = "floquet_gradient"
+ROOT = Path(__file__).resolve().parents[1]
 UNSTABLE = [*TINY, "rotors.all.dihedral_deg=-2"]
 VARY = "dihedral_deg,pitch_scale"
 SETTLE = 0  # the orbit from the hover trim: no settle
@@ -51,8 +59,7 @@ def test_grid_floquet_with_continuation(tiny):
     assert tune.grid_optimum(grid, out, "radius", cons) == 1
 
 
-def test_cli_tune_reduces_the_spectral_radius_and_writes_a_loadable_design(
-        tiny, tmp_path, capsys):
+def test_cli_tune_reduces_the_spectral_radius_and_writes_a_loadable_design(tiny, tmp_path):
     """hphjax tune from the unstable start, 4 iterations: the spectral radius falls, the
     dihedral rises, every iterate's orbit converges and meets the constraints; the run's
     files, and a design TOML that loads with the start's --set lines and the tuned values.
@@ -67,8 +74,11 @@ def test_cli_tune_reduces_the_spectral_radius_and_writes_a_loadable_design(
             "--iters", str(iters), "--lr", "1.0", "--settle-periods", str(SETTLE),
             "--min-height", str(MIN_HOVER_M), "--power-budget", str(MAX_POWER_W),
             "--bounds", "dihedral_deg=-6:6", "--out", str(out), "--json"]
-    assert cli.main(argv) == 0
-    res = json.loads(capsys.readouterr().out)
+    r = subprocess.run([sys.executable, "-m", "hphjax.cli", *argv], capture_output=True,
+                       text=True, timeout=600, cwd=ROOT,
+                       env={**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT)})
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout)
     assert res["gradient_evaluations"] == iters and res["start_radius"] > 1.1
     assert res["final_radius"] < res["start_radius"]
     assert res["constraints"] == {"min_hover_height_m": MIN_HOVER_M, "max_power_W": MAX_POWER_W}
