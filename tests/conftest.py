@@ -1,4 +1,4 @@
-"""Test configuration: float64, CPU, fast-compile XLA flags, persistent compile cache.
+"""Test configuration: float64, CPU, short-compile XLA flags, persistent compile cache.
 
 ``HPHJAX_TEST_XLA_DEFAULTS=1 pytest ...`` compiles with XLA's default optimisation instead.
 
@@ -19,14 +19,15 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MUJOCO_GL", "egl")
 # The tests' programs are small and run briefly, so XLA's compile time is most of the
-# suite's time: compile without LLVM's optimisation passes (a third fewer compile seconds;
-# the same IEEE float64 arithmetic, no fast-math, and still the same bits whatever the
-# sweep's device count). The CLI subprocesses the tests start inherit the flag, so they
-# share the compile cache.
-_FAST_COMPILE = "--xla_backend_optimization_level=0"
-if os.environ.get("HPHJAX_TEST_XLA_DEFAULTS") != "1" and \
-        "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_FAST_COMPILE}".strip()
+# suite's time: compile with LLVM's light optimisation level and XLA's classic loop
+# emitters (a third fewer compile seconds, and code that still runs at speed; the same IEEE
+# float64 arithmetic, no fast-math, and the same bits whatever the sweep's device count).
+# The CLI subprocesses the tests start inherit the flags, so they share the compile cache.
+_FAST_COMPILE = ("--xla_backend_optimization_level=1", "--xla_cpu_use_fusion_emitters=false")
+if os.environ.get("HPHJAX_TEST_XLA_DEFAULTS") != "1":
+    _flags = os.environ.get("XLA_FLAGS", "")
+    os.environ["XLA_FLAGS"] = " ".join(
+        [_flags, *(f for f in _FAST_COMPILE if f.split("=")[0] not in _flags)]).strip()
 
 import jax  # noqa: E402
 
