@@ -133,11 +133,10 @@ def cmd_sweep(args: argparse.Namespace) -> dict:
                      seed=0 if args.seed is None else args.seed)
     store.claim_policy(force=args.force_claims)
     analysis = analysis_from_args(args)
-    try:
-        sweep.check_analysis(analysis, v)
-    except ConfigError as err:  # name the flag too
+    try:  # the grid and the options (check_analysis): one-line error before JAX starts
+        sweep.validate(grid, v, analysis)
+    except ConfigError as err:  # an option's error names its flag too
         raise flag_error(err, _flags(args)) from None
-    sweep.validate(grid, v, analysis)  # one-line error before JAX starts
     split_host_devices(args.host_devices)
     # a multi-process sweep starts the backend in jax.distributed.initialize
     setup_jax(not args.float32, start_backend=not getattr(args, "coordinator", None))
