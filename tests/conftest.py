@@ -3,13 +3,14 @@
 ``HPHJAX_TEST_XLA_DEFAULTS=1 pytest ...`` compiles with XLA's default optimisation instead.
 
 ``HPHJAX_COMPILE_REPORT=DIR pytest ...`` writes, per worker, ``DIR/compile_<worker>.json``:
-for every test the seconds JAX spent tracing, lowering and compiling (backend), and the
-name and compile seconds of every program it compiled, so the tests that pay for compiles
-can be found.
+for every test the seconds JAX spent tracing, lowering and compiling (backend), the
+name and compile seconds of every program it compiled and the persistent-cache key of each
+(``misses``), so the tests that pay for compiles, and programs compiled twice, can be found.
 """
 
 import collections
 import json
+import logging
 import os
 import types
 
@@ -63,8 +64,22 @@ def _on_compile_event(event: str, duration: float, **kw) -> None:
         rec["programs"].append([str(kw.get("fun_name", "?")), round(duration, 3)])
 
 
+class _CacheMisses(logging.Handler):
+    """Records the persistent-cache key of every program JAX compiles (its cache-miss log
+    line): the same key twice is a program compiled again that the cache should have held."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if record.msg.startswith("PERSISTENT COMPILATION CACHE MISS") and len(record.args) == 2:
+            name, key = record.args
+            _compile_log[_current[0]].setdefault("misses", []).append([str(name), str(key)])
+
+
 if os.environ.get("HPHJAX_COMPILE_REPORT"):
     monitoring.register_event_duration_secs_listener(_on_compile_event)
+    _jax_compiler_log = logging.getLogger("jax._src.compiler")
+    _jax_compiler_log.setLevel(logging.DEBUG)
+    _jax_compiler_log.propagate = False  # the debug lines go to the report only
+    _jax_compiler_log.addHandler(_CacheMisses())
 
     @pytest.hookimpl(tryfirst=True)
     def pytest_runtest_protocol(item, nextitem):

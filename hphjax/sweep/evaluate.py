@@ -288,8 +288,12 @@ class Evaluator:
 
     def result_shapes(self) -> dict[str, tuple[tuple[int, ...], str]]:
         """Per-cell trailing shape and dtype of every result field (no compile)."""
-        x = jax.ShapeDtypeStruct((self.step_cells, len(self.names)), self.base.height.dtype)
-        s1 = jax.eval_shape(self._local_stage1, x)
+        # the shapes of the program `evaluate` runs, on an input placed as its are: JAX's
+        # trace cache then serves its first device step (no second trace of stage 1)
+        stage1 = self.stage1()
+        x = self._compiled["put"](np.zeros((self.step_cells, len(self.names)),
+                                           self.base.height.dtype))
+        s1 = jax.eval_shape(stage1, x)
         if not self.fused:
             u, y = s1.pop("u"), s1.pop("y")
             s1.update(jax.eval_shape(self.stage2(), u, y, s1["finite"]))
