@@ -3,15 +3,18 @@
 ``HPHJAX_TEST_XLA_DEFAULTS=1 pytest ...`` compiles with XLA's default optimisation instead.
 
 ``HPHJAX_COMPILE_REPORT=DIR pytest ...`` writes, per worker, ``DIR/compile_<worker>.json``:
-for every test the seconds JAX spent tracing, lowering and compiling (backend), the
-name and compile seconds of every program it compiled and the persistent-cache key of each
-(``misses``), so the tests that pay for compiles, and programs compiled twice, can be found.
+for every test the seconds JAX spent tracing, lowering and compiling (backend, which
+includes loading from the persistent cache), the name and seconds of every program it
+compiled, each program's persistent-cache key, hit or miss (``cache``), and the test's
+start and end time (``wall``): the tests that pay for compiles, programs compiled twice
+and each worker's timeline.
 """
 
 import collections
 import json
 import logging
 import os
+import time
 import types
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
@@ -65,13 +68,18 @@ def _on_compile_event(event: str, duration: float, **kw) -> None:
 
 
 class _CacheMisses(logging.Handler):
-    """Records the persistent-cache key of every program JAX compiles (its cache-miss log
-    line): the same key twice is a program compiled again that the cache should have held."""
+    """Records the persistent-cache key of every program JAX compiles or loads from the cache
+    (its log line): the same key missed twice is a program compiled again that the cache
+    should have held."""
 
     def emit(self, record: logging.LogRecord) -> None:
-        if record.msg.startswith("PERSISTENT COMPILATION CACHE MISS") and len(record.args) == 2:
+        msg = str(record.msg)
+        hit = msg.startswith("Persistent compilation cache hit")
+        if (hit or msg.startswith("PERSISTENT COMPILATION CACHE MISS")) and \
+                len(record.args) == 2:
             name, key = record.args
-            _compile_log[_current[0]].setdefault("misses", []).append([str(name), str(key)])
+            _compile_log[_current[0]].setdefault("cache", []).append(
+                [str(name), "hit" if hit else "miss", str(key)])
 
 
 if os.environ.get("HPHJAX_COMPILE_REPORT"):
@@ -81,9 +89,12 @@ if os.environ.get("HPHJAX_COMPILE_REPORT"):
     _jax_compiler_log.propagate = False  # the debug lines go to the report only
     _jax_compiler_log.addHandler(_CacheMisses())
 
-    @pytest.hookimpl(tryfirst=True)
+    @pytest.hookimpl(hookwrapper=True)
     def pytest_runtest_protocol(item, nextitem):
         _current[0] = item.nodeid
+        t0 = time.time()
+        yield
+        _compile_log[item.nodeid]["wall"] = [t0, time.time()]  # the worker's timeline
 
     def pytest_sessionfinish(session):
         out = os.environ["HPHJAX_COMPILE_REPORT"]
