@@ -131,13 +131,14 @@ class Evaluator:
 
     def floquet_start(self, design: Design) -> tuple[Design, str]:
         """A cell's design for the Floquet stage and the orbit's start (``"trim"``, or
-        ``"initial"`` with settle periods): the initial attitude, velocity and rates zeroed
-        (the periodic orbit is that of the level vehicle), and with settle periods the
+        ``"initial"`` with settle periods): the initial roll, pitch, velocity and rates
+        zeroed (the periodic orbit is that of the level vehicle at the design's heading, the
+        one the designed experiment starts from), and with settle periods the
         carrier height set to ``floquet.start_height`` where given (free carriers)."""
         fo = self.analysis.floquet
         if fo is None:
             raise ValueError("floquet_start: this sweep has no Floquet stage")
-        d0 = design.replace(attitude=jnp.zeros_like(design.attitude),
+        d0 = design.replace(attitude=design.attitude.at[:2].set(0.0),  # the heading kept
                             velocity=jnp.zeros_like(design.velocity),
                             rates=jnp.zeros_like(design.rates))
         if not self.settle_periods:
@@ -147,7 +148,18 @@ class Evaluator:
             d0 = d0.replace(height=jnp.full_like(design.height, fo.start_height))
         return d0, "initial"
 
-    def _floquet(self, design: Design) -> dict[str, jax.Array]:
+    @property
+    def shared_orbit(self) -> bool:
+        """Whether the designed experiment starts from the Floquet stage's orbit: both stages
+        on, the experiment started at the orbit (``excitation.start = "orbit"``) and the
+        Floquet stage's Newton started from the hover trim (no settle), so both would solve
+        the same orbit of the same level design from the same start; it is solved once."""
+        exc = self.analysis.excitation
+        return (self.analysis.floquet is not None and exc is not None
+                and exc.start == "orbit" and not self.settle_periods)
+
+    def _floquet(self, design: Design) -> tuple[dict[str, jax.Array], jax.Array]:
+        """One cell's Floquet fields and its orbit state x* (packed)."""
         fo = self.analysis.floquet
         assert fo is not None
         d0, start = self.floquet_start(design)
@@ -157,7 +169,7 @@ class Evaluator:
         T = fl.period
         return dict(floquet_mu=fl.multipliers, rho_fl=fl.radius, floquet_residual=fl.residual,
                     floquet_verdict=fl.verdict, sigma_fl=fl.growth_rate,
-                    rho_fl_per_sample=fl.radius ** (self.dt_sample / T))
+                    rho_fl_per_sample=fl.radius ** (self.dt_sample / T)), fl.orbit_state
 
     # ---- batched stages
     def _local_stage1(self, values: jax.Array) -> dict[str, jax.Array]:
@@ -168,13 +180,19 @@ class Evaluator:
             out.update(jax.vmap(self._identify)(u, y, out["finite"]))
         else:
             out.update(u=u, y=y)
+        x_orbit = None
         if self.analysis.floquet is not None:
             bmap = jax.vmap if self.fused else (lambda f: lambda x: jax.lax.map(f, x))
-            out.update(bmap(self._floquet)(designs))
+            fl, x_orbit = bmap(self._floquet)(designs)
+            out.update(fl)
         if self.analysis.excitation is not None:
             exc, steps = self.analysis.excitation, self.steps_exc
             assert steps is not None  # (make_evaluator sets it with the excitation)
-            xu, xy = jax.vmap(lambda d: excitation.excite(self.sim, d, exc, steps))(designs)
+            if self.shared_orbit:
+                xu, xy = jax.vmap(lambda d, x: excitation.excite(self.sim, d, exc, steps,
+                                                                 state0=x))(designs, x_orbit)
+            else:
+                xu, xy = jax.vmap(lambda d: excitation.excite(self.sim, d, exc, steps))(designs)
             out.update(exc_u=xu, exc_y=xy)
         return out
 
