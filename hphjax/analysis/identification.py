@@ -257,18 +257,26 @@ def _folds(R: int) -> np.ndarray:
 
 
 def _per_cell(f: Callable[..., tuple], batched: bool) -> Callable[..., tuple]:
-    """jit of f, over a leading cell axis: on the CPU by ``lax.map`` (one cell at a time:
-    concurrent large LAPACK calls hang jaxlib 0.10's CPU thread pool, cf.
-    `hphjax.sweep.evaluate`), elsewhere by ``vmap`` (one batched kernel per operation for
-    all the cells, the eigenvalues one host call, `linalg.eigvals`)."""
+    """jit of f, over a leading cell axis: on the CPU one call of ``jit(f)`` per cell (one
+    cell at a time: concurrent large LAPACK calls hang jaxlib 0.10's CPU thread pool, cf.
+    `hphjax.sweep.evaluate`; and one compiled program for any number of cells, the same as
+    an unbatched call's), elsewhere by ``vmap`` (one batched kernel per operation for all
+    the cells, the eigenvalues one host call, `linalg.eigvals`)."""
+    one = jax.jit(f)
     if not batched:
-        return jax.jit(f)
+        return one
+    every = jax.jit(jax.vmap(f))
 
-    def one_by_one(*a: jax.Array) -> tuple:
-        return jax.lax.map(lambda t: f(*t), a)
+    def per_cell(*a: Any) -> tuple:
+        if jax.default_backend() != "cpu":
+            return every(*a)
+        n = jax.tree.leaves(a)[0].shape[0]
+        # each cell's call finished before the next starts (no concurrent LAPACK calls)
+        outs = [jax.block_until_ready(one(*jax.tree.map(lambda x, c=c: x[c], a)))
+                for c in range(n)]
+        return jax.tree.map(lambda *x: jnp.stack(x), *outs)
 
-    return jax.jit(lambda *a: jax.lax.platform_dependent(*a, cpu=one_by_one,
-                                                         default=jax.vmap(f)))
+    return per_cell
 
 
 @functools.lru_cache(maxsize=64)
