@@ -15,6 +15,7 @@ and the identification runs as the same single-device program (see `hphjax.sweep
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -31,6 +32,7 @@ from shapes import TINY, cli_sets
 
 from hphjax import cli as cli_mod
 from hphjax import sweep
+from hphjax.analysis.excitation import Excitation
 from hphjax.io import plots_sweep
 from hphjax.model import rollout
 from hphjax.sweep.grid import apply_values
@@ -416,3 +418,21 @@ def test_two_processes_jax_distributed(reference, tmp_path):
     assert multi.meta["timing"]["processes"] == 2
     assert multi.meta["chunk_size"] == 4  # 2 cells per device x 2 devices in all
     _assert_same(multi.arrays, res.arrays)
+
+
+def test_the_experiment_starts_from_the_floquet_orbit_where_both_solve_the_same(sim):
+    """Each cell's orbit is solved once where the Floquet stage (Newton from the hover trim)
+    and the designed experiment (records started on the orbit) both need it; a settle start
+    or records from the trim keep their own start."""
+    grid = sweep.make_grid(["dihedral_deg=0"])
+
+    def shared(**kw) -> bool:
+        an = dataclasses.replace(ANALYSIS, **kw)
+        return sweep.make_evaluator(sim, grid, an, batch=2).shared_orbit
+
+    on_orbit = Excitation(start="orbit")
+    assert shared(floquet=sweep.FloquetOptions(), excitation=on_orbit)
+    assert not shared(floquet=sweep.FloquetOptions(settle=3.0), excitation=on_orbit)
+    assert not shared(floquet=sweep.FloquetOptions(), excitation=Excitation())
+    assert not shared(floquet=None, excitation=on_orbit)
+    assert not shared(floquet=sweep.FloquetOptions(), excitation=None)

@@ -306,7 +306,7 @@ class Evaluator:
 
     def result_shapes(self) -> dict[str, tuple[tuple[int, ...], str]]:
         """Per-cell trailing shape and dtype of every result field (no compile)."""
-        # the shapes of the program `evaluate` runs, on an input placed as its are: JAX's
+        # the shapes of the program `evaluate` runs, on an input placed as its inputs are: JAX's
         # trace cache then serves its first device step (no second trace of stage 1)
         stage1 = self.stage1()
         x = self._compiled["put"](np.zeros((self.step_cells, len(self.names)),
