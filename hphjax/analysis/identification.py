@@ -369,10 +369,10 @@ def identify_excited(u: jax.Array, y: jax.Array, dt: float,
        not-identified if a fit failed.
 
     Batched: u, y may carry one leading cell axis (C, R, S, k); each stage is one small
-    compiled program (``jit(vmap(...))``: the factorisations, then one per order), so the
-    compile stays short and the values do not depend on the batch size. Call it eagerly
-    (it compiles its own stages); for a traced, differentiable identified radius at a given
-    order use `identified_radius`.
+    compiled program (the factorisations, then one per order; on the CPU called per cell,
+    elsewhere ``jit(vmap(...))``), so the compile stays short and the values do not depend
+    on the batch size. Call it eagerly (it compiles its own stages); for a traced,
+    differentiable identified radius at a given order use `identified_radius`.
 
     Args:
       u: ([C,] R, S, m) inputs, y: ([C,] R, S, l) outputs (`hphjax.analysis.excitation.excite`),
