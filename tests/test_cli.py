@@ -2,22 +2,17 @@
 end to end on ``shapes.TINY`` (the ``--set`` list of the tests' shared programs)."""
 
 import json
-import os
-import subprocess
-import sys
 
 import mujoco
 import pytest
+from cli_run import run_cli
 from shapes import cli_sets
 
 from hphjax import cli
 
-ENV = {**os.environ, "JAX_PLATFORMS": "cpu"}
-
 
 def run(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", "hphjax.cli", *args], capture_output=True,
-                          text=True, env=ENV, timeout=timeout)
+    return run_cli(*args, timeout=timeout)
 
 
 @pytest.mark.parametrize("args, field", [

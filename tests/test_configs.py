@@ -10,14 +10,13 @@ import dataclasses
 import logging
 import math
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from cli_run import run_cli
 
 from hphjax.model import aero, design, geometry, model
 from hphjax.vehicle import config, derived, schema
@@ -307,9 +306,8 @@ def test_bad_toml_gives_one_line_naming_the_field(tmp_path, case):
     with pytest.raises(ConfigError, match=pattern) as err:
         config.load_vehicle(path=path)
     assert "\n" not in str(err.value)
-    proc = subprocess.run([sys.executable, "-m", "hphjax.cli", "simulate", "--config",
-                           str(path), "--out", str(tmp_path / "out")], capture_output=True,
-                          text=True, timeout=120)
+    proc = run_cli("simulate", "--config", str(path), "--out", str(tmp_path / "out"),
+                   timeout=120)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("hphjax: error: "), proc.stderr
@@ -347,10 +345,8 @@ def test_thesis_case_files_change_one_thing(case):
 
 
 def test_thesis_case_runs_end_to_end_through_the_cli(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "hphjax.cli", "simulate", "--config",
-                           str(CASES / "mass_plus10.toml"), "--out", str(tmp_path),
-                           "--duration", "0.5", "--json"], capture_output=True, text=True,
-                          timeout=300, cwd=ROOT)
+    proc = run_cli("simulate", "--config", str(CASES / "mass_plus10.toml"), "--out",
+                   str(tmp_path), "--duration", "0.5", "--json", timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "trajectory.npz").is_file()
     tr = np.load(tmp_path / "trajectory.npz")

@@ -7,14 +7,12 @@ and one line."""
 from __future__ import annotations
 
 import json
-import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
+from cli_run import popen_cli
 from shapes import TINY, cli_sets
 
 from hphjax import cli
@@ -111,13 +109,9 @@ def test_ctrl_c_at_any_moment_exits_130_with_one_line(moment, tmp_path):
     just after it printed its result: exit status 130 and the one line (or, where the
     signal came after the process had ended, its 0), never a traceback, an abort or a
     crash in the teardown, and at once."""
-    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
-    if moment == "compiling":
-        env["HPHJAX_JAX_CACHE"] = str(tmp_path / "cache")
-    argv = [sys.executable, "-m", "hphjax.cli", "simulate", "--preset", "gamera",
-            *cli_sets([*TINY, "sim.duration=2"]), "--json", "--out", str(tmp_path / "out")]
-    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
-                         cwd=ROOT)
+    env = {"HPHJAX_JAX_CACHE": str(tmp_path / "cache")} if moment == "compiling" else {}
+    p = popen_cli("simulate", "--preset", "gamera", *cli_sets([*TINY, "sim.duration=2"]),
+                  "--json", "--out", str(tmp_path / "out"), env=env, text=False)
     seen: list[bytes] = []
     out = b""
     try:

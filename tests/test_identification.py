@@ -11,15 +11,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from cli_run import run_cli
 from shapes import TINY, cli_sets
 
 from hphjax import sweep
@@ -347,14 +345,11 @@ def test_sweep_excited_identification_does_not_depend_on_sharding(excited_sweep,
     Floquet stage (another compiled program end to end): the identified radius agrees with
     the 1-device run above to 1e-6, the growth rate to 1e-6 1/s, the order and the verdict
     exactly."""
-    root = Path(__file__).resolve().parents[1]
-    env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(root)}
     out = tmp_path / "sharded"
     args = ["--preset", "gamera", *cli_sets(EXCITED_SETS), "--grid", "dihedral_deg=-1:1:3",
             "--t-start", "1", "--thumbs", "0", "--excite", "--batch", "2", "--host-devices",
             "2", "--no-plot", "--json", "--out", str(out)]
-    r = subprocess.run([sys.executable, "-m", "hphjax.cli", "sweep", *args],
-                       capture_output=True, text=True, env=env, timeout=600, cwd=root)
+    r = run_cli("sweep", *args, timeout=600)
     assert r.returncode == 0, r.stderr
     assert "2 per device x 2 devices" in r.stderr
     sharded = sweep.load(out)

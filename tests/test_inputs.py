@@ -13,8 +13,6 @@ import json
 import math
 import os
 import re
-import subprocess
-import sys
 import time
 import types
 import typing
@@ -22,6 +20,7 @@ from pathlib import Path
 
 import mujoco
 import pytest
+from cli_run import run_cli
 from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
@@ -457,9 +456,7 @@ def test_the_property_test_sees_every_section():
 
 
 def _cli(*argv: str, cwd: Path, env: dict | None = None, timeout: float = 120):
-    e = {**os.environ, "JAX_PLATFORMS": "cpu", **(env or {})}
-    return subprocess.run([sys.executable, "-m", "hphjax.cli", *argv], capture_output=True,
-                          text=True, cwd=cwd, env=e, timeout=timeout)
+    return run_cli(*argv, cwd=cwd, env=env, timeout=timeout)
 
 
 def _one_line_exit_2(r, *needles: str) -> str:

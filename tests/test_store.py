@@ -25,8 +25,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_run import popen_cli, run_cli
 from shapes import cli_sets
-from test_sweep import ANALYSIS, CLI_ARGS, ENV, GRID, ROOT, SETS, _assert_same
+from test_sweep import ANALYSIS, CLI_ARGS, ENV, GRID, SETS, _assert_same
 
 from hphjax import cli as cli_mod
 from hphjax import sweep
@@ -469,8 +470,7 @@ def test_claims_live_waited_for_dead_taken_over(vehicle, reference, tmp_path):
 
 
 def _popen(args, env):
-    return subprocess.Popen([sys.executable, "-m", "hphjax.cli", *args], env=env, cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return popen_cli(*args, env=env)
 
 
 def test_two_identical_sweeps_share_the_work(reference, tmp_path):
@@ -537,8 +537,7 @@ def test_kill9_at_random_points_corrupt_resume(reference, tmp_path):
         _flip_byte(victim, rng)
     else:
         victim.write_bytes(b"")
-    r = subprocess.run([sys.executable, "-m", "hphjax.cli", *args], env=ENV, cwd=ROOT,
-                       capture_output=True, text=True, timeout=400)
+    r = run_cli(*args, timeout=400)
     assert r.returncode == 0, r.stderr
     assert f"chunk_{k:05d} is unreadable (" in r.stderr and "recomputing it" in r.stderr, \
         (how, r.stderr)

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import signal
 import socket
 import subprocess
@@ -28,6 +27,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from cli_run import ROOT, cli_env, popen_cli, run_cli
 from shapes import TINY, cli_sets
 
 from hphjax import cli as cli_mod
@@ -39,8 +39,7 @@ from hphjax.sweep.grid import apply_values
 from hphjax.vehicle import config
 from hphjax.vehicle.errors import ConfigError
 
-ROOT = Path(__file__).resolve().parents[1]
-ENV = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT)}
+ENV = cli_env()
 
 FLOQUET_SETS = [*TINY, "sim.duration=8"]  # level start
 SETS = [*FLOQUET_SETS, "initial.roll_deg=5"]
@@ -50,9 +49,8 @@ CLI_ARGS = ["--preset", "gamera", *cli_sets(SETS), *sum((["--grid", g] for g in 
             "--t-start", "1", "--thumbs", "20", "--no-plot", "--json"]
 
 
-def cli(*args, env=None, timeout=400, **kw):
-    return subprocess.run([sys.executable, "-m", "hphjax.cli", *args], capture_output=True,
-                          text=True, env=env or ENV, timeout=timeout, cwd=ROOT, **kw)
+def cli(*args, env=None, timeout=400):
+    return run_cli(*args, env=env, timeout=timeout)
 
 
 def _assert_same(a: dict, b: dict, skip=()):
@@ -404,12 +402,9 @@ def test_two_processes_jax_distributed(reference, tmp_path):
     res, _, _ = reference
     out = tmp_path / "multi"
     port = _free_port()
-    procs = [subprocess.Popen(
-        [sys.executable, "-m", "hphjax.cli", "sweep", *CLI_ARGS, "--out", str(out),
-         "--batch", "2", "--host-devices", "1", "--coordinator", f"127.0.0.1:{port}",
-         "--num-processes", "2", "--process-id", str(i)],
-        env=ENV, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        for i in (0, 1)]
+    procs = [popen_cli("sweep", *CLI_ARGS, "--out", str(out), "--batch", "2",
+                       "--host-devices", "1", "--coordinator", f"127.0.0.1:{port}",
+                       "--num-processes", "2", "--process-id", str(i)) for i in (0, 1)]
     outs = [p.communicate(timeout=400) for p in procs]
     for p, (_, err) in zip(procs, outs):
         assert p.returncode == 0, err

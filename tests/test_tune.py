@@ -21,13 +21,11 @@ binds at TINY from the fourth iterate on). TINY's trim power is 480 W (the thesi
 """
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_run import run_cli
 from shapes import TINY, cli_sets
 
 from hphjax import cli
@@ -74,9 +72,7 @@ def test_cli_tune_reduces_the_spectral_radius_and_writes_a_loadable_design(tiny,
             "--iters", str(iters), "--lr", "1.0", "--settle-periods", str(SETTLE),
             "--min-height", str(MIN_HOVER_M), "--power-budget", str(MAX_POWER_W),
             "--bounds", "dihedral_deg=-6:6", "--out", str(out), "--json"]
-    r = subprocess.run([sys.executable, "-m", "hphjax.cli", *argv], capture_output=True,
-                       text=True, timeout=600, cwd=ROOT,
-                       env={**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT)})
+    r = run_cli(*argv, timeout=600)
     assert r.returncode == 0, r.stderr
     res = json.loads(r.stdout)
     assert res["gradient_evaluations"] == iters and res["start_radius"] > 1.1
