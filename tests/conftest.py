@@ -67,7 +67,7 @@ def _on_compile_event(event: str, duration: float, **kw) -> None:
         rec["programs"].append([str(kw.get("fun_name", "?")), round(duration, 3)])
 
 
-class _CacheMisses(logging.Handler):
+class _CacheLog(logging.Handler):
     """Records the persistent-cache key of every program JAX compiles or loads from the cache
     (its log line): the same key missed twice is a program compiled again that the cache
     should have held."""
@@ -87,7 +87,7 @@ if os.environ.get("HPHJAX_COMPILE_REPORT"):
     _jax_compiler_log = logging.getLogger("jax._src.compiler")
     _jax_compiler_log.setLevel(logging.DEBUG)
     _jax_compiler_log.propagate = False  # the debug lines go to the report only
-    _jax_compiler_log.addHandler(_CacheMisses())
+    _jax_compiler_log.addHandler(_CacheLog())
 
     @pytest.hookimpl(hookwrapper=True)
     def pytest_runtest_protocol(item, nextitem):
